@@ -1,0 +1,51 @@
+# MorphoCopter flight stack: every entry point bootstraps its own pinned virtualenv.
+#   make demo   - the main job (see README)
+#   make test   - every test
+#   make bench  - the benchmarks in bench/ (printed, never asserted)
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.bootstrap-stamp
+PKGS   := $(sort $(wildcard src/*/setup.py))
+
+# DDS stays on this machine; logs go to a throwaway directory (DESIGN.md section 8).
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+export ROS_DOMAIN_ID ?= 42
+export ROS_LOG_DIR ?= $(CURDIR)/.ros_log
+export AMENT_PREFIX_PATH := $(CURDIR)/$(VENV)
+export MPLBACKEND := Agg
+export PYTHONDONTWRITEBYTECODE := 1
+
+.PHONY: demo test bench venv lock clean help
+
+help:
+	@echo "make demo   run the main job"
+	@echo "make test   run every test"
+	@echo "make bench  run the benchmarks"
+	@echo "make lock   re-resolve requirements.in into requirements.lock"
+
+venv: $(STAMP)
+
+$(STAMP): requirements.lock $(PKGS)
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --disable-pip-version-check -r requirements.lock
+	$(BIN)/python -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation \
+	    $(foreach p,$(PKGS),-e $(dir $(p)))
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/morpho design
+
+test: $(STAMP)
+	$(BIN)/python -m pytest
+
+bench: $(STAMP)
+	$(BIN)/python bench/run_all.py
+
+lock: $(STAMP)
+	$(BIN)/python -m pip install -q --dry-run --ignore-installed -r requirements.in --report .lock-report.json
+	$(BIN)/python tools/write_lock.py .lock-report.json requirements.lock
+	rm -f .lock-report.json
+
+clean:
+	rm -rf $(VENV) .ros_log runs .pytest_cache

@@ -1,0 +1,1 @@
+"""The `morpho` CLI and the node-graph runner for the MorphoCopter stack."""

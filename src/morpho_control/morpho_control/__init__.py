@@ -1,0 +1,1 @@
+"""State estimator, position controller and alpha-aware attitude controller for the MorphoCopter."""

@@ -1,0 +1,1 @@
+"""PX4 offboard bridge over MAVLink (pymavlink) for the MorphoCopter."""

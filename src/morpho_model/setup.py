@@ -1,0 +1,23 @@
+from setuptools import find_packages, setup
+
+package_name = "morpho_model"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="MorphoCopter maintainers",
+    maintainer_email="maintainers@morphocopter.invalid",
+    description="MorphoCopter(4-2) vehicle model: parameters, alpha geometry, inertia, control effectiveness, width, tilt design, four-bar linkage. Pure numpy.",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+        ],
+    },
+)

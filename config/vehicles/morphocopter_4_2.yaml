@@ -37,13 +37,19 @@ fold:
   alpha_max_rad: 1.5707963267948966
   full_fold_time_s: 2.0           # "in just a few seconds": time for 0 -> pi/2 at servo speed
 
-linkage:                          # four-bar, servo horn a -> coupler b -> rocker c, ground d
+# Four-bar: servo horn a -> coupler b -> rocker c on the upper arm, ground link d.
+# The published d = 42.48 mm does not meet the paper's own requirements: as built it swings
+# the arm only 88.4 deg over a 172.1 deg servo range (`morpho design`). The stack flies the
+# linkage that meets them, solved from the corrected eq. (1)-(2); the published dimensions
+# stay here for the as-built check.
+linkage:
   a_m: 0.02433                    # servo horn (given)
-  b_m: 0.03569                    # coupler (published)
+  b_m: 0.035686                   # coupler: synthesis (published 35.69 mm agrees)
   c_m: 0.035                      # rocker on the upper arm (design choice)
-  d_m: 0.04248                    # servo axis to upper-arm pivot (published)
+  d_m: 0.045810                   # servo axis to upper-arm pivot: synthesis (published 42.48 mm)
   input_range_deg: 160.0          # requirement
   output_range_deg: 90.0          # requirement
+  published: {b_m: 0.03569, d_m: 0.04248}
 
 limits:
   max_tilt_deg: 35.0              # position controller tilt limit
@@ -51,7 +57,7 @@ limits:
   max_thrust_fraction: 0.85       # of the upward thrust the motors can give, for trajectories
 
 # Gains the stack flies with. The appendix's gains cannot be used literally in the paper's
-# equations (10) and (16): with f = m(a + kp e_p + kv e_v + ki int e_p) the x/y triple
+# equations (11) and (23): with f = m(a + kp e_p + kv e_v + ki int e_p) the x/y triple
 # [P, I, D] = [1.4, 1.4, 0.2] gives s^3 + 0.2 s^2 + 1.4 s + 1.4, which Routh-Hurwitz
 # rejects (0.2 * 1.4 < 1.4). They are kept below as paper_gains for reference.
 gains:

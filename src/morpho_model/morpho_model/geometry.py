@@ -3,7 +3,7 @@
 Frames: body FRD with x on the arms' midline (the paper's choice). The joint angle alpha
 is split evenly: the upper arm lies at +A and the lower arm at -A from body x, where
 A = pi/4 - alpha/2 (section II-B). The flight controller sits on the lower arm, whose
-frame is the body frame yawed by +alpha/2 (eq. 19, 22).
+frame is the body frame yawed by +alpha/2 (eq. 18, 22).
 
 Rotor order is PX4's quad X: 0 = front-right (upper arm), 1 = rear-left (upper arm),
 2 = front-left (lower arm), 3 = rear-right (lower arm). Index 0-based here, 1-based in PX4.
@@ -108,7 +108,7 @@ def tau_y_consistent(A_rad, thrust_n, vehicle: Vehicle):
 
 
 def adaptation_factors(alpha_rad, vehicle: Vehicle, *, pitch: str = "consistent"):
-    """(k_roll, k_pitch) of eq. (26): gain multipliers relative to alpha = 0.
+    """(k_roll, k_pitch) of eq. (25): gain multipliers relative to alpha = 0.
 
     k_roll = I_x(A)/I_x(A0) * tau_x(A0)/tau_x(A) and likewise for pitch, with A0 = pi/4.
     ``pitch='consistent'`` (default) uses :func:`tau_y_consistent`, the sign a physical

@@ -1,5 +1,5 @@
 """Motor tilt design: the inward tilt delta that keeps a fraction of the roll agility
-when fully folded (paper section II-D, eq. 8-11)."""
+when fully folded (paper section II-D, eq. 8-10)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -20,9 +20,9 @@ def roll_agility(A_rad, delta_rad: float, vehicle: Vehicle):
 
 
 def tilt_for_roll_fraction(fraction: float, vehicle: Vehicle) -> float:
-    """delta solving tau_x(0)/I_x(0) = fraction * tau_x(pi/4)/I_x(pi/4) (eq. 8-11).
+    """delta solving tau_x(0)/I_x(0) = fraction * tau_x(pi/4)/I_x(pi/4) (eq. 8-10).
 
-    fraction = 1 is eq. (8)-(9) (44.30 deg in the paper); fraction = 0.5 is eq. (10)-(11)
+    fraction = 1 is eq. (8)-(9) (44.30 deg in the paper); fraction = 0.5 is eq. (10)
     (23.49 deg). Raises ValueError when no tilt in (0, 90 deg) achieves the fraction.
     """
     if not np.isfinite(fraction) or fraction <= 0:

@@ -63,6 +63,14 @@ class LinkageDims:
     d_m: float
     input_range_rad: float
     output_range_rad: float
+    published_b_m: float | None = None
+    published_d_m: float | None = None
+
+    def mechanism(self):
+        """The four-bar as a :class:`morpho_model.linkage.Linkage` (calibrated at alpha = 0)."""
+        from .linkage import Linkage
+
+        return Linkage.from_lengths(self.a_m, self.b_m, self.c_m, self.d_m)
 
 
 @dataclass(frozen=True)
@@ -81,7 +89,7 @@ class PID:
 
 @dataclass(frozen=True)
 class Gains:
-    position_xy: PID           # kd is the velocity gain k_v of eq. (10)
+    position_xy: PID           # kd is the velocity gain k_v of eq. (11)
     position_z: PID
     attitude_roll_pitch: PID   # kd is k_v,inner of eq. (23)
     attitude_yaw: PID
@@ -117,15 +125,40 @@ def _pid(f: Fields, key: str, velocity_name: str) -> PID:
     return pid
 
 
+def _published(lf: Fields) -> dict:
+    if not lf.has("published"):
+        return {}
+    pf = lf.sub("published")
+    out = {"published_b_m": pf.number("b_m", lo=0.0, lo_open=True, hi=0.5),
+           "published_d_m": pf.number("d_m", lo=0.0, lo_open=True, hi=0.5)}
+    pf.finish()
+    return out
+
+
+def _check_linkage(file, dims: LinkageDims, fold: Fold) -> None:
+    """The linkage must be a crank-rocker whose swing covers the fold range."""
+    from .linkage import as_built
+
+    try:
+        built = as_built(dims.mechanism())
+    except ValueError as exc:
+        raise ConfigError(file, "linkage", {"a_m": dims.a_m, "b_m": dims.b_m, "c_m": dims.c_m,
+                                            "d_m": dims.d_m}, f"not a usable four-bar: {exc}") from None
+    if built.alpha_max_rad < fold.alpha_max_rad - 1e-6:
+        raise ConfigError(file, "linkage.d_m", dims.d_m,
+                          f"this linkage swings the arm only {math.degrees(built.alpha_max_rad):.2f} deg, "
+                          f"less than fold.alpha_max_rad = {math.degrees(fold.alpha_max_rad):.2f} deg")
+
+
 def _check_position_gains(file, key: str, pid: PID) -> None:
     """Reject position gains whose nominal loop is unstable.
 
-    With eq. (10) on a double integrator, e'' = -kv e' - kp e - ki int e, the
+    With eq. (11) on a double integrator, e'' = -kv e' - kp e - ki int e, the
     characteristic polynomial is s^3 + kv s^2 + kp s + ki; Routh-Hurwitz needs kv kp > ki.
     """
     if pid.kd * pid.kp <= pid.ki:
         raise ConfigError(file, f"gains.{key}", {"kp": pid.kp, "ki": pid.ki, "kv": pid.kd},
-                          "unstable: eq. (10) on a double integrator needs kv * kp > ki "
+                          "unstable: eq. (11) on a double integrator needs kv * kp > ki "
                           "(Routh-Hurwitz on s^3 + kv s^2 + kp s + ki)")
 
 
@@ -189,8 +222,10 @@ def vehicle_from_dict(data: dict, file: str | Path | None = None) -> Vehicle:
         d_m=lf.number("d_m", lo=0.0, lo_open=True, hi=0.5),
         input_range_rad=math.radians(lf.number("input_range_deg", lo=1.0, hi=180.0)),
         output_range_rad=math.radians(lf.number("output_range_deg", lo=1.0, hi=180.0)),
+        **_published(lf),
     )
     lf.finish()
+    _check_linkage(file, linkage, fold)
 
     lm = f.sub("limits")
     limits = Limits(

@@ -1,0 +1,74 @@
+"""Test-wide environment and fixtures.
+
+DDS stays on loopback, each test session gets a private ROS domain and log directory,
+and plots render off-screen. Set before any test imports rclpy and inherited by every
+child process a test starts.
+"""
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import pytest
+
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ.setdefault("ROS_DOMAIN_ID", str(60 + os.getpid() % 40))
+os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="morpho_ros_log_"))
+os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+REPO = Path(__file__).resolve().parent
+
+
+class ProcessGroup:
+    """Child processes of one test: started with the test environment, always reaped."""
+
+    def __init__(self, tmp_path: Path):
+        self.tmp_path = tmp_path
+        self.procs: list[tuple[subprocess.Popen, Path]] = []
+        self.killed = False
+
+    def start(self, args: list[str], name: str, env: dict | None = None) -> subprocess.Popen:
+        log = self.tmp_path / f"{name}.log"
+        full_env = dict(os.environ)
+        full_env.update(env or {})
+        fh = open(log, "wb")
+        proc = subprocess.Popen(args, stdout=fh, stderr=subprocess.STDOUT, env=full_env,
+                                cwd=REPO, start_new_session=True)
+        fh.close()
+        self.procs.append((proc, log))
+        return proc
+
+    def python(self, code_or_args, name: str, env: dict | None = None) -> subprocess.Popen:
+        args = ["-c", code_or_args] if isinstance(code_or_args, str) else list(code_or_args)
+        return self.start([sys.executable, *args], name, env)
+
+    def log_text(self, proc: subprocess.Popen) -> str:
+        for p, log in self.procs:
+            if p is proc:
+                return log.read_text(errors="replace")
+        raise KeyError(proc)
+
+    def stop_all(self, timeout: float = 5.0) -> None:
+        for proc, _ in self.procs:
+            if proc.poll() is None:
+                proc.terminate()
+        for proc, _ in self.procs:
+            try:
+                proc.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(timeout=timeout)
+                self.killed = True
+        if self.killed:  # SIGKILLed Fast DDS participants leave shared-memory files behind
+            fastdds = Path(sys.prefix, "bin", "fastdds")
+            if fastdds.exists():
+                subprocess.run([str(fastdds), "shm", "clean"], capture_output=True, timeout=30)
+
+
+@pytest.fixture
+def processes(tmp_path):
+    group = ProcessGroup(tmp_path)
+    yield group
+    group.stop_all()

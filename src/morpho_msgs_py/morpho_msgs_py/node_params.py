@@ -1,0 +1,123 @@
+"""Declaring and validating node parameters (imports rclpy: for node modules only).
+
+``declare(node, name, default, description, lo=..., hi=..., choices=...)`` declares a
+parameter with a descriptor (description, range) and returns its validated value. A bad
+value raises :class:`ParameterError` naming the parameter; :func:`run_node` turns that
+into a fatal log line and exit code 2, so a node never starts with a bad configuration.
+"""
+from __future__ import annotations
+
+import math
+import sys
+from typing import Any, Callable, Iterable
+
+import rclpy
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+
+
+class ParameterError(ValueError):
+    """A node parameter has an unusable value."""
+
+    def __init__(self, node_name: str, name: str, value: Any, reason: str):
+        self.name, self.value = name, value
+        super().__init__(f"{node_name}: parameter '{name}' = {value!r}: {reason}")
+
+
+def check_value(node_name: str, name: str, value: Any, default: Any, *, lo=None, hi=None,
+                choices: Iterable | None = None) -> Any:
+    """Validate one parameter value against the type of its default, a range or choices."""
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ParameterError(node_name, name, value, "must be true or false")
+    elif isinstance(default, (int, float)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ParameterError(node_name, name, value, "must be a number")
+        if isinstance(default, float):
+            value = float(value)
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ParameterError(node_name, name, value, "must be finite")
+        if (lo is not None and value < lo) or (hi is not None and value > hi):
+            raise ParameterError(node_name, name, value, f"must be in [{lo}, {hi}]")
+    elif isinstance(default, str):
+        if not isinstance(value, str):
+            raise ParameterError(node_name, name, value, "must be a string")
+        if choices is not None and value not in tuple(choices):
+            raise ParameterError(node_name, name, value, f"must be one of {list(choices)}")
+    elif isinstance(default, list):
+        if not isinstance(value, (list, tuple)):
+            raise ParameterError(node_name, name, value, "must be a list")
+        for v in value:
+            if isinstance(v, float) and not math.isfinite(v):
+                raise ParameterError(node_name, name, value, "must contain finite numbers")
+    return value
+
+
+def declare(node: Node, name: str, default: Any, description: str, *, lo=None, hi=None,
+            choices: Iterable | None = None, read_only: bool = False) -> Any:
+    """Declare ``name`` with a descriptor and return its validated value."""
+    desc = ParameterDescriptor(description=description, read_only=read_only)
+    if choices is not None:
+        desc.additional_constraints = "one of: " + ", ".join(map(str, choices))
+    if isinstance(default, float) and not isinstance(default, bool) and lo is not None and hi is not None:
+        desc.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+    elif isinstance(default, int) and not isinstance(default, bool) and lo is not None and hi is not None:
+        desc.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=0)]
+    try:
+        value = node.declare_parameter(name, default, desc).value
+    except Exception as exc:  # rclpy rejects out-of-range values or wrong types itself
+        raise ParameterError(node.get_name(), name, None, str(exc)) from None
+    return check_value(node.get_name(), name, value, default, lo=lo, hi=hi, choices=choices)
+
+
+def on_set(node: Node, handlers: dict[str, Callable[[Any], None]], specs: dict[str, dict]):
+    """Run-time tuning: validate changed parameters with ``specs`` and apply ``handlers``.
+
+    ``specs[name]`` holds the keyword arguments of :func:`check_value` plus ``default``.
+    A rejected change leaves every parameter unchanged and reports the reason.
+    """
+    def callback(params):
+        try:
+            checked = [(p.name, check_value(node.get_name(), p.name, p.value, **specs[p.name]))
+                       for p in params if p.name in specs]
+        except ParameterError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        for name, value in checked:
+            if name in handlers:
+                handlers[name](value)
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(callback)
+
+
+def run_node(factory: Callable[[], Node], args=None) -> int:
+    """Create a node with ``factory`` and spin it; clean exit on Ctrl-C or SIGTERM.
+
+    Returns the process exit code: 0 normal shutdown, 2 bad parameter, 1 other failure.
+    """
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = factory()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except ParameterError as exc:
+        print(f"[FATAL] {exc}", file=sys.stderr, flush=True)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = 0
+    finally:
+        if node is not None:
+            try:
+                shutdown = getattr(node, "on_shutdown", None)
+                if shutdown is not None:
+                    shutdown()
+            finally:
+                node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return code

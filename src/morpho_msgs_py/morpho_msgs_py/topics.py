@@ -1,0 +1,79 @@
+"""The topic contract of the stack: names, types, frames, rates, producers, consumers.
+
+This table is the single source of truth: nodes take names and types from here, the
+README's topic table is checked against it by a test, and the recorder uses it to pick
+what to record. No rclpy import here (QoS profiles are in :mod:`morpho_msgs_py.qos`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+FRAME_MAP_NED = "map_ned"
+FRAME_BASE_LINK_FRD = "base_link_frd"
+FRAME_IMU_FRD = "imu_frd"
+FOLD_JOINT = "fold_joint"
+CHILD_BASE_LINK = "base_link"
+
+
+@dataclass(frozen=True)
+class Topic:
+    name: str
+    type: str          # ROS interface name, e.g. 'nav_msgs/msg/Odometry'
+    frame: str
+    rate: str
+    producer: str
+    consumers: str
+    qos: str           # key into morpho_msgs_py.qos.PROFILES
+
+    @property
+    def short_type(self) -> str:
+        pkg, _, name = self.type.split("/")
+        return f"{pkg}/{name}"
+
+
+TOPICS: dict[str, Topic] = {t.name: t for t in (
+    Topic("/mocap/pose", "geometry_msgs/msg/PoseStamped",
+          "mocap world (parameter: ENU z-up default, Y-up, NED)", "120 Hz (sim), 100-240 Hz",
+          "mocap driver / sim", "state_estimator", "sensor"),
+    Topic("/morpho/odometry", "nav_msgs/msg/Odometry", "map_ned / base_link_frd", "mocap rate",
+          "state_estimator", "position_controller, px4_bridge", "sensor"),
+    Topic("/morpho/imu", "sensor_msgs/msg/Imu", "imu_frd (flight controller, lower arm)", "250 Hz",
+          "px4_bridge", "attitude_controller", "sensor"),
+    Topic("/morpho/fold/state", "sensor_msgs/msg/JointState", "fold_joint", "50 Hz",
+          "px4_bridge", "attitude_controller, position_controller", "sensor"),
+    Topic("/morpho/fold/setpoint", "sensor_msgs/msg/JointState", "fold_joint (position + velocity)",
+          "100 Hz", "trajectory_generator", "px4_bridge", "setpoint"),
+    Topic("/morpho/trajectory/setpoint", "trajectory_msgs/msg/MultiDOFJointTrajectory",
+          "map_ned (joint base_link: p, v, a, yaw)", "100 Hz", "trajectory_generator",
+          "position_controller", "setpoint"),
+    Topic("/morpho/attitude/setpoint", "trajectory_msgs/msg/MultiDOFJointTrajectory",
+          "map_ned (rotation = R_des, accelerations.linear = f_des / m)", "100 Hz",
+          "position_controller", "attitude_controller", "setpoint"),
+    Topic("/morpho/wrench/setpoint", "geometry_msgs/msg/WrenchStamped",
+          "base_link_frd (force.z = -T, torque = tau_des)", "250 Hz", "attitude_controller",
+          "px4_bridge", "setpoint"),
+    Topic("/morpho/px4/status", "diagnostic_msgs/msg/DiagnosticArray", "-", "2 Hz",
+          "px4_bridge", "runner, trajectory_generator", "status"),
+    Topic("/morpho/battery", "sensor_msgs/msg/BatteryState", "-", "1 Hz", "px4_bridge",
+          "operator", "status"),
+    Topic("/morpho/trajectory/status", "diagnostic_msgs/msg/DiagnosticArray", "-", "2 Hz",
+          "trajectory_generator", "runner", "status"),
+    Topic("/clock", "rosgraph_msgs/msg/Clock", "-", "sim only", "sim", "all nodes (use_sim_time)",
+          "clock"),
+)}
+
+
+def topic(name: str) -> Topic:
+    """The contract entry for ``name``; KeyError names the known topics."""
+    try:
+        return TOPICS[name]
+    except KeyError:
+        raise KeyError(f"unknown topic {name!r}; known: {sorted(TOPICS)}") from None
+
+
+def markdown_table() -> str:
+    """The README topic table, generated from :data:`TOPICS`."""
+    rows = ["| topic | type | frame | rate | producer | consumers |", "|---|---|---|---|---|---|"]
+    for t in TOPICS.values():
+        rows.append(f"| `{t.name}` | {t.short_type} | {t.frame} | {t.rate} | {t.producer} | {t.consumers} |")
+    return "\n".join(rows)

@@ -18,6 +18,9 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
+            "state_estimator = morpho_control.state_estimator_node:main",
+            "position_controller = morpho_control.position_controller_node:main",
+            "attitude_controller = morpho_control.attitude_controller_node:main",
         ],
     },
 )

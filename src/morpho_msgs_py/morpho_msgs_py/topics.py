@@ -58,6 +58,8 @@ TOPICS: dict[str, Topic] = {t.name: t for t in (
           "operator", "status"),
     Topic("/morpho/trajectory/status", "diagnostic_msgs/msg/DiagnosticArray", "-", "2 Hz",
           "trajectory_generator", "runner", "status"),
+    Topic("/morpho/estimator/status", "diagnostic_msgs/msg/DiagnosticArray", "-", "2 Hz",
+          "state_estimator", "runner", "status"),
     Topic("/clock", "rosgraph_msgs/msg/Clock", "-", "sim only", "sim", "all nodes (use_sim_time)",
           "clock"),
 )}

@@ -1,0 +1,222 @@
+"""Alpha-aware attitude controller (paper section III-B, eqs. 17-25). Pure numpy.
+
+Equation numbers follow the order of the ``equation`` environments in the paper's .tex
+(see :mod:`morpho_control.frames`): (18) FC attitude -> body attitude, (19) e_R,
+(20) its integral, (21) e_W = -omega, (22) FC rates -> body rates, (23) tau', (24) T,
+(25) the adaptive gain scaling. (The issue numbers (19), (24), (25) as 19/20, 25, 26.)
+
+Three laws, selected by name (``CONTROLLERS``):
+
+``adaptive`` (the paper's, default)
+    tau_des = diag(k_roll(alpha), k_pitch(alpha), 1) tau' -- eq. (25) with the model's
+    :func:`morpho_model.geometry.adaptation_factors` (pitch factor 'consistent' by default:
+    eq. (7) as printed has a reaction-moment sign no physical vehicle has; see its docstring).
+``fixed``
+    tau_des = tau': the same PID without scaling -- what a normal quad would fly.
+``allocation`` (beyond the paper)
+    tau' is read as J(0) times the desired angular acceleration (the gains are tuned at
+    alpha = 0); the torque is reshaped with the true inertia at alpha plus the gyroscopic
+    term, tau = J(alpha) J(0)^-1 tau' + omega x J(alpha) omega, and the four rotor thrusts
+    are allocated with the true effectiveness B(alpha) (rotor_thrusts_n is filled; the
+    vehicle then needs direct actuator control rather than PX4's fixed mixer). Saturation:
+    exact solve when it fits, otherwise a bounded weighted least squares
+    (``scipy.optimize.lsq_linear``) with roll/pitch weighted above thrust above yaw.
+
+Corrections of the printed equations (see docs/simulation.md):
+
+* eq. (18): the FC attitude is turned into the body attitude by right-multiplication,
+  R = R_IMU Rz(alpha/2)^T (:func:`morpho_control.frames.R_body_from_imu`).
+* eq. (19): the printed ``(R_des R^T - R^T R_des)^vee`` is not a rotation error. We use
+  Lee's geometric error e_R = 1/2 vee(R_des^T R - R^T R_des), which is +theta*axis for
+  R = R_des exp(theta*axis^); eq. (23) is then written tau' = -kp e_R + kd e_W - ki int e_R
+  (the paper's "+kp e_R" only stabilises with the opposite sign of e_R; the two are the
+  same law).
+* eq. (24): T = f_des . z_b is negative in FRD (thrust acts along -z_b); we use
+  T = f_des . (-z_b), clamped at 0.
+
+Anti-windup: the integral is clamped per axis to +/- ``integral_limit_rad_s`` and frozen
+while the commanded thrust is below 30 % of the weight (on the ground / free fall).
+Inputs must be finite (ValueError otherwise); outputs are then always finite.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import lsq_linear
+
+from morpho_model.geometry import (adaptation_factors, effectiveness_matrix,
+                                   inertia_tensor_frd)
+
+from .frames import R_body_from_imu, omega_body_from_imu
+
+__all__ = ["CONTROLLERS", "AttitudeGains", "AttitudeOutput", "AttitudeController",
+           "attitude_error", "collective_thrust", "allocate_thrusts"]
+
+CONTROLLERS = ("adaptive", "fixed", "allocation")
+
+
+@dataclass(frozen=True)
+class AttitudeGains:
+    """Per-axis (roll, pitch, yaw) gains of eq. (23) at alpha = 0: N m/rad, N m/(rad s), N m s/rad."""
+
+    kp: np.ndarray
+    ki: np.ndarray
+    kd: np.ndarray
+    integral_limit_rad_s: float
+
+    @classmethod
+    def from_vehicle(cls, vehicle) -> "AttitudeGains":
+        g = vehicle.gains
+        rp, y = g.attitude_roll_pitch, g.attitude_yaw
+        return cls(np.array([rp.kp, rp.kp, y.kp]), np.array([rp.ki, rp.ki, y.ki]),
+                   np.array([rp.kd, rp.kd, y.kd]), float(g.integral_limit_attitude_rad_s))
+
+
+@dataclass(frozen=True)
+class AttitudeOutput:
+    thrust_n: float                    # collective thrust T >= 0, eq. (24) with the FRD sign
+    torque_frd: np.ndarray             # tau_des, body (arms' midline) FRD, N m
+    rotor_thrusts_n: np.ndarray | None  # allocation only: the four rotor thrusts (N)
+    e_R: np.ndarray                    # geometric attitude error (rad), eq. (19) corrected
+    tau_prime: np.ndarray              # eq. (23), before scaling
+    gain_factors: tuple                # (k_roll, k_pitch) used (1, 1 for fixed)
+    saturated: bool                    # allocation hit a rotor limit
+
+
+def _finite(name: str, value, shape) -> np.ndarray:
+    a = np.asarray(value, dtype=float)
+    if a.shape != shape or not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be finite with shape {shape}, got {value!r}")
+    return a
+
+
+def attitude_error(R: np.ndarray, R_des: np.ndarray) -> np.ndarray:
+    """e_R = 1/2 vee(R_des^T R - R^T R_des) -- eq. (19), corrected to Lee's geometric error.
+
+    Positive along an axis when R is rotated positively about it past R_des, so the
+    restoring torque is -kp e_R.
+    """
+    E = R_des.T @ R
+    return 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
+
+
+def collective_thrust(f_des_ned: np.ndarray, R: np.ndarray) -> float:
+    """T = f_des . (-z_b), >= 0 -- eq. (24) with the FRD sign (thrust acts along -z_b)."""
+    return max(0.0, -float(np.dot(f_des_ned, R[:, 2])))
+
+
+def allocate_thrusts(B: np.ndarray, wrench: np.ndarray, lo: float, hi: float,
+                     weights: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Rotor thrusts u in [lo, hi] with B u ~= wrench ([T, tau_x, tau_y, tau_z]).
+
+    Exact solve if it fits the bounds; otherwise bounded least squares on the rows scaled
+    by ``weights`` (larger = higher priority). Returns (u, saturated).
+    """
+    u = np.linalg.solve(B, wrench)
+    if np.all(u >= lo - 1e-9) and np.all(u <= hi + 1e-9):
+        return np.clip(u, lo, hi), False
+    W = weights[:, None]
+    sol = lsq_linear(W * B, weights * wrench, bounds=(lo, hi), method="bvls")
+    return np.clip(sol.x, lo, hi), True
+
+
+class AttitudeController:
+    """Cascade inner loop: FC attitude/rates + alpha + (R_des, f_des) -> (T, tau_des).
+
+    ``mode`` is one of :data:`CONTROLLERS`. ``pitch`` selects the pitch factor of eq. (25)
+    ('consistent' or 'paper', see :func:`morpho_model.geometry.adaptation_factors`).
+    ``allocation_weights`` are the priorities of [T, roll, pitch, yaw] when the allocation
+    saturates (rows are first normalised by the weight and the attainable torques).
+    """
+
+    def __init__(self, vehicle, mode: str = "adaptive", gains: AttitudeGains | None = None, *,
+                 pitch: str = "consistent", allocation_weights=(3.0, 10.0, 10.0, 1.0)):
+        if mode not in CONTROLLERS:
+            raise ValueError(f"mode must be one of {CONTROLLERS}, got {mode!r}")
+        if pitch not in ("consistent", "paper"):
+            raise ValueError(f"pitch must be 'consistent' or 'paper', got {pitch!r}")
+        self.vehicle = vehicle
+        self.mode = mode
+        self.pitch = pitch
+        self.gains = gains if gains is not None else AttitudeGains.from_vehicle(vehicle)
+        self._weights_priority = np.asarray(allocation_weights, dtype=float)
+        self._J0_inv = np.linalg.inv(inertia_tensor_frd(0.0, vehicle))
+        self._alpha_cache = None
+        self._factors = (1.0, 1.0)
+        self._B = None
+        self._J = None
+        self._alloc_weights = None
+        self.e_int = np.zeros(3)
+
+    def reset(self) -> None:
+        """Forget the attitude integral."""
+        self.e_int = np.zeros(3)
+
+    def _update_alpha(self, alpha: float) -> None:
+        if self._alpha_cache is not None and abs(alpha - self._alpha_cache) < 1e-9:
+            return
+        self._alpha_cache = alpha
+        if self.mode == "adaptive":
+            kr, kp = adaptation_factors(alpha, self.vehicle, pitch=self.pitch)
+            self._factors = (float(kr), float(kp))
+        elif self.mode == "allocation":
+            v = self.vehicle
+            self._B = effectiveness_matrix(alpha, v)
+            self._J = inertia_tensor_frd(alpha, v)
+            # Row scales: thrust by the weight, torques by what the rotors can give around
+            # hover (half the thrust range differential on each rotor).
+            span = 0.5 * (v.rotors.thrust_max_n - v.rotors.thrust_min_n)
+            torque_scale = np.abs(self._B[1:]).sum(axis=1) * span
+            scale = np.concatenate([[v.weight_n], np.maximum(torque_scale, 1e-6)])
+            self._alloc_weights = self._weights_priority / scale
+
+    def update(self, dt: float, R_imu, omega_imu_frd, alpha_rad: float, R_des,
+               f_des_ned) -> AttitudeOutput:
+        """One attitude step (PX4-like 250 Hz in the simulator)."""
+        try:
+            dt = float(dt)
+            alpha = float(alpha_rad)
+        except (TypeError, ValueError):
+            raise ValueError(f"dt and alpha_rad must be numbers, got {dt!r}, {alpha_rad!r}") from None
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise ValueError(f"dt must be a positive finite number of seconds, got {dt!r}")
+        if not math.isfinite(alpha):
+            raise ValueError(f"alpha_rad must be finite, got {alpha_rad!r}")
+        alpha = min(max(alpha, self.vehicle.fold.alpha_min_rad), self.vehicle.fold.alpha_max_rad)
+        R_fc = _finite("R_imu", R_imu, (3, 3))
+        w_fc = _finite("omega_imu_frd", omega_imu_frd, (3,))
+        Rd = _finite("R_des", R_des, (3, 3))
+        f_des = _finite("f_des_ned", f_des_ned, (3,))
+
+        R = R_body_from_imu(R_fc, alpha)                 # eq. (18), corrected
+        omega = omega_body_from_imu(w_fc, alpha)         # eq. (22)
+        e_R = attitude_error(R, Rd)                      # eq. (19), corrected
+        T = collective_thrust(f_des, R)                  # eq. (24), FRD sign
+
+        g = self.gains
+        if T > 0.3 * self.vehicle.weight_n:              # integrate only when flying
+            self.e_int = np.clip(self.e_int + e_R * dt, -g.integral_limit_rad_s,
+                                 g.integral_limit_rad_s)    # eq. (20) with anti-windup
+        tau_p = -g.kp * e_R - g.kd * omega - g.ki * self.e_int   # eq. (23), e_W = -omega (21)
+
+        self._update_alpha(alpha)
+        thrusts = None
+        saturated = False
+        if self.mode == "adaptive":
+            kr, kp = self._factors
+            tau = np.array([kr * tau_p[0], kp * tau_p[1], tau_p[2]])   # eq. (25)
+            factors = self._factors
+        elif self.mode == "fixed":
+            tau = tau_p
+            factors = (1.0, 1.0)
+        else:
+            J = self._J
+            tau = J @ (self._J0_inv @ tau_p) + np.cross(omega, J @ omega)
+            r = self.vehicle.rotors
+            thrusts, saturated = allocate_thrusts(self._B, np.concatenate([[T], tau]),
+                                                  r.thrust_min_n, r.thrust_max_n,
+                                                  self._alloc_weights)
+            factors = (1.0, 1.0)
+        return AttitudeOutput(T, tau, thrusts, e_R, tau_p, factors, saturated)

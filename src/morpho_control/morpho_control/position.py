@@ -1,0 +1,200 @@
+"""Position controller of the cascade (paper section III-A, eqs. 11-16). Pure numpy.
+
+Equation numbers follow the order of the ``equation`` environments in the paper's .tex
+(see :mod:`morpho_control.frames`): (11) the desired force, (12) desired body z, (13) the
+heading vector, (14)-(15) desired body y and x, (16) R_des. The issue calls these 10-15.
+
+World NED, body FRD. Gains are accelerations per unit error (eq. 11 multiplies them by the
+mass). The paper's appendix x/y gains [P, I, D] = [1.4, 1.4, 0.2] cannot be used: on a
+double integrator eq. 11 gives s^3 + kv s^2 + kp s + ki, unstable unless kv kp > ki; the
+vehicle file's ``gains`` section holds stable flown values.
+
+Beyond the paper (it gives no limits) and as any flight stack needs:
+
+* **thrust limits**: the vertical (upward) force is kept in [thrust_min_n, thrust_max_n],
+  vertical first (as PX4's position controller does), the horizontal part gets what is left;
+* **tilt limit**: |f_horizontal| <= f_up tan(max_tilt);
+* **anti-windup**: the integral is clamped to +/- ``integral_limit_m_s`` per axis and not
+  integrated on an axis whose output is saturated in the direction the error pushes.
+
+Every input must be finite (ValueError otherwise), so the outputs are always finite.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["PositionGains", "PositionOutput", "PositionController", "desired_force",
+           "desired_rotation"]
+
+_EZ = np.array([0.0, 0.0, 1.0])
+
+
+@dataclass(frozen=True)
+class PositionGains:
+    """Per-axis (N, E, D) gains of eq. (11): kp [1/s^2], kv [1/s], ki [1/s^3]."""
+
+    kp: np.ndarray
+    kv: np.ndarray
+    ki: np.ndarray
+    integral_limit_m_s: float
+
+    @classmethod
+    def from_vehicle(cls, vehicle) -> "PositionGains":
+        g = vehicle.gains
+        xy, z = g.position_xy, g.position_z
+        return cls(np.array([xy.kp, xy.kp, z.kp]), np.array([xy.kd, xy.kd, z.kd]),
+                   np.array([xy.ki, xy.ki, z.ki]), float(g.integral_limit_position_m_s))
+
+
+@dataclass(frozen=True)
+class PositionOutput:
+    f_des_ned: np.ndarray     # desired thrust force (N), world NED, after limits
+    R_des: np.ndarray         # desired attitude, body FRD -> NED, eq. (16)
+    thrust_n: float           # |f_des|
+    e_p: np.ndarray           # position error p_des - p (m)
+    e_v: np.ndarray           # velocity error (m/s)
+    e_i: np.ndarray           # integral of e_p (m s), after anti-windup
+    tilt_rad: float           # angle between desired body -z and world up
+    saturated_xy: bool        # tilt or thrust limit cut the horizontal force
+    saturated_z: bool         # vertical force hit its limit
+
+
+def _finite_vec(name: str, v, n: int = 3) -> np.ndarray:
+    a = np.asarray(v, dtype=float).reshape(-1)
+    if a.shape != (n,) or not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be {n} finite numbers, got {v!r}")
+    return a
+
+
+def _positive_dt(dt) -> float:
+    try:
+        value = float(dt)
+    except (TypeError, ValueError):
+        value = float("nan")
+    if not (math.isfinite(value) and value > 0.0):
+        raise ValueError(f"dt must be a positive finite number of seconds, got {dt!r}")
+    return value
+
+
+def desired_force(mass_kg: float, gravity_mps2: float, acc_des_ned, e_p, e_v, e_i,
+                  gains: PositionGains) -> np.ndarray:
+    """f_des = m (a_des + [0, 0, -g] + kp e_p + kv e_v + ki e_i) -- paper eq. (11), NED."""
+    return mass_kg * (np.asarray(acc_des_ned) - gravity_mps2 * _EZ + gains.kp * e_p
+                      + gains.kv * e_v + gains.ki * e_i)
+
+
+def desired_rotation(f_des_ned, yaw_des_rad: float) -> np.ndarray:
+    """R_des = [x_b, y_b, z_b] from f_des and the heading -- paper eqs. (12)-(16).
+
+    z_b = -f/|f| (12), x_c = [cos psi, sin psi, 0] (13), y_b = z_b x x_c / |.| (14),
+    x_b = y_b x z_b (15). ``f_des`` must have a downward-pointing body z, i.e. an upward
+    force: f_z < 0 in NED (the caller's tilt limit guarantees |tilt| < 90 deg, so
+    z_b x x_c never vanishes).
+    """
+    f = np.asarray(f_des_ned, dtype=float)
+    z_b = -f / np.linalg.norm(f)
+    x_c = np.array([math.cos(yaw_des_rad), math.sin(yaw_des_rad), 0.0])
+    y_b = np.cross(z_b, x_c)
+    y_b /= np.linalg.norm(y_b)
+    x_b = np.cross(y_b, z_b)
+    return np.column_stack([x_b, y_b, z_b])
+
+
+class PositionController:
+    """PID position controller producing f_des and R_des (eqs. 11-16) with limits.
+
+    ``update`` is called at a fixed rate (PX4-like 100 Hz in the simulator) with the state
+    estimate and the trajectory sample. Parameters (all optional):
+
+    * ``gains`` -- :class:`PositionGains`; default from the vehicle file.
+    * ``max_tilt_rad`` -- default ``vehicle.limits.max_tilt_rad``.
+    * ``thrust_max_n`` -- largest upward force; default ``max_thrust_fraction`` of the four
+      rotors' full upward thrust 4 T_max cos(delta), leaving headroom for attitude control.
+    * ``thrust_min_n`` -- smallest upward force, default 10 % of the weight (keeps the
+      attitude controllable while descending).
+    """
+
+    def __init__(self, vehicle, gains: PositionGains | None = None, *,
+                 max_tilt_rad: float | None = None, thrust_max_n: float | None = None,
+                 thrust_min_n: float | None = None):
+        self.vehicle = vehicle
+        self.gains = gains if gains is not None else PositionGains.from_vehicle(vehicle)
+        self.mass_kg = float(vehicle.mass_kg)
+        self.g = float(vehicle.gravity_mps2)
+        cos_d = math.cos(vehicle.geometry.motor_tilt_rad)
+        full_up = 4.0 * vehicle.rotors.thrust_max_n * cos_d
+        self.thrust_max_n = float(thrust_max_n if thrust_max_n is not None
+                                  else vehicle.limits.max_thrust_fraction * full_up)
+        self.thrust_min_n = float(thrust_min_n if thrust_min_n is not None
+                                  else 0.1 * vehicle.weight_n)
+        self.max_tilt_rad = float(max_tilt_rad if max_tilt_rad is not None
+                                  else vehicle.limits.max_tilt_rad)
+        if not (0.0 < self.thrust_min_n < self.thrust_max_n) or not math.isfinite(self.thrust_max_n):
+            raise ValueError(f"need 0 < thrust_min_n < thrust_max_n, got {self.thrust_min_n}, "
+                             f"{self.thrust_max_n}")
+        if not 0.0 < self.max_tilt_rad < math.radians(89.0):
+            raise ValueError(f"max_tilt_rad must be in (0, 89 deg), got {self.max_tilt_rad}")
+        self._tan_tilt = math.tan(self.max_tilt_rad)
+        self.e_i = np.zeros(3)
+
+    def reset(self) -> None:
+        """Forget the integral (e.g. before take-off or after a mode switch)."""
+        self.e_i = np.zeros(3)
+
+    def _limit(self, f: np.ndarray) -> tuple[np.ndarray, bool, bool]:
+        """Apply the vertical thrust limits, then tilt and total-thrust limits to the horizontal part."""
+        up = -f[2]
+        sat_z = False
+        if up > self.thrust_max_n:
+            up, sat_z = self.thrust_max_n, True
+        elif up < self.thrust_min_n:
+            up, sat_z = self.thrust_min_n, True
+        h = f[:2].copy()
+        h_norm = math.hypot(h[0], h[1])
+        h_max = min(up * self._tan_tilt, math.sqrt(max(self.thrust_max_n ** 2 - up * up, 0.0)))
+        sat_xy = h_norm > h_max
+        if sat_xy:
+            h *= h_max / h_norm
+        return np.array([h[0], h[1], -up]), sat_xy, sat_z
+
+    def update(self, dt: float, pos_ned, vel_ned, pos_des_ned, vel_des_ned, acc_des_ned,
+               yaw_des_rad: float) -> PositionOutput:
+        """One control step: errors, integral with anti-windup, eq. (11), limits, eqs. (12)-(16)."""
+        dt = _positive_dt(dt)
+        p = _finite_vec("pos_ned", pos_ned)
+        v = _finite_vec("vel_ned", vel_ned)
+        p_d = _finite_vec("pos_des_ned", pos_des_ned)
+        v_d = _finite_vec("vel_des_ned", vel_des_ned)
+        a_d = _finite_vec("acc_des_ned", acc_des_ned)
+        yaw = float(yaw_des_rad)
+        if not math.isfinite(yaw):
+            raise ValueError(f"yaw_des_rad must be finite, got {yaw_des_rad!r}")
+
+        e_p = p_d - p
+        e_v = v_d - v
+        # Tentative force with the integral as it stands decides the saturation direction.
+        f_raw = desired_force(self.mass_kg, self.g, a_d, e_p, e_v, self.e_i, self.gains)
+        f, sat_xy, sat_z = self._limit(f_raw)
+
+        # Conditional integration (anti-windup): do not integrate an axis whose output is
+        # saturated in the direction this error would push it further.
+        step = e_p * dt
+        if sat_xy and float(np.dot(f_raw[:2], e_p[:2])) > 0.0:
+            step[:2] = 0.0
+        if sat_z:
+            up_at_max = -f_raw[2] >= self.thrust_max_n
+            # e_p[2] < 0: vehicle below the setpoint -> wants more upward force.
+            if (up_at_max and e_p[2] < 0.0) or (not up_at_max and e_p[2] > 0.0):
+                step[2] = 0.0
+        lim = self.gains.integral_limit_m_s
+        self.e_i = np.clip(self.e_i + step, -lim, lim)
+
+        f = self._limit(desired_force(self.mass_kg, self.g, a_d, e_p, e_v, self.e_i,
+                                      self.gains))[0]
+        R_des = desired_rotation(f, yaw)
+        thrust = float(np.linalg.norm(f))
+        tilt = math.acos(max(-1.0, min(1.0, -f[2] / thrust)))
+        return PositionOutput(f, R_des, thrust, e_p, e_v, self.e_i.copy(), tilt, sat_xy, sat_z)

@@ -1,0 +1,145 @@
+"""ROS 2 node `position_controller`: odometry + trajectory setpoint -> attitude setpoint, 100 Hz.
+
+Thin shell over :class:`morpho_control.position.PositionController` (paper eq. 11-16).
+Without a fresh trajectory setpoint it holds the position where the setpoint stream was
+last seen (or the first odometry); without fresh odometry it publishes nothing, so the
+attitude controller's timeout takes over. Integrators are reset while the vehicle is not
+armed (PX4 status from the bridge), so nothing winds up on the ground.
+"""
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from morpho_model.config import ConfigError
+from morpho_model.vehicle import load_vehicle
+from morpho_msgs_py import convert
+from morpho_msgs_py.diagnostics import status_values
+from morpho_msgs_py.node_params import ParameterError, declare, on_set, run_node
+from morpho_msgs_py.qos import qos_for
+
+from .position import PositionController, PositionGains
+
+
+class PositionControllerNode(Node):
+    def __init__(self):
+        super().__init__("position_controller")
+        vehicle_file = declare(self, "vehicle_file", "", "vehicle YAML ('' = the shipped MorphoCopter 4-2)")
+        try:
+            self.vehicle = load_vehicle(vehicle_file or None)
+        except ConfigError as exc:
+            raise ParameterError(self.get_name(), "vehicle_file", vehicle_file, str(exc)) from None
+        rate = declare(self, "rate_hz", 100.0, "control rate [Hz]", lo=10.0, hi=1000.0)
+        self.odom_timeout = declare(self, "odometry_timeout_s", 0.1, "odometry older than this stops the output [s]", lo=0.005, hi=5.0)
+        self.sp_timeout = declare(self, "setpoint_timeout_s", 0.2, "trajectory setpoint older than this: hold position [s]", lo=0.005, hi=5.0)
+        g = self.vehicle.gains
+        self.gain_specs = {}
+        gains = {}
+        for axis, pid in (("xy", g.position_xy), ("z", g.position_z)):
+            for name, default in (("kp", pid.kp), ("ki", pid.ki), ("kv", pid.kd)):
+                pname = f"gains.{axis}.{name}"
+                gains[pname] = declare(self, pname, float(default), f"position gain {name} for {axis} (eq. 11)", lo=0.0, hi=100.0)
+                self.gain_specs[pname] = {"default": float(default), "lo": 0.0, "hi": 100.0}
+        self.gains = dict(gains)
+        self.ctrl = PositionController(self.vehicle, self._gains())
+        on_set(self, {k: (lambda v, k=k: self._set_gain(k, v)) for k in self.gain_specs}, self.gain_specs)
+
+        self.odom = None
+        self.odom_rx = None
+        self.sp = None
+        self.sp_rx = None
+        self.hold = None
+        self.armed = None
+        self.dt = 1.0 / rate
+        self.pub = self.create_publisher(MultiDOFJointTrajectory, "/morpho/attitude/setpoint",
+                                         qos_for("/morpho/attitude/setpoint"))
+        self.create_subscription(Odometry, "/morpho/odometry", self.on_odom, qos_for("/morpho/odometry"))
+        self.create_subscription(MultiDOFJointTrajectory, "/morpho/trajectory/setpoint", self.on_sp,
+                                 qos_for("/morpho/trajectory/setpoint"))
+        self.create_subscription(DiagnosticArray, "/morpho/px4/status", self.on_status, qos_for("/morpho/px4/status"))
+        self.create_timer(self.dt, self.on_timer)
+        self.was_publishing = False
+
+    def _gains(self) -> PositionGains:
+        G = self.gains
+        return PositionGains(kp=np.array([G["gains.xy.kp"]] * 2 + [G["gains.z.kp"]]),
+                             kv=np.array([G["gains.xy.kv"]] * 2 + [G["gains.z.kv"]]),
+                             ki=np.array([G["gains.xy.ki"]] * 2 + [G["gains.z.ki"]]),
+                             integral_limit_m_s=self.vehicle.gains.integral_limit_position_m_s)
+
+    def _set_gain(self, name: str, value: float) -> None:
+        self.gains[name] = float(value)
+        self.ctrl.gains = self._gains()
+        self.get_logger().info(f"gain {name} = {value}")
+
+    def now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def on_odom(self, msg: Odometry) -> None:
+        try:
+            self.odom = convert.odometry_from_msg(msg)
+            self.odom_rx = self.now_s()
+        except convert.NonFiniteMessage as exc:
+            self.get_logger().warn(f"odometry rejected: {exc}", throttle_duration_sec=1.0)
+
+    def on_sp(self, msg: MultiDOFJointTrajectory) -> None:
+        try:
+            self.sp = convert.trajectory_setpoint_from_msg(msg)
+            self.sp_rx = self.now_s()
+        except convert.NonFiniteMessage as exc:
+            self.get_logger().warn(f"trajectory setpoint rejected: {exc}", throttle_duration_sec=1.0)
+
+    def on_status(self, msg: DiagnosticArray) -> None:
+        armed = status_values(msg).get("armed")
+        if armed is not None:
+            self.armed = armed == "True"
+
+    def on_timer(self) -> None:
+        now = self.now_s()
+        if self.odom is None or now - self.odom_rx > self.odom_timeout:
+            if self.was_publishing:
+                self.get_logger().error("odometry stale: attitude setpoints stopped")
+                self.was_publishing = False
+            return
+        o = self.odom
+        if self.sp is not None and now - self.sp_rx <= self.sp_timeout:
+            sp = self.sp
+            self.hold = None
+        else:
+            if self.hold is None:
+                src = self.sp if self.sp is not None else None
+                pos = src.pos_ned if src is not None else o.pos_ned
+                yaw = src.yaw_rad if src is not None else float(np.arctan2(
+                    *_yaw_vec(o.quat_xyzw)))
+                self.hold = convert.TrajectorySetpoint(now, pos.copy(), np.zeros(3), np.zeros(3), yaw)
+                self.get_logger().info(f"no fresh trajectory setpoint: holding {np.round(pos, 3).tolist()}")
+            sp = self.hold
+        if self.armed is False:
+            self.ctrl.reset()
+        try:
+            out = self.ctrl.update(self.dt, o.pos_ned, o.vel_ned, sp.pos_ned, sp.vel_ned, sp.acc_ned, sp.yaw_rad)
+        except ValueError as exc:
+            self.get_logger().error(f"position controller rejected its input: {exc}", throttle_duration_sec=1.0)
+            return
+        self.pub.publish(convert.attitude_setpoint_to_msg(
+            convert.AttitudeSetpoint(now, out.R_des, out.f_des_ned / self.vehicle.mass_kg)))
+        self.was_publishing = True
+
+
+def _yaw_vec(q_xyzw):
+    """(sin yaw, cos yaw) of a body->NED quaternion, for arctan2."""
+    x, y, z, w = q_xyzw
+    return 2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)
+
+
+def main(args=None) -> int:
+    return run_node(PositionControllerNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

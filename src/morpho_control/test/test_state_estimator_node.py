@@ -1,0 +1,56 @@
+"""The state_estimator node over DDS: ENU mocap in, NED odometry out; bad input handled."""
+import math
+import sys
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry
+from scipy.spatial.transform import Rotation
+
+from morpho_msgs_py import convert
+from morpho_msgs_py.qos import qos_for
+
+pytestmark = pytest.mark.ros
+
+NODE = [sys.executable, "-m", "morpho_control.state_estimator_node"]
+
+
+def test_enu_pose_becomes_ned_odometry_and_nan_is_dropped(processes, ros_probe):
+    node = processes.start(NODE + ["--ros-args", "-p", "marker_on_lower_arm:=false"], "state_estimator")
+    got = []
+    ros_probe.node.create_subscription(Odometry, "/morpho/odometry", got.append, qos_for("/morpho/odometry"))
+    pub = ros_probe.node.create_publisher(PoseStamped, "/mocap/pose", qos_for("/mocap/pose"))
+    assert ros_probe.spin_until(lambda: pub.get_subscription_count() > 0, 30.0), processes.log_text(node)
+    # ENU: 1 m east, 2 m north, 1.2 m up; body facing east (FLU x = east)
+    t0 = ros_probe.node.get_clock().now().nanoseconds * 1e-9
+    for k in range(40):
+        pos = [1.0 + 0.01 * k, 2.0, 1.2]
+        pub.publish(convert.pose_to_msg(t0 + k / 120, pos, [0, 0, 0, 1], "world"))
+        ros_probe.spin_for(1 / 120)
+    bad = convert.pose_to_msg(t0 + 41 / 120, [math.nan, 0, 0], [0, 0, 0, 1], "world")
+    n_before = None
+    assert ros_probe.spin_until(lambda: len(got) >= 30, 10.0), processes.log_text(node)
+    n_before = len(got)
+    pub.publish(bad)
+    ros_probe.spin_for(0.2)
+    assert node.poll() is None, processes.log_text(node)
+    d = convert.odometry_from_msg(got[n_before - 1])
+    assert got[-1].header.frame_id == "map_ned" and got[-1].child_frame_id == "base_link_frd"
+    assert d.pos_ned[1] == pytest.approx(1.0 + 0.01 * (n_before - 1), abs=0.05)   # east
+    assert d.pos_ned[0] == pytest.approx(2.0, abs=0.01)                          # north
+    assert d.pos_ned[2] == pytest.approx(-1.2, abs=0.01)                         # up = -down
+    assert d.vel_ned[1] == pytest.approx(1.2, abs=0.3)                           # 0.01 m per 1/120 s
+    yaw = Rotation.from_quat(d.quat_xyzw).as_euler("ZYX")[0]
+    assert yaw == pytest.approx(math.pi / 2, abs=1e-6)                            # facing east
+    assert all(np.isfinite(convert.odometry_from_msg(m).pos_ned).all() for m in got)
+    node.terminate()
+    node.wait(timeout=10)
+    assert "non-finite" in processes.log_text(node)
+
+
+def test_bad_parameter_stops_the_node_naming_it(processes):
+    node = processes.start(NODE + ["--ros-args", "-p", "mocap_convention:=zup"], "bad")
+    assert node.wait(timeout=30) == 2
+    log = processes.log_text(node)
+    assert "mocap_convention" in log and "zup" in log

@@ -1,0 +1,31 @@
+"""Build and read diagnostic_msgs/DiagnosticArray status messages (no rclpy)."""
+from __future__ import annotations
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+from .convert import sec_to_stamp
+
+LEVELS = {"ok": DiagnosticStatus.OK, "warn": DiagnosticStatus.WARN,
+          "error": DiagnosticStatus.ERROR, "stale": DiagnosticStatus.STALE}
+
+
+def status_msg(t: float, name: str, level: str, message: str, values: dict) -> DiagnosticArray:
+    """One DiagnosticStatus in an array; ``values`` become key/value strings."""
+    st = DiagnosticStatus(level=LEVELS[level], name=name, message=message,
+                          hardware_id="morphocopter",
+                          values=[KeyValue(key=str(k), value=str(v)) for k, v in values.items()])
+    arr = DiagnosticArray()
+    arr.header.stamp = sec_to_stamp(t)
+    arr.status = [st]
+    return arr
+
+
+def status_values(msg: DiagnosticArray, name: str | None = None) -> dict:
+    """Key/values (plus 'level' and 'message') of the first status named ``name``."""
+    for st in msg.status:
+        if name is None or st.name == name:
+            out = {kv.key: kv.value for kv in st.values}
+            out["level"] = int.from_bytes(st.level, "little") if isinstance(st.level, bytes) else int(st.level)
+            out["message"] = st.message
+            return out
+    return {}

@@ -1,0 +1,174 @@
+"""Sensors: the flight controller's IMU (on the lower arm) and motion capture. Pure numpy.
+
+Both are seeded and deterministic. With ``noise=False`` they return the truth (still with
+the mocap's rate and latency), which the physics tests use.
+
+IMU (PX4 on the lower arm, FC frame = body yawed by +alpha/2)
+    Rates: gyro = omega_fc + bias + white noise. Specific force: accel = f_fc + bias + noise
+    (the IMU is taken at the joint pivot, on the C.O.M. axis: no lever-arm terms).
+    Attitude: PX4's EKF2 output is modelled, not re-derived -- the true FC attitude
+    rotated by a small random error (white per sample plus a constant offset drawn at
+    start), which is how an estimator's output looks to the controller. The defaults are
+    typical of a Pixhawk with mocap yaw fusion: 0.005 rad/s gyro noise, 0.003 rad/s
+    residual bias, 0.2 deg attitude noise, 0.3 deg attitude offset.
+
+Mocap
+    Samples at its own rate (default 120 Hz) the marker's pose -- the rigid body is on the
+    lower arm with the flight controller, position at the joint pivot -- with Gaussian
+    noise, a fixed latency and dropouts (a two-state burst model: a dropout starts with
+    probability ``dropout_prob`` per sample and lasts an exponentially distributed time of
+    mean ``dropout_mean_s``). :meth:`Mocap.poll` returns the samples that have *arrived*
+    by time t, each with its measurement stamp.
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from morpho_control.frames import R_to_quat_xyzw
+
+__all__ = ["Imu", "ImuSample", "Mocap", "MocapSample", "small_rotation"]
+
+
+def small_rotation(rotvec) -> np.ndarray:
+    """Rotation matrix exp(hat(rotvec)) (Rodrigues)."""
+    r = np.asarray(rotvec, dtype=float)
+    th = float(np.linalg.norm(r))
+    if th < 1e-12:
+        return np.eye(3)
+    k = r / th
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + math.sin(th) * K + (1.0 - math.cos(th)) * (K @ K)
+
+
+def _nonneg(name, v) -> float:
+    x = float(v)
+    if not (math.isfinite(x) and x >= 0):
+        raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
+    return x
+
+
+@dataclass(frozen=True)
+class ImuSample:
+    t: float
+    R_fc: np.ndarray          # attitude estimate, FC FRD -> NED
+    gyro_frd: np.ndarray      # rad/s, FC frame
+    accel_frd: np.ndarray     # specific force m/s^2, FC frame
+
+    @property
+    def quat_fc_xyzw(self) -> np.ndarray:
+        return R_to_quat_xyzw(self.R_fc)
+
+
+class Imu:
+    """Flight-controller IMU + attitude estimate (see module docstring)."""
+
+    def __init__(self, rate_hz: float = 250.0, *, gyro_noise_rad_s: float = 0.005,
+                 gyro_bias_rad_s: float = 0.003, accel_noise_mps2: float = 0.05,
+                 accel_bias_mps2: float = 0.03, attitude_noise_rad: float = math.radians(0.2),
+                 attitude_offset_rad: float = math.radians(0.3), noise: bool = True,
+                 seed: int = 0):
+        self.rate_hz = float(rate_hz)
+        if not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
+            raise ValueError(f"Imu.rate_hz must be > 0, got {rate_hz!r}")
+        self.noise = bool(noise)
+        self.gyro_noise = _nonneg("gyro_noise_rad_s", gyro_noise_rad_s)
+        self.accel_noise = _nonneg("accel_noise_mps2", accel_noise_mps2)
+        self.att_noise = _nonneg("attitude_noise_rad", attitude_noise_rad)
+        rng = np.random.default_rng(seed)
+        self._rng = rng
+        g_b = _nonneg("gyro_bias_rad_s", gyro_bias_rad_s)
+        a_b = _nonneg("accel_bias_mps2", accel_bias_mps2)
+        a_o = _nonneg("attitude_offset_rad", attitude_offset_rad)
+        self.gyro_bias = rng.normal(0.0, g_b, 3) if self.noise else np.zeros(3)
+        self.accel_bias = rng.normal(0.0, a_b, 3) if self.noise else np.zeros(3)
+        # roll/pitch offset (the yaw offset is held by mocap yaw fusion: half as large)
+        off = rng.normal(0.0, a_o, 3) * np.array([1.0, 1.0, 0.5]) if self.noise else np.zeros(3)
+        self._R_offset = small_rotation(off)
+
+    def sample(self, t: float, R_fc_true: np.ndarray, omega_fc_true, specific_force_fc) -> ImuSample:
+        """One IMU + attitude-estimate sample from the true FC-frame quantities."""
+        if not self.noise:
+            return ImuSample(t, np.array(R_fc_true, dtype=float), np.array(omega_fc_true, dtype=float),
+                             np.array(specific_force_fc, dtype=float))
+        n = self._rng.normal(0.0, 1.0, 9)
+        gyro = np.asarray(omega_fc_true) + self.gyro_bias + self.gyro_noise * n[0:3]
+        acc = np.asarray(specific_force_fc) + self.accel_bias + self.accel_noise * n[3:6]
+        R = self._R_offset @ small_rotation(self.att_noise * n[6:9]) @ np.asarray(R_fc_true)
+        # (error expressed in the world frame, like an EKF's tilt error)
+        return ImuSample(t, R, gyro, acc)
+
+
+@dataclass(frozen=True)
+class MocapSample:
+    stamp_s: float            # time of measurement
+    arrival_s: float          # time it reaches the estimator (stamp + latency)
+    pos_ned: np.ndarray
+    quat_xyzw: np.ndarray     # marker (FC / lower-arm frame) -> NED
+
+
+class Mocap:
+    """Motion capture of the lower-arm rigid body (see module docstring)."""
+
+    def __init__(self, rate_hz: float = 120.0, *, pos_noise_m: float = 0.0005,
+                 att_noise_rad: float = math.radians(0.1), latency_s: float = 0.01,
+                 dropout_prob: float = 0.005, dropout_mean_s: float = 0.05,
+                 noise: bool = True, seed: int = 0):
+        self.rate_hz = float(rate_hz)
+        if not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
+            raise ValueError(f"Mocap.rate_hz must be > 0, got {rate_hz!r}")
+        self.pos_noise = _nonneg("pos_noise_m", pos_noise_m)
+        self.att_noise = _nonneg("att_noise_rad", att_noise_rad)
+        self.latency = _nonneg("latency_s", latency_s)
+        self.dropout_prob = _nonneg("dropout_prob", dropout_prob)
+        if self.dropout_prob > 1.0:
+            raise ValueError(f"dropout_prob must be in [0, 1], got {dropout_prob!r}")
+        self.dropout_mean = _nonneg("dropout_mean_s", dropout_mean_s)
+        self.noise = bool(noise)
+        self._rng = np.random.default_rng(seed)
+        self._queue: deque = deque()
+        self._next_t = 0.0
+        self._dropout_until = -math.inf
+        self.n_sampled = 0
+        self.n_dropped = 0
+
+    def reset(self, t0: float = 0.0) -> None:
+        self._queue.clear()
+        self._next_t = float(t0)
+        self._dropout_until = -math.inf
+
+    def due(self, t: float) -> bool:
+        """True when a measurement should be taken at time ``t`` (its own clock)."""
+        return t >= self._next_t - 1e-9
+
+    def measure(self, t: float, pos_ned, R_marker: np.ndarray) -> None:
+        """Take one measurement of the true marker pose at ``t`` (queued for latency)."""
+        self._next_t += 1.0 / self.rate_hz
+        if self._next_t <= t:                     # caller skipped samples: resync
+            self._next_t = t + 1.0 / self.rate_hz
+        self.n_sampled += 1
+        if t < self._dropout_until:
+            self.n_dropped += 1
+            return
+        if self.noise and self.dropout_prob > 0.0 and self._rng.random() < self.dropout_prob:
+            self._dropout_until = t + self._rng.exponential(self.dropout_mean)
+            self.n_dropped += 1
+            return
+        pos = np.array(pos_ned, dtype=float)
+        R = np.asarray(R_marker, dtype=float)
+        if self.noise:
+            n = self._rng.normal(0.0, 1.0, 6)
+            pos = pos + self.pos_noise * n[:3]
+            R = small_rotation(self.att_noise * n[3:]) @ R
+        self._queue.append(MocapSample(t, t + self.latency, pos, R_to_quat_xyzw(R)))
+
+    def poll(self, t: float) -> list:
+        """Samples that have arrived by ``t`` (oldest first)."""
+        out = []
+        q = self._queue
+        while q and q[0].arrival_s <= t + 1e-12:
+            out.append(q.popleft())
+        return out

@@ -9,6 +9,8 @@
 
   <exec_depend>morpho_model</exec_depend>
   <exec_depend>morpho_msgs_py</exec_depend>
+  <exec_depend>morpho_control</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_srvs</exec_depend>

@@ -18,6 +18,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
+            "px4_bridge = morpho_mavlink_bridge.px4_bridge_node:main",
         ],
     },
 )

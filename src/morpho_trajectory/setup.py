@@ -18,6 +18,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
+            "trajectory_generator = morpho_trajectory.trajectory_generator_node:main",
         ],
     },
 )

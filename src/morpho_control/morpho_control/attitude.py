@@ -49,7 +49,7 @@ from scipy.optimize import lsq_linear
 from morpho_model.geometry import (adaptation_factors, effectiveness_matrix,
                                    inertia_tensor_frd)
 
-from .frames import R_body_from_imu, omega_body_from_imu
+from .frames import R_body_from_imu, cross3, omega_body_from_imu
 
 __all__ = ["CONTROLLERS", "AttitudeGains", "AttitudeOutput", "AttitudeController",
            "attitude_error", "collective_thrust", "allocate_thrusts"]
@@ -197,8 +197,9 @@ class AttitudeController:
 
         g = self.gains
         if T > 0.3 * self.vehicle.weight_n:              # integrate only when flying
-            self.e_int = np.clip(self.e_int + e_R * dt, -g.integral_limit_rad_s,
-                                 g.integral_limit_rad_s)    # eq. (20) with anti-windup
+            lim = g.integral_limit_rad_s
+            self.e_int = np.array([min(lim, max(-lim, x)) for x in (self.e_int + e_R * dt)])
+            # eq. (20) with anti-windup
         tau_p = -g.kp * e_R - g.kd * omega - g.ki * self.e_int   # eq. (23), e_W = -omega (21)
 
         self._update_alpha(alpha)
@@ -213,7 +214,7 @@ class AttitudeController:
             factors = (1.0, 1.0)
         else:
             J = self._J
-            tau = J @ (self._J0_inv @ tau_p) + np.cross(omega, J @ omega)
+            tau = J @ (self._J0_inv @ tau_p) + cross3(omega, J @ omega)
             r = self.vehicle.rotors
             thrusts, saturated = allocate_thrusts(self._B, np.concatenate([[T], tau]),
                                                   r.thrust_min_n, r.thrust_max_n,

@@ -44,6 +44,7 @@ __all__ = [
     "omega_imu_from_body",
     "vee",
     "hat",
+    "cross3",
     "quat_xyzw_to_R",
     "R_to_quat_xyzw",
     "yaw_of_R",
@@ -99,6 +100,13 @@ def hat(v) -> np.ndarray:
     """The hat map R^3 -> so(3): hat(a) b = a x b."""
     x, y, z = (float(c) for c in v)
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+def cross3(a, b) -> np.ndarray:
+    """a x b for 3-vectors (much cheaper than np.cross on single vectors)."""
+    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 def quat_xyzw_to_R(q) -> np.ndarray:

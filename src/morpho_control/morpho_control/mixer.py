@@ -33,6 +33,8 @@ a MAVLink bridge applies for SET_ACTUATOR_CONTROL_TARGET.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from morpho_model.geometry import effectiveness_matrix, rotor_positions_frd
@@ -42,12 +44,12 @@ __all__ = ["Px4Mixer"]
 _EPS = 1e-7
 
 
-def _desaturation_gain(vec: np.ndarray, out: np.ndarray, lo: float, hi: float) -> float:
+def _desaturation_gain(vec, out, lo: float, hi: float) -> float:
     """Gain k so that out + k vec reduces the worst saturation (PX4's two-sided rule)."""
     k_min = 0.0
     k_max = 0.0
     for v, o in zip(vec, out):
-        if abs(v) < _EPS:
+        if -_EPS < v < _EPS:
             continue
         if o < lo:
             k = (lo - o) / v
@@ -58,19 +60,21 @@ def _desaturation_gain(vec: np.ndarray, out: np.ndarray, lo: float, hi: float) -
     return k_min + k_max
 
 
-def _minimize_saturation(vec: np.ndarray, out: np.ndarray, lo: float = 0.0, hi: float = 1.0,
+def _minimize_saturation(vec, out: list, lo: float = 0.0, hi: float = 1.0,
                          reduce_only: bool = False) -> bool:
-    """Shift ``out`` along ``vec`` in place to unsaturate; True if it had to move.
+    """Shift ``out`` (a list, in place) along ``vec`` to unsaturate; True if it had to move.
 
     A second half-step balances the saturation when the output spread exceeds the range.
     ``reduce_only`` forbids a positive shift (used for thrust: never raise it to unsaturate).
     """
+    if lo <= min(out) and max(out) <= hi:
+        return False
     k1 = _desaturation_gain(vec, out, lo, hi)
     if reduce_only and k1 > 0.0:
         return False
-    out += k1 * vec
+    out[:] = [o + k1 * v for o, v in zip(out, vec)]
     k2 = 0.5 * _desaturation_gain(vec, out, lo, hi)
-    out += k2 * vec
+    out[:] = [o + k2 * v for o, v in zip(out, vec)]
     return k1 != 0.0 or k2 != 0.0
 
 
@@ -91,6 +95,8 @@ class Px4Mixer:
         self.yaw_scale = np.asarray(vehicle.rotors.spin, dtype=float)
         self.thrust_scale = np.ones(4)
         #: outputs = M @ [roll, pitch, yaw, throttle] before saturation handling
+        self._scales = tuple(tuple(float(x) for x in v) for v in (
+            self.roll_scale, self.pitch_scale, self.yaw_scale, self.thrust_scale))
         self.M = np.column_stack([self.roll_scale, self.pitch_scale, self.yaw_scale,
                                   self.thrust_scale])
         self.thrust_min_n = float(vehicle.rotors.thrust_min_n)
@@ -108,21 +114,22 @@ class Px4Mixer:
         c = np.asarray(controls, dtype=float).reshape(-1)
         if c.shape != (4,):
             raise ValueError(f"controls must be [roll, pitch, yaw, throttle], got {controls!r}")
-        c = np.where(np.isfinite(c), c, 0.0)      # PX4 treats NaN controls as 0
+        c = [float(x) if math.isfinite(x) else 0.0 for x in c]   # PX4 treats NaN as 0
         roll, pitch, yaw = (min(1.0, max(-1.0, x)) for x in c[:3])
         thrust = min(1.0, max(0.0, c[3]))
-        out = roll * self.roll_scale + pitch * self.pitch_scale + thrust * self.thrust_scale
-        sat = _minimize_saturation(self.thrust_scale, out, reduce_only=True)
-        sat |= _minimize_saturation(self.roll_scale, out)
-        sat |= _minimize_saturation(self.pitch_scale, out)
-        out += yaw * self.yaw_scale
-        sat |= _minimize_saturation(self.yaw_scale, out, 0.0, 1.15)
-        sat |= _minimize_saturation(self.thrust_scale, out, reduce_only=True)
-        clipped = np.clip(out, 0.0, 1.0)
-        sat |= bool(np.any(np.abs(clipped - out) > 1e-9))
+        rs, ps, ys, ts = self._scales
+        out = [roll * a + pitch * b + thrust * t for a, b, t in zip(rs, ps, ts)]
+        sat = _minimize_saturation(ts, out, reduce_only=True)
+        sat |= _minimize_saturation(rs, out)
+        sat |= _minimize_saturation(ps, out)
+        out = [o + yaw * y for o, y in zip(out, ys)]
+        sat |= _minimize_saturation(ys, out, 0.0, 1.15)
+        sat |= _minimize_saturation(ts, out, reduce_only=True)
+        clipped = [min(1.0, max(0.0, o)) for o in out]
+        sat |= any(abs(a - b) > 1e-9 for a, b in zip(clipped, out))
         self.last_saturated = bool(sat)
-        self.last_outputs = clipped
-        return clipped
+        self.last_outputs = np.array(clipped)
+        return self.last_outputs
 
     def mix(self, controls) -> np.ndarray:
         """Rotor thrust commands (N, PX4 rotor order) for normalised ``controls``."""

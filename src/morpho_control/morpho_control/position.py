@@ -94,13 +94,15 @@ def desired_rotation(f_des_ned, yaw_des_rad: float) -> np.ndarray:
     force: f_z < 0 in NED (the caller's tilt limit guarantees |tilt| < 90 deg, so
     z_b x x_c never vanishes).
     """
-    f = np.asarray(f_des_ned, dtype=float)
-    z_b = -f / np.linalg.norm(f)
-    x_c = np.array([math.cos(yaw_des_rad), math.sin(yaw_des_rad), 0.0])
-    y_b = np.cross(z_b, x_c)
-    y_b /= np.linalg.norm(y_b)
-    x_b = np.cross(y_b, z_b)
-    return np.column_stack([x_b, y_b, z_b])
+    fx, fy, fz = (float(c) for c in f_des_ned)
+    n = math.sqrt(fx * fx + fy * fy + fz * fz)
+    zx, zy, zz = -fx / n, -fy / n, -fz / n                                  # (12)
+    cx, cy = math.cos(yaw_des_rad), math.sin(yaw_des_rad)                   # (13), c_z = 0
+    yx, yy, yz = -zz * cy, zz * cx, zx * cy - zy * cx                       # z_b x x_c
+    n = math.sqrt(yx * yx + yy * yy + yz * yz)
+    yx, yy, yz = yx / n, yy / n, yz / n                                     # (14)
+    xx, xy, xz = yy * zz - yz * zy, yz * zx - yx * zz, yx * zy - yy * zx    # (15) y_b x z_b
+    return np.array([[xx, yx, zx], [xy, yy, zy], [xz, yz, zz]])             # (16)
 
 
 class PositionController:

@@ -1,0 +1,12 @@
+# trajectory_generator (morpho_trajectory): mission or planned world -> setpoints.
+/**:
+  ros__parameters:
+    vehicle_file: ""
+    mission_file: ""               # set exactly one of mission_file and world_file
+    world_file: ""
+    margin_m: 0.03
+    alpha_rad: -1.0                # -1 = the mission's own fold angle
+    rate_hz: 100.0
+    auto_start: true               # start once PX4 reports armed + OFFBOARD
+    takeoff_speed_mps: 0.5
+    takeoff_min_time_s: 3.0

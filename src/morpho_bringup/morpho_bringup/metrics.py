@@ -1,0 +1,126 @@
+"""Flight metrics from recorded topics (pure numpy): the same figures for a simulated run,
+a replayed bag or a bench flight.
+
+* tracking: odometry against the trajectory setpoint interpolated at the odometry times,
+  over the span where setpoints were streamed: RMSE in x-y and z, max error, and the
+  fraction of samples within 0.1 m in x-y (the paper's cumulative-probability figure);
+* clearance: the real footprint (four rotor discs at the fold and yaw) against the world's
+  boxes, smallest over the flight;
+* fold events: commanded fold transitions (start, end, from, to);
+* loop rates: per topic mean rate, median and p99 period, and missed periods (gaps longer
+  than 1.5 median periods, counted in periods);
+* dropouts: mocap gaps longer than 3 median periods.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .flight_data import FlightData
+
+RATE_TOPICS = ("/mocap/pose", "/morpho/odometry", "/morpho/imu", "/morpho/fold/state",
+               "/morpho/trajectory/setpoint", "/morpho/attitude/setpoint", "/morpho/wrench/setpoint")
+
+
+def loop_rate(times: np.ndarray) -> dict:
+    """Mean rate, median/p99 period and missed periods of a message time series."""
+    t = np.sort(np.asarray(times, dtype=float))
+    if len(t) < 3:
+        return {"count": int(len(t)), "rate_hz": 0.0, "period_p50_ms": None, "period_p99_ms": None,
+                "missed_periods": 0}
+    dt = np.diff(t)
+    med = float(np.median(dt))
+    long = dt[dt > 1.5 * med] if med > 0 else np.zeros(0)
+    missed = int(np.sum(np.round(long / med) - 1)) if med > 0 else 0
+    return {"count": int(len(t)), "rate_hz": float((len(t) - 1) / (t[-1] - t[0])) if t[-1] > t[0] else 0.0,
+            "period_p50_ms": 1e3 * med, "period_p99_ms": 1e3 * float(np.percentile(dt, 99)),
+            "max_gap_ms": 1e3 * float(dt.max()), "missed_periods": missed}
+
+
+def dropouts(times: np.ndarray, factor: float = 3.0) -> list[dict]:
+    t = np.sort(np.asarray(times, dtype=float))
+    if len(t) < 3:
+        return []
+    dt = np.diff(t)
+    med = float(np.median(dt))
+    idx = np.nonzero(dt > factor * med)[0]
+    return [{"t_start": float(t[i]), "duration_s": float(dt[i])} for i in idx]
+
+
+def fold_events(t: np.ndarray, alpha: np.ndarray, min_rate_rad_s: float = 0.02) -> list[dict]:
+    """Intervals where the fold angle moves faster than ``min_rate_rad_s``, with end values."""
+    t, alpha = np.asarray(t, float), np.asarray(alpha, float)
+    if len(t) < 2:
+        return []
+    moving = np.abs(np.diff(alpha)) / np.maximum(np.diff(t), 1e-9) > min_rate_rad_s
+    events, start = [], None
+    for i, m in enumerate(moving):
+        if m and start is None:
+            start = i
+        if (not m or i == len(moving) - 1) and start is not None:
+            end = i + 1 if m else i
+            if abs(alpha[end] - alpha[start]) > 0.01:
+                events.append({"t_start": float(t[start]), "t_end": float(t[end]),
+                               "alpha_from": float(alpha[start]), "alpha_to": float(alpha[end])})
+            start = None
+    return events
+
+
+def tracking_errors(flight: FlightData, t_start: float | None = None, t_end: float | None = None) -> dict:
+    """Odometry vs setpoint over the setpoint span (optionally narrowed to [t_start, t_end])."""
+    o, s = flight.odometry, flight.trajectory
+    if len(o) < 2 or len(s) < 2:
+        return {"samples": 0, "rmse_xy_m": None, "rmse_z_m": None, "max_err_m": None,
+                "frac_within_0_1m": None}
+    lo, hi = s.t[0], s.t[-1]
+    if t_start is not None:
+        lo = max(lo, t_start)
+    if t_end is not None:
+        hi = min(hi, t_end)
+    sel = (o.t >= lo) & (o.t <= hi)
+    t = o.t[sel]
+    if len(t) == 0:
+        return {"samples": 0, "rmse_xy_m": None, "rmse_z_m": None, "max_err_m": None,
+                "frac_within_0_1m": None}
+    des = np.stack([np.interp(t, s.t, s.values["pos_ned"][:, k]) for k in range(3)], axis=1)
+    err = o.values["pos_ned"][sel] - des
+    exy = np.hypot(err[:, 0], err[:, 1])
+    return {"samples": int(len(t)), "rmse_xy_m": float(np.sqrt(np.mean(exy ** 2))),
+            "rmse_z_m": float(np.sqrt(np.mean(err[:, 2] ** 2))),
+            "max_err_m": float(np.max(np.linalg.norm(err, axis=1))),
+            "frac_within_0_1m": float(np.mean(exy < 0.1))}
+
+
+def min_clearance(flight: FlightData, world, vehicle, t_start: float | None = None) -> dict:
+    """Smallest clearance of the real footprint to the world's boxes along the flight."""
+    from morpho_trajectory.clearance import min_clearance_m
+
+    o = flight.odometry
+    if len(o) == 0:
+        return {"min_clearance_m": None, "t": None}
+    yaw = np.array([math.atan2(2 * (q[3] * q[2] + q[0] * q[1]), 1 - 2 * (q[1] ** 2 + q[2] ** 2))
+                    for q in o.values["quat_xyzw"]])
+    fs = flight.fold_state
+    alpha = (np.interp(o.t, fs.t, fs.values["alpha_rad"]) if len(fs) else np.zeros(len(o)))
+    best, best_t = math.inf, None
+    for k in range(len(o)):
+        if t_start is not None and o.t[k] < t_start:
+            continue
+        c = float(min_clearance_m(world, o.values["pos_ned"][k], yaw[k], alpha[k], vehicle))
+        if c < best:
+            best, best_t = c, float(o.t[k])
+    return {"min_clearance_m": best if math.isfinite(best) else None, "t": best_t}
+
+
+def compute_metrics(flight: FlightData, vehicle=None, world=None) -> dict:
+    """All metrics of a flight as a JSON-ready dict."""
+    out = {"duration_s": flight.duration_s, "tracking": tracking_errors(flight)}
+    if world is not None and vehicle is not None:
+        out["clearance"] = min_clearance(flight, world, vehicle)
+    fsp = flight.fold_setpoint if len(flight.fold_setpoint) else flight.fold_state
+    out["fold_events"] = fold_events(fsp.t, fsp.values["alpha_rad"])
+    out["loop_rates"] = {t: loop_rate(flight.receive_times(t)) for t in RATE_TOPICS if t in flight.topics}
+    out["mocap_dropouts"] = dropouts(flight.receive_times("/mocap/pose"))
+    out["topics"] = {t: {"type": i["type"], "count": i["count"]} for t, i in sorted(flight.topics.items())}
+    return out

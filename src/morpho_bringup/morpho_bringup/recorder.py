@@ -1,0 +1,117 @@
+"""Rosbag2 recorder over raw (serialized) subscriptions, written with `rosbags`.
+
+Messages are written exactly as received (CDR bytes, never re-encoded), with the real type
+names and definitions (from rosbags' Jazzy typestore), MCAP by default or sqlite3. Topics
+are chosen by names and fnmatch patterns; topics matching a pattern are picked up as they
+appear in the graph. At the end :meth:`BagRecorder.close` returns, per topic, how many
+messages were received and written.
+"""
+from __future__ import annotations
+
+import fnmatch
+import importlib
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
+
+STORAGE = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
+DEFAULT_PATTERNS = ("/morpho/*", "/mocap/*")
+
+#: Record reliably with a deep queue so a busy recorder drops nothing.
+RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+RECORD_QOS_LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                                reliability=ReliabilityPolicy.RELIABLE,
+                                durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def message_class(type_name: str):
+    """Python class of a ROS interface name such as 'nav_msgs/msg/Odometry'."""
+    pkg, kind, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+
+
+@dataclass
+class TopicCount:
+    type: str
+    received: int = 0
+    written: int = 0
+
+
+@dataclass
+class BagRecorder:
+    node: Node
+    path: Path
+    patterns: tuple[str, ...] = DEFAULT_PATTERNS
+    storage: str = "mcap"
+    counts: dict[str, TopicCount] = field(default_factory=dict)
+
+    def __post_init__(self):
+        if self.storage not in STORAGE:
+            raise ValueError(f"storage must be one of {sorted(STORAGE)}, got {self.storage!r}")
+        self.path = Path(self.path)
+        if self.path.exists():
+            raise FileExistsError(f"bag {self.path} already exists")
+        self.typestore = get_typestore(Stores.ROS2_JAZZY)
+        self.writer = Writer(self.path, version=8, storage_plugin=STORAGE[self.storage])
+        self.writer.open()
+        self.lock = threading.Lock()
+        self.connections = {}
+        self.subs = []
+        self.closed = False
+        self.last_rx_ns: dict[str, int] = {}
+        self.last_rx_wall: dict[str, float] = {}
+        self.discover()
+        self.timer = self.node.create_timer(0.5, self.discover)
+
+    def wants(self, topic: str) -> bool:
+        return any(fnmatch.fnmatchcase(topic, p) for p in self.patterns)
+
+    def discover(self) -> None:
+        """Subscribe to every matching topic now in the graph (called periodically)."""
+        for topic, types in self.node.get_topic_names_and_types():
+            if topic in self.connections or not self.wants(topic) or not types:
+                continue
+            type_name = types[0]
+            if type_name not in self.typestore.types:
+                self.node.get_logger().warn(f"recorder: no definition for {type_name}; {topic} not recorded")
+                self.connections[topic] = None
+                continue
+            self.add_topic(topic, type_name)
+
+    def add_topic(self, topic: str, type_name: str) -> None:
+        with self.lock:
+            self.connections[topic] = self.writer.add_connection(topic, type_name, typestore=self.typestore)
+        self.counts[topic] = TopicCount(type_name)
+        latched = topic.endswith("/status")
+        qos = RECORD_QOS_LATCHED if latched else RECORD_QOS
+        self.subs.append(self.node.create_subscription(
+            message_class(type_name), topic, lambda data, t=topic: self.on_message(t, data), qos, raw=True))
+
+    def on_message(self, topic: str, data: bytes) -> None:
+        now_ns = self.node.get_clock().now().nanoseconds
+        count = self.counts[topic]
+        count.received += 1
+        self.last_rx_ns[topic] = now_ns
+        self.last_rx_wall[topic] = time.monotonic()
+        with self.lock:
+            if self.closed:
+                return
+            self.writer.write(self.connections[topic], now_ns, data)
+        count.written += 1
+
+    def close(self) -> dict[str, TopicCount]:
+        with self.lock:
+            if not self.closed:
+                self.closed = True
+                self.node.destroy_timer(self.timer)
+                for s in self.subs:
+                    self.node.destroy_subscription(s)
+                self.writer.close()
+        return self.counts

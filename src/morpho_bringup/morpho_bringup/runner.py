@@ -1,0 +1,479 @@
+"""`morpho run`: the node graph as separate processes, supervised, recorded and measured.
+
+Launch is not available with the PyPI wheels, so this runner starts every node with its
+parameter file, waits for each to be ready, shows progress, supervises (a node that exits
+or stops publishing ends the run with a message naming it and the tail of its log), and
+shuts down in order (land first when flying). It records every /morpho/* and /mocap/*
+topic into ``<run>/bag`` and writes ``metrics.json`` and plots when the run ends.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import random
+import signal
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from datetime import datetime
+from pathlib import Path
+
+from morpho_model.config import ConfigError
+from morpho_model.paths import config_dir
+
+EXIT_OK, EXIT_FAIL, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+@dataclass
+class NodeSpec:
+    name: str
+    module: str
+    params_file: str | None
+    overrides: dict = field(default_factory=dict)
+    ready_topic: str | None = None      # a publisher on this topic means the node is up
+    watch_topic: str | None = None      # once flowing, silence on it means the node hung
+    sim_only: bool = False
+
+
+class RunFailure(RuntimeError):
+    """The run could not continue; the message names the cause."""
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _param_arg(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return str(value)
+
+
+class Process:
+    def __init__(self, spec: NodeSpec, run_dir: Path, env: dict, use_sim_time: bool):
+        self.spec = spec
+        self.log_path = run_dir / "logs" / f"{spec.name}.log"
+        args = [sys.executable, "-m", spec.module, "--ros-args", "-r", f"__node:={spec.name}"]
+        if spec.params_file:
+            args += ["--params-file", spec.params_file]
+        overrides = dict(spec.overrides)
+        overrides.setdefault("use_sim_time", use_sim_time)
+        for k, v in overrides.items():
+            args += ["-p", f"{k}:={_param_arg(v)}"]
+        self.args = args
+        with open(self.log_path, "wb") as fh:
+            fh.write((" ".join(args) + "\n").encode())
+            fh.flush()
+            self.proc = subprocess.Popen(args, stdout=fh, stderr=subprocess.STDOUT, env=env,
+                                         start_new_session=True)
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def tail(self, n: int = 15) -> str:
+        try:
+            lines = self.log_path.read_text(errors="replace").splitlines()
+        except OSError:
+            return "(no log)"
+        return "\n".join("    " + l for l in lines[-n:])
+
+    def stop(self, timeout: float = 5.0) -> None:
+        if not self.alive():
+            return
+        for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
+            try:
+                os.killpg(self.proc.pid, sig)
+            except ProcessLookupError:
+                return
+            try:
+                self.proc.wait(timeout=wait)
+                return
+            except subprocess.TimeoutExpired:
+                continue
+
+
+def build_specs(args, run_dir: Path, cfg: Path, mission_path: Path, ports: dict) -> list[NodeSpec]:
+    p = lambda name: str(cfg / "params" / f"{name}.yaml") if (cfg / "params" / f"{name}.yaml").exists() else None
+    vehicle = {"vehicle_file": str(args.vehicle)} if args.vehicle else {}
+    specs = []
+    if not args.bench:
+        specs.append(NodeSpec("sim", "morpho_sim.sim_node", p("sim"), dict(
+            vehicle, mavlink_listen_port=ports["px4"], mavlink_send_port=ports["onboard"],
+            speed=args.speed, world_file=str(args.world) if args.world else "",
+            start_position_ned=list(args.start_ned)),
+            ready_topic="/clock", watch_topic="/mocap/pose", sim_only=True))
+    bridge = dict(vehicle, setpoint_mode=args.setpoint_mode)
+    if args.bench:
+        bridge.update(fcu_url=args.fcu_url, auto_arm=False)
+    else:
+        bridge.update(fcu_url=f"udpin:127.0.0.1:{ports['onboard']}", target_port=ports["px4"],
+                      auto_arm=True, simulation=True)
+    specs += [
+        NodeSpec("px4_bridge", "morpho_mavlink_bridge.px4_bridge_node", p("px4_bridge"), bridge,
+                 ready_topic="/morpho/px4/status", watch_topic="/morpho/imu"),
+        NodeSpec("state_estimator", "morpho_control.state_estimator_node", p("state_estimator"),
+                 {"mocap_topic": args.mocap_topic}, ready_topic="/morpho/odometry",
+                 watch_topic="/morpho/odometry"),
+        NodeSpec("attitude_controller", "morpho_control.attitude_controller_node", p("attitude_controller"),
+                 dict(vehicle, controller=args.controller), ready_topic="/morpho/wrench/setpoint",
+                 watch_topic=None),
+        NodeSpec("position_controller", "morpho_control.position_controller_node", p("position_controller"),
+                 dict(vehicle), ready_topic="/morpho/attitude/setpoint", watch_topic="/morpho/attitude/setpoint"),
+        NodeSpec("trajectory_generator", "morpho_trajectory.trajectory_generator_node", p("trajectory_generator"),
+                 dict(vehicle, mission_file=str(mission_path), auto_start=True),
+                 ready_topic="/morpho/trajectory/status", watch_topic="/morpho/fold/setpoint"),
+    ]
+    return specs
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="morpho run",
+        description="Start the MorphoCopter node graph. Without options: the simulated narrow-gap "
+                    "course (a planned mission through config/worlds/gap_course.yaml), recorded to "
+                    "runs/<stamp>/ with metrics.json and plots; exit 0 when the mission completed "
+                    "without collision. With --bench: a real PX4 and live mocap (no simulator, no "
+                    "automatic arming: arm and enter OFFBOARD through the bridge's services).",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    src = ap.add_mutually_exclusive_group()
+    src.add_argument("--mission", type=Path, help="mission YAML to fly")
+    ap.add_argument("--world", type=Path, help="world YAML: plan through it (without --mission) and "
+                    "measure clearance (default for the gap course: config/worlds/gap_course.yaml)")
+    ap.add_argument("--out", type=Path, help="run directory (default runs/<stamp>)")
+    ap.add_argument("--vehicle", type=Path, help="vehicle YAML (default: the shipped 4-2)")
+    ap.add_argument("--controller", default="adaptive", choices=("adaptive", "fixed", "allocation"))
+    ap.add_argument("--setpoint-mode", default="actuator_control",
+                    choices=("actuator_control", "attitude_rates", "attitude"))
+    ap.add_argument("--speed", type=float, default=1.0, help="simulated time per wall second (sim only)")
+    ap.add_argument("--margin", type=float, default=0.03, help="planner clearance margin [m]")
+    ap.add_argument("--timeout", type=float, default=None, help="wall-clock limit [s] (default from the mission)")
+    ap.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    ap.add_argument("--bench", action="store_true", help="real vehicle: no simulator, no auto-arm")
+    ap.add_argument("--fcu-url", default="udpin:0.0.0.0:14540", help="pymavlink URL of the flight controller (bench)")
+    ap.add_argument("--mocap-topic", default="/mocap/pose", help="PoseStamped topic of the mocap rigid body")
+    ap.add_argument("--quiet", action="store_true", help="no progress lines")
+    return ap
+
+
+def _validate(args) -> tuple:
+    """Load vehicle, world and mission up front: bad input exits 2 before anything starts."""
+    from morpho_model.vehicle import load_vehicle
+    from morpho_trajectory.mission import load_mission, save_mission
+    from morpho_trajectory.trajectory import solve_mission
+
+    cfg = config_dir()
+    if not math.isfinite(args.speed) or not 0.1 <= args.speed <= 20.0:
+        raise ConfigError("<command line>", "--speed", args.speed, "must be in [0.1, 20]")
+    if not math.isfinite(args.margin) or not 0.0 <= args.margin <= 1.0:
+        raise ConfigError("<command line>", "--margin", args.margin, "must be in [0, 1] m")
+    vehicle = load_vehicle(args.vehicle)
+    world = None
+    if args.mission is None and args.world is None:
+        args.world = cfg / "worlds" / "gap_course.yaml"
+    if args.world is not None:
+        from morpho_trajectory.world import load_world
+
+        world = load_world(args.world)
+    if args.mission is not None:
+        mission = load_mission(args.mission)
+    else:
+        from morpho_trajectory.planner import plan
+
+        mission = plan(world, vehicle, margin_m=args.margin)
+    traj = solve_mission(mission, vehicle)
+    return cfg, vehicle, world, mission, traj, save_mission
+
+
+class Runner:
+    def __init__(self, args, cfg, vehicle, world, mission, traj, save_mission):
+        self.args, self.cfg, self.vehicle, self.world = args, cfg, vehicle, world
+        self.mission, self.traj = mission, traj
+        stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+        self.run_dir = Path(args.out) if args.out else Path("runs") / stamp
+        if self.run_dir.exists() and any(self.run_dir.iterdir()):
+            raise ConfigError("<command line>", "--out", str(self.run_dir), "exists and is not empty")
+        (self.run_dir / "logs").mkdir(parents=True, exist_ok=True)
+        self.mission_path = save_mission(mission, self.run_dir / "mission.yaml",
+                                         header=f"flown by morpho run ({mission.source})")
+        self.procs: list[Process] = []
+        self.events: list[str] = []
+        self.state = {"px4": {}, "traj": {}, "odom": None, "alpha": 0.0}
+        self.flying = False
+        self.failure: str | None = None
+        self.interrupted = False
+
+    def log(self, msg: str) -> None:
+        line = f"[morpho run] {msg}"
+        self.events.append(line)
+        print(line, flush=True)
+
+    # --- environment and ROS side of the runner ------------------------------------------
+
+    def make_env(self) -> dict:
+        env = dict(os.environ)
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST" if not self.args.bench else env.get(
+            "ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        env.setdefault("ROS_DOMAIN_ID", str(random.randint(1, 100)))
+        env["ROS_LOG_DIR"] = str((self.run_dir / "logs" / "ros").resolve())
+        env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+        env["PYTHONUNBUFFERED"] = "1"
+        env["MORPHO_CONFIG_DIR"] = str(self.cfg)
+        os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "ROS_LOG_DIR",
+                                                 "AMENT_PREFIX_PATH")})
+        return env
+
+    def start_ros(self) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.parameter import Parameter
+
+        from .recorder import BagRecorder
+        from .watch import GraphWatch
+
+        rclpy.init()
+        self.rclpy = rclpy
+        self.node = rclpy.create_node("morpho_runner", parameter_overrides=[
+            Parameter("use_sim_time", value=not self.args.bench)])
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self.recorder = BagRecorder(self.node, self.run_dir / "bag")
+        self.watch = GraphWatch(self.node, self.state)
+
+    def spin(self, seconds: float) -> None:
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=min(0.02, max(0.0, deadline - time.monotonic())))
+
+    # --- processes -----------------------------------------------------------------------
+
+    def check_processes(self) -> None:
+        for p in self.procs:
+            if not p.alive():
+                raise RunFailure(f"node '{p.spec.name}' exited with code {p.proc.returncode}; "
+                                 f"last lines of {p.log_path}:\n{p.tail()}")
+        now = time.monotonic()
+        for p in self.procs:
+            topic = p.spec.watch_topic
+            last = self.recorder.last_rx_wall.get(topic) if topic else None
+            if last is not None and now - last > self.silence_s:
+                raise RunFailure(f"node '{p.spec.name}' stopped publishing {topic} "
+                                 f"({now - last:.1f} s of silence); last lines of {p.log_path}:\n{p.tail()}")
+
+    def wait_ready(self, p: Process, timeout: float) -> None:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            self.spin(0.05)
+            if not p.alive():
+                raise RunFailure(f"node '{p.spec.name}' exited during start-up (code {p.proc.returncode}); "
+                                 f"last lines of {p.log_path}:\n{p.tail()}")
+            if p.spec.ready_topic is None or self.node.count_publishers(p.spec.ready_topic) > 0:
+                return
+        raise RunFailure(f"node '{p.spec.name}' not ready after {timeout:.0f} s (no publisher on "
+                         f"{p.spec.ready_topic}); last lines of {p.log_path}:\n{p.tail()}")
+
+    def start_graph(self, env: dict) -> None:
+        ports = {"px4": _free_udp_port(), "onboard": _free_udp_port()}
+        for spec in build_specs(self.args, self.run_dir, self.cfg, self.mission_path, ports):
+            self.log(f"starting {spec.name}")
+            p = Process(spec, self.run_dir, env, use_sim_time=not self.args.bench)
+            self.procs.append(p)
+            self.wait_ready(p, timeout=45.0)
+        self.log("all nodes up; waiting for the MAVLink link")
+        deadline = time.monotonic() + 30.0
+        while self.state["px4"].get("link") != "ok":
+            self.spin(0.1)
+            self.check_processes()
+            if time.monotonic() > deadline:
+                raise RunFailure("no MAVLink heartbeat from the flight controller within 30 s "
+                                 f"(px4 status: {self.state['px4'] or 'none'})")
+        self.log("MAVLink heartbeat seen" + ("" if self.args.bench else "; the bridge arms and enters OFFBOARD"))
+
+    # --- the flight ----------------------------------------------------------------------
+
+    def fly(self) -> None:
+        duration = self.traj.duration_s + 10.0
+        wall_limit = self.args.timeout or (duration / self.args.speed * 3.0 + 120.0)
+        t0 = time.monotonic()
+        last_print = 0.0
+        complete_at = None
+        while True:
+            self.spin(0.05)
+            self.check_processes()
+            px4, traj = self.state["px4"], self.state["traj"]
+            if px4.get("armed") == "True" and not self.flying:
+                self.flying = True
+                self.log(f"armed (mode {px4.get('mode', '?')})")
+            if traj.get("state") == "complete" and complete_at is None:
+                complete_at = time.monotonic()
+                self.log("mission complete")
+            if complete_at is not None and time.monotonic() - complete_at > 1.0 / self.args.speed:
+                return
+            if not self.args.quiet and time.monotonic() - last_print > 2.0:
+                last_print = time.monotonic()
+                self.progress()
+            if time.monotonic() - t0 > wall_limit:
+                raise RunFailure(f"mission not complete after {wall_limit:.0f} s wall time "
+                                 f"(trajectory: {traj.get('state', 'no status')})")
+
+    def progress(self) -> None:
+        o, traj, px4 = self.state["odom"], self.state["traj"], self.state["px4"]
+        pos = "(no odometry)" if o is None else "pos_ned (%.2f, %.2f, %.2f)" % tuple(o.pos_ned)
+        prog = traj.get("progress")
+        prog = f"{100 * float(prog):5.1f} %" if prog else "  -   "
+        print(f"  t {self.node.get_clock().now().nanoseconds * 1e-9:7.2f} s  {traj.get('state', 'waiting'):9s} "
+              f"{prog}  {pos}  alpha {self.state['alpha']:.2f}  {px4.get('mode', '?')}"
+              f"{' armed' if px4.get('armed') == 'True' else ''}", flush=True)
+
+    def land(self) -> None:
+        if not self.flying:
+            return
+        from std_srvs.srv import Trigger
+
+        self.log("landing")
+        client = self.node.create_client(Trigger, "/morpho/px4/land")
+        if client.wait_for_service(timeout_sec=2.0):
+            future = client.call_async(Trigger.Request())
+            deadline = time.monotonic() + 5.0
+            while not future.done() and time.monotonic() < deadline:
+                self.spin(0.05)
+            if future.done() and future.result() is not None:
+                self.log(f"land: {future.result().message}")
+        deadline = time.monotonic() + 20.0 / self.args.speed + 5.0
+        while self.state["px4"].get("armed") == "True" and time.monotonic() < deadline:
+            self.spin(0.1)
+            if any(not p.alive() for p in self.procs if p.spec.name in ("sim", "px4_bridge")):
+                break
+        self.log("disarmed" if self.state["px4"].get("armed") != "True" else "still armed after the land timeout")
+
+    def shutdown(self) -> None:
+        for p in reversed(self.procs):
+            if p.spec.name in ("px4_bridge", "sim"):
+                continue
+            p.stop()
+        for name in ("px4_bridge", "sim"):
+            for p in self.procs:
+                if p.spec.name == name:
+                    p.stop()
+
+    def finish(self) -> dict:
+        from .flight_data import load_flight
+        from .metrics import compute_metrics
+
+        counts = self.recorder.close()
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.rclpy.shutdown()
+        flight = load_flight(self.run_dir / "bag")
+        metrics = compute_metrics(flight, self.vehicle, self.world)
+        metrics["recorder"] = {t: {"received": c.received, "written": c.written} for t, c in sorted(counts.items())}
+        metrics["mission"] = {"source": str(self.mission.source), "duration_s": self.traj.duration_s,
+                              "completed": self.state["traj"].get("state") == "complete"}
+        metrics["controller"] = self.args.controller
+        metrics["setpoint_mode"] = self.args.setpoint_mode
+        metrics["failure"] = self.failure
+        (self.run_dir / "metrics.json").write_text(json.dumps(metrics, indent=2))
+        if not self.args.no_plots:
+            from .plots import plot_flight
+
+            metrics["plots"] = [str(p) for p in plot_flight(flight, self.run_dir / "plots", self.world)]
+        return metrics
+
+    def run(self) -> int:
+        env = self.make_env()
+        self.silence_s = max(2.0, 2.0 / self.args.speed)
+        self.log(f"run directory {self.run_dir} (ROS_DOMAIN_ID {env['ROS_DOMAIN_ID']})")
+        previous = signal.signal(signal.SIGINT, self._on_sigint)
+        code = EXIT_OK
+        try:
+            self.start_ros()
+            self.start_graph(env)
+            self.fly()
+            self.land()
+        except RunFailure as exc:
+            self.failure = str(exc)
+            self.log(f"FAILED: {exc}")
+            code = EXIT_FAIL
+            self.land_quietly()
+        except KeyboardInterrupt:
+            self.interrupted = True
+            self.failure = "interrupted by the operator"
+            self.log("interrupted: landing and shutting down in order")
+            self.land_quietly()
+            code = EXIT_INTERRUPTED
+        finally:
+            signal.signal(signal.SIGINT, previous)
+            self.shutdown()
+        metrics = self.finish() if hasattr(self, "recorder") else {}
+        return self.summarize(metrics, code)
+
+    def land_quietly(self) -> None:
+        try:
+            if all(p.alive() for p in self.procs if p.spec.name in ("sim", "px4_bridge")):
+                self.land()
+        except Exception as exc:  # the run already failed; report and go on shutting down
+            self.log(f"land during failure handling did not complete: {exc}")
+
+    def _on_sigint(self, signum, frame):
+        raise KeyboardInterrupt
+
+    def summarize(self, m: dict, code: int) -> int:
+        tr = m.get("tracking", {})
+        clear = (m.get("clearance") or {}).get("min_clearance_m")
+        completed = m.get("mission", {}).get("completed", False)
+        lines = [f"run directory: {self.run_dir}",
+                 f"mission: {m.get('mission', {}).get('source', '?')} "
+                 f"({'completed' if completed else 'NOT completed'})"]
+        if tr.get("samples"):
+            lines.append(f"tracking: RMSE xy {tr['rmse_xy_m']:.3f} m, z {tr['rmse_z_m']:.3f} m, "
+                         f"max {tr['max_err_m']:.3f} m, {100 * tr['frac_within_0_1m']:.1f} % within 0.1 m")
+        if clear is not None:
+            lines.append(f"min clearance to the walls (real footprint): {1000 * clear:.1f} mm")
+        lines.append(f"fold events: {len(m.get('fold_events', []))}")
+        rates = m.get("loop_rates", {})
+        if rates:
+            lines.append("loop rates: " + ", ".join(f"{t.split('/')[-1] if t.count('/') < 3 else t.split('/')[-2]} "
+                                                   f"{r['rate_hz']:.0f} Hz" for t, r in rates.items()))
+        if code == EXIT_OK and not completed:
+            code = EXIT_FAIL
+        if code == EXIT_OK and clear is not None and clear <= 0.0:
+            code = EXIT_FAIL
+            lines.append("COLLISION: the footprint touched a wall")
+        lines.append("result: " + ("OK" if code == EXIT_OK else f"FAILED (exit {code})"
+                                   + (f": {self.failure.splitlines()[0]}" if self.failure else "")))
+        text = "\n".join(lines)
+        (self.run_dir / "summary.txt").write_text(text + "\n")
+        print(text, flush=True)
+        return code
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.bench and args.mission is None and args.world is None:
+        print("morpho run: --bench needs --mission or --world", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if args.bench:
+        args.speed = 1.0
+    args.start_ned = None
+    try:
+        cfg, vehicle, world, mission, traj, save = _validate(args)
+    except (ConfigError, ValueError, FileNotFoundError) as exc:
+        print(f"morpho run: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    first = mission.waypoints[0].pos_ned
+    args.start_ned = (float(first[0]), float(first[1]), 0.0)
+    try:
+        runner = Runner(args, cfg, vehicle, world, mission, traj, save)
+    except ConfigError as exc:
+        print(f"morpho run: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    return runner.run()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,40 @@
+"""The runner's view of the graph: PX4 status, trajectory status, odometry and fold."""
+from __future__ import annotations
+
+from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import JointState
+
+from morpho_msgs_py import convert
+from morpho_msgs_py.diagnostics import status_values
+from morpho_msgs_py.qos import qos_for
+
+
+class GraphWatch:
+    """Subscriptions that keep ``state`` (a dict shared with the runner) current."""
+
+    def __init__(self, node, state: dict):
+        self.state = state
+        node.create_subscription(DiagnosticArray, "/morpho/px4/status", self.on_px4, qos_for("/morpho/px4/status"))
+        node.create_subscription(DiagnosticArray, "/morpho/trajectory/status", self.on_traj,
+                                 qos_for("/morpho/trajectory/status"))
+        node.create_subscription(Odometry, "/morpho/odometry", self.on_odom, qos_for("/morpho/odometry"))
+        node.create_subscription(JointState, "/morpho/fold/state", self.on_fold, qos_for("/morpho/fold/state"))
+
+    def on_px4(self, msg) -> None:
+        self.state["px4"] = status_values(msg)
+
+    def on_traj(self, msg) -> None:
+        self.state["traj"] = status_values(msg)
+
+    def on_odom(self, msg) -> None:
+        try:
+            self.state["odom"] = convert.odometry_from_msg(msg)
+        except convert.NonFiniteMessage:
+            pass
+
+    def on_fold(self, msg) -> None:
+        try:
+            self.state["alpha"] = convert.fold_from_msg(msg)[1]
+        except convert.NonFiniteMessage:
+            pass

@@ -1,0 +1,374 @@
+"""ROS 2 node `px4_bridge`: the stack <-> PX4 over MAVLink 2 (pymavlink).
+
+Thin shell over :class:`morpho_mavlink_bridge.core.BridgeCore`: declares and validates the
+parameters, converts ROS messages at the edge, owns the timers and the pymavlink link, and
+sends what the core returns. Protocol decisions (offboard sequence, ACKs, retries, link
+loss, scaling) are all in the pure modules; see docs/px4_bridge.md.
+
+Services (std_srvs/Trigger; they answer with PX4's COMMAND_ACK, or why nothing was sent):
+``/morpho/px4/arm``, ``/morpho/px4/disarm``, ``/morpho/px4/offboard``, ``/morpho/px4/land``.
+They run on a second node spun in its own thread so that waiting for an ACK never stalls
+the setpoint stream (an async rclpy service would busy-poll the executor).
+"""
+from __future__ import annotations
+
+import sys
+import threading
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
+from nav_msgs.msg import Odometry
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from sensor_msgs.msg import BatteryState, Imu, JointState
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from morpho_model.config import ConfigError
+from morpho_model.vehicle import load_vehicle
+from morpho_msgs_py import convert
+from morpho_msgs_py.diagnostics import status_msg
+from morpho_msgs_py.node_params import ParameterError, declare, run_node
+from morpho_msgs_py.qos import qos_for
+
+from . import protocol as P
+from .core import FOLD_OUTPUTS, ODOMETRY_FRAMES, SETPOINT_MODES, BridgeConfig, BridgeCore
+from .mav import mavutil
+
+SERVICES = ("arm", "disarm", "offboard", "land")
+
+
+def declare_config(node: Node) -> tuple[BridgeConfig, str, str, dict]:
+    """Declare every parameter; returns (config, fcu_url, vehicle_file, node-only settings)."""
+    d = BridgeConfig()
+    fcu_url = declare(node, "fcu_url", "udpin:127.0.0.1:14540",
+                      "link to PX4: udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT or "
+                      "serial:/dev/DEVICE:BAUD (PX4 SITL's offboard link sends to 14540)")
+    try:
+        url = P.parse_fcu_url(fcu_url)
+    except ValueError as exc:
+        raise ParameterError(node.get_name(), "fcu_url", fcu_url, str(exc)) from None
+    vehicle_file = declare(node, "vehicle_file", "", "vehicle YAML ('' = the shipped MorphoCopter 4-2)")
+    c = BridgeConfig(
+        setpoint_mode=declare(node, "setpoint_mode", d.setpoint_mode,
+                              "actuator_control: /morpho/wrench/setpoint -> SET_ACTUATOR_CONTROL_TARGET "
+                              "(PX4 <= v1.13); attitude_rates / attitude: /morpho/attitude/setpoint -> "
+                              "SET_ATTITUDE_TARGET (any PX4)", choices=SETPOINT_MODES),
+        system_id=declare(node, "system_id", d.system_id, "our MAVLink system id", lo=1, hi=255),
+        component_id=declare(node, "component_id", d.component_id,
+                             "our MAVLink component id (191 = onboard computer)", lo=1, hi=255),
+        target_system=declare(node, "target_system", d.target_system, "PX4's system id", lo=1, hi=255),
+        target_component=declare(node, "target_component", d.target_component,
+                                 "PX4's component id (1 = autopilot)", lo=1, hi=255),
+        link_timeout_s=declare(node, "link_timeout_s", d.link_timeout_s,
+                               "no vehicle HEARTBEAT for this long = link lost [s]", lo=1.1, hi=60.0),
+        setpoint_rate_hz=declare(node, "setpoint_rate_hz", d.setpoint_rate_hz,
+                                 "offboard setpoint stream rate [Hz]", lo=50.0, hi=500.0),
+        setpoint_max_age_s=declare(node, "setpoint_max_age_s", d.setpoint_max_age_s,
+                                   "older setpoints are stale and never forwarded [s]", lo=0.005, hi=0.4),
+        setpoint_timeout_s=declare(node, "setpoint_timeout_s", d.setpoint_timeout_s,
+                                   "in OFFBOARD without a setpoint this long -> LAND [s] (< COM_OF_LOSS_T)",
+                                   lo=0.05, hi=0.95),
+        pre_stream_s=declare(node, "pre_stream_s", d.pre_stream_s,
+                             "stream setpoints this long before requesting OFFBOARD [s]", lo=1.0, hi=10.0),
+        offboard_request_timeout_s=declare(node, "offboard_request_timeout_s", d.offboard_request_timeout_s,
+                                           "an OFFBOARD request waits this long for the stream [s]",
+                                           lo=1.5, hi=60.0),
+        ack_timeout_s=declare(node, "ack_timeout_s", d.ack_timeout_s,
+                              "resend a command without COMMAND_ACK after this long [s]", lo=0.05, hi=5.0),
+        command_retries=declare(node, "command_retries", d.command_retries,
+                                "resends of an unacknowledged or temporarily rejected command", lo=0, hi=10),
+        auto_arm=declare(node, "auto_arm", d.auto_arm,
+                         "simulation only (loopback fcu_url): enter OFFBOARD and arm once by itself"),
+        odometry_rate_hz=declare(node, "odometry_rate_hz", d.odometry_rate_hz,
+                                 "ODOMETRY (vision) rate to EKF2 [Hz]; PX4 recommends 30-50", lo=5.0, hi=100.0),
+        odometry_frame=declare(node, "odometry_frame", d.odometry_frame,
+                               "ODOMETRY frame_id: local_ned (mocap aligned with north) or local_frd",
+                               choices=tuple(ODOMETRY_FRAMES)),
+        odometry_max_age_s=declare(node, "odometry_max_age_s", d.odometry_max_age_s,
+                                   "older odometry is not sent [s]", lo=0.005, hi=1.0),
+        attitude_rate_hz=declare(node, "attitude_rate_hz", d.attitude_rate_hz,
+                                 "requested ATTITUDE_QUATERNION rate [Hz]", lo=1.0, hi=1000.0),
+        imu_rate_hz=declare(node, "imu_rate_hz", d.imu_rate_hz, "requested HIGHRES_IMU rate [Hz]",
+                            lo=1.0, hi=1000.0),
+        battery_rate_hz=declare(node, "battery_rate_hz", d.battery_rate_hz,
+                                "requested BATTERY_STATUS rate [Hz]", lo=0.1, hi=50.0),
+        attitude_max_age_s=declare(node, "attitude_max_age_s", d.attitude_max_age_s,
+                                   "FC attitude older than this is not used [s]", lo=0.005, hi=1.0),
+        fold_output=declare(node, "fold_output", d.fold_output,
+                            "actuator_set: MAV_CMD_DO_SET_ACTUATOR (PX4 >= v1.13); servo_pwm: "
+                            "MAV_CMD_DO_SET_SERVO (old firmware)", choices=FOLD_OUTPUTS),
+        fold_actuator_set=declare(node, "fold_actuator_set", d.fold_actuator_set,
+                                  "servo output function 'Peripheral via Actuator Set N' (N)", lo=1, hi=6),
+        fold_servo_output=declare(node, "fold_servo_output", d.fold_servo_output,
+                                  "DO_SET_SERVO output number", lo=1, hi=16),
+        fold_value_at_alpha_min=declare(node, "fold_value_at_alpha_min", d.fold_value_at_alpha_min,
+                                        "actuator value at the alpha = 0 toggle", lo=-1.0, hi=1.0),
+        fold_value_at_alpha_max=declare(node, "fold_value_at_alpha_max", d.fold_value_at_alpha_max,
+                                        "actuator value at the other end of the servo range", lo=-1.0, hi=1.0),
+        fold_pwm_at_alpha_min_us=declare(node, "fold_pwm_at_alpha_min_us", d.fold_pwm_at_alpha_min_us,
+                                         "PWM at the alpha = 0 toggle [us]", lo=500.0, hi=2500.0),
+        fold_pwm_at_alpha_max_us=declare(node, "fold_pwm_at_alpha_max_us", d.fold_pwm_at_alpha_max_us,
+                                         "PWM at the other end of the servo range [us]", lo=500.0, hi=2500.0),
+        fold_rate_limit_rad_s=declare(node, "fold_rate_limit_rad_s", d.fold_rate_limit_rad_s,
+                                      "commanded alpha rate limit [rad/s]; 0 = the vehicle's fold rate",
+                                      lo=0.0, hi=20.0),
+        fold_refresh_s=declare(node, "fold_refresh_s", d.fold_refresh_s,
+                               "resend an unchanged fold command after this long [s]", lo=0.05, hi=10.0),
+        fold_initial_alpha_rad=declare(node, "fold_initial_alpha_rad", d.fold_initial_alpha_rad,
+                                       "fold angle assumed at start (no encoder) [rad]", lo=0.0, hi=1.6),
+        rates_kp_roll_pitch=declare(node, "rates_kp_roll_pitch", d.rates_kp_roll_pitch,
+                                    "attitude_rates mode: roll/pitch P gain [1/s]", lo=0.1, hi=50.0),
+        rates_kp_yaw=declare(node, "rates_kp_yaw", d.rates_kp_yaw, "attitude_rates mode: yaw P gain [1/s]",
+                             lo=0.1, hi=50.0),
+        rates_max_roll_pitch_rad_s=declare(node, "rates_max_roll_pitch_rad_s", d.rates_max_roll_pitch_rad_s,
+                                           "attitude_rates mode: roll/pitch rate limit [rad/s]", lo=0.1, hi=20.0),
+        rates_max_yaw_rad_s=declare(node, "rates_max_yaw_rad_s", d.rates_max_yaw_rad_s,
+                                    "attitude_rates mode: yaw rate limit [rad/s]", lo=0.1, hi=20.0),
+    )
+    extra = dict(
+        url=url,
+        receive_rate_hz=declare(node, "receive_rate_hz", 500.0, "MAVLink receive poll rate [Hz]", lo=50.0, hi=2000.0),
+        fold_rate_hz=declare(node, "fold_rate_hz", 50.0, "fold command / fold state rate [Hz]", lo=5.0, hi=200.0),
+        status_rate_hz=declare(node, "status_rate_hz", 2.0, "/morpho/px4/status rate [Hz]", lo=0.2, hi=20.0),
+    )
+    if c.auto_arm and not url.is_loopback:
+        raise ParameterError(node.get_name(), "auto_arm", True,
+                             f"automatic arming is for simulation only; fcu_url {fcu_url!r} is not a "
+                             "loopback UDP/TCP link")
+    if not c.setpoint_max_age_s < c.setpoint_timeout_s:
+        raise ParameterError(node.get_name(), "setpoint_max_age_s", c.setpoint_max_age_s,
+                             "must be below setpoint_timeout_s")
+    if c.fold_value_at_alpha_min == c.fold_value_at_alpha_max:
+        raise ParameterError(node.get_name(), "fold_value_at_alpha_max", c.fold_value_at_alpha_max,
+                             "must differ from fold_value_at_alpha_min")
+    if c.fold_pwm_at_alpha_min_us == c.fold_pwm_at_alpha_max_us:
+        raise ParameterError(node.get_name(), "fold_pwm_at_alpha_max_us", c.fold_pwm_at_alpha_max_us,
+                             "must differ from fold_pwm_at_alpha_min_us")
+    return c, fcu_url, vehicle_file, extra
+
+
+class Px4BridgeNode(Node):
+    def __init__(self):
+        super().__init__("px4_bridge")
+        cfg, self.fcu_url, vehicle_file, extra = declare_config(self)
+        try:
+            vehicle = load_vehicle(vehicle_file or None)
+        except ConfigError as exc:
+            raise ParameterError(self.get_name(), "vehicle_file", vehicle_file, str(exc)) from None
+        self.lock = threading.Lock()
+        self.core = BridgeCore(cfg, vehicle, self.now_s())
+        url = extra["url"]
+        try:
+            self.conn = mavutil.mavlink_connection(url.pymavlink_device, baud=url.baud or 115200,
+                                                   source_system=cfg.system_id,
+                                                   source_component=cfg.component_id,
+                                                   autoreconnect=True)
+        except ImportError as exc:
+            raise ParameterError(self.get_name(), "fcu_url", self.fcu_url,
+                                 f"serial links need pyserial ({exc})") from None
+        except (OSError, ValueError) as exc:
+            raise ParameterError(self.get_name(), "fcu_url", self.fcu_url, f"cannot open: {exc}") from None
+
+        self.imu_pub = self.create_publisher(Imu, "/morpho/imu", qos_for("/morpho/imu"))
+        self.battery_pub = self.create_publisher(BatteryState, "/morpho/battery", qos_for("/morpho/battery"))
+        self.status_pub = self.create_publisher(DiagnosticArray, "/morpho/px4/status", qos_for("/morpho/px4/status"))
+        self.fold_pub = self.create_publisher(JointState, "/morpho/fold/state", qos_for("/morpho/fold/state"))
+        if cfg.setpoint_mode == "actuator_control":
+            self.create_subscription(WrenchStamped, "/morpho/wrench/setpoint", self.on_wrench,
+                                     qos_for("/morpho/wrench/setpoint"))
+        else:
+            self.create_subscription(MultiDOFJointTrajectory, "/morpho/attitude/setpoint", self.on_attitude,
+                                     qos_for("/morpho/attitude/setpoint"))
+        self.create_subscription(JointState, "/morpho/fold/setpoint", self.on_fold, qos_for("/morpho/fold/setpoint"))
+        self.create_subscription(Odometry, "/morpho/odometry", self.on_odometry, qos_for("/morpho/odometry"))
+
+        self.create_timer(1.0 / extra["receive_rate_hz"], self.on_receive)
+        self.create_timer(1.0 / cfg.setpoint_rate_hz, self.on_tick)
+        self.create_timer(1.0, self.on_heartbeat)
+        self.create_timer(1.0 / extra["fold_rate_hz"], self.on_fold_tick)
+        self.create_timer(1.0 / cfg.odometry_rate_hz, self.on_odometry_tick)
+        self.create_timer(1.0 / extra["status_rate_hz"], self.on_status)
+        self._service_wait_s = (cfg.offboard_request_timeout_s
+                                + (cfg.command_retries + 1) * cfg.ack_timeout_s + 2.0)
+        self._start_services()
+        self.get_logger().info(f"px4_bridge: {self.fcu_url}, setpoint_mode={cfg.setpoint_mode}, "
+                               f"sys/comp {cfg.system_id}/{cfg.component_id} -> "
+                               f"{cfg.target_system}/{cfg.target_component}")
+
+    # --- helpers -----------------------------------------------------------------------------
+    def now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _send(self, msgs) -> None:
+        for m in msgs:
+            try:
+                self.conn.mav.send(m)
+            except OSError as exc:  # serial unplugged, TCP reset: pymavlink reconnects
+                self.get_logger().warn(f"MAVLink send failed: {exc}", throttle_duration_sec=2.0)
+                return
+
+    def _flush_log(self) -> None:
+        for line in self.core.log:
+            self.get_logger().info(line)
+        self.core.log.clear()
+        for _, text in self.core.offboard.events:
+            self.get_logger().info(text)
+        self.core.offboard.events.clear()
+
+    # --- services (own node + thread) --------------------------------------------------------
+    def _start_services(self) -> None:
+        self._srv_node = Node("px4_bridge_services", context=self.context)
+        for kind in SERVICES:
+            self._srv_node.create_service(Trigger, f"/morpho/px4/{kind}",
+                                          lambda req, resp, kind=kind: self._serve(kind, resp))
+        self._srv_exec = SingleThreadedExecutor(context=self.context)
+        self._srv_exec.add_node(self._srv_node)
+        self._srv_thread = threading.Thread(target=self._spin_services, name="px4_bridge_services",
+                                            daemon=True)
+        self._srv_thread.start()
+
+    def _spin_services(self) -> None:
+        try:
+            self._srv_exec.spin()
+        except Exception:  # noqa: BLE001 - shutting down
+            pass
+
+    def _serve(self, kind: str, response):
+        done = threading.Event()
+        with self.lock:
+            req = self.core.request(kind, self.now_s(), on_done=lambda r: done.set())
+        if not done.wait(self._service_wait_s):
+            response.success, response.message = False, f"{kind}: no answer within {self._service_wait_s:.1f} s"
+        else:
+            response.success, response.message = req.success, req.message
+        self.get_logger().info(f"service {kind}: {'ok' if response.success else 'FAILED'}: {response.message}")
+        return response
+
+    def on_shutdown(self) -> None:
+        try:
+            self._srv_exec.shutdown(timeout_sec=1.0)
+            self._srv_node.destroy_node()
+        finally:
+            self.conn.close()
+
+    # --- ROS inputs --------------------------------------------------------------------------
+    def on_wrench(self, msg: WrenchStamped) -> None:
+        try:
+            stamp, thrust, torque = convert.wrench_from_msg(msg)
+        except convert.NonFiniteMessage as exc:
+            self.core.counts["rejected_setpoints"] += 1
+            self.get_logger().warn(f"wrench setpoint rejected: {exc}", throttle_duration_sec=1.0)
+            return
+        with self.lock:
+            if not self.core.on_wrench(self.now_s(), stamp, thrust, torque):
+                self.get_logger().warn("stale wrench setpoint dropped", throttle_duration_sec=1.0)
+
+    def on_attitude(self, msg: MultiDOFJointTrajectory) -> None:
+        try:
+            sp = convert.attitude_setpoint_from_msg(msg)
+        except convert.NonFiniteMessage as exc:
+            self.core.counts["rejected_setpoints"] += 1
+            self.get_logger().warn(f"attitude setpoint rejected: {exc}", throttle_duration_sec=1.0)
+            return
+        with self.lock:
+            if not self.core.on_attitude_setpoint(self.now_s(), sp.t, sp.R_des, sp.f_des_over_m_ned):
+                self.get_logger().warn("stale attitude setpoint dropped", throttle_duration_sec=1.0)
+
+    def on_fold(self, msg: JointState) -> None:
+        try:
+            _, alpha, _ = convert.fold_from_msg(msg)
+        except convert.NonFiniteMessage as exc:
+            self.get_logger().warn(f"fold setpoint rejected: {exc}", throttle_duration_sec=1.0)
+            return
+        with self.lock:
+            self.core.on_fold_setpoint(self.now_s(), alpha)
+
+    def on_odometry(self, msg: Odometry) -> None:
+        try:
+            od = convert.odometry_from_msg(msg)
+        except convert.NonFiniteMessage as exc:
+            self.get_logger().warn(f"odometry rejected: {exc}", throttle_duration_sec=1.0)
+            return
+        with self.lock:
+            self.core.on_odometry(self.now_s(), od.t, od.pos_ned, od.quat_xyzw, od.vel_ned, od.omega_frd,
+                                  list(msg.pose.covariance), list(msg.twist.covariance))
+
+    # --- timers ----------------------------------------------------------------------------------
+    def on_receive(self) -> None:
+        events = []
+        with self.lock:
+            t = self.now_s()
+            for _ in range(400):
+                try:
+                    m = self.conn.recv_msg()
+                except Exception as exc:  # noqa: BLE001 - a broken frame must never kill the node
+                    self.core.counts["bad_mavlink"] += 1
+                    self.get_logger().warn(f"MAVLink receive error: {exc!r}", throttle_duration_sec=2.0)
+                    continue
+                if m is None:
+                    break
+                try:
+                    events.extend(self.core.on_mavlink(t, m))
+                except Exception as exc:  # noqa: BLE001
+                    self.core.counts["bad_mavlink"] += 1
+                    self.get_logger().warn(f"MAVLink message {m.get_type()} not handled: {exc!r}",
+                                           throttle_duration_sec=2.0)
+        for kind, payload in events:
+            if kind == "imu":
+                q, w, a = payload
+                self.imu_pub.publish(convert.imu_to_msg(t, q, w, a))
+            elif kind == "battery":
+                self.battery_pub.publish(battery_msg(t, payload))
+
+    def on_tick(self) -> None:
+        with self.lock:
+            msgs = self.core.tick(self.now_s())
+        self._send(msgs)
+
+    def on_heartbeat(self) -> None:
+        self._send([self.core.heartbeat()])
+
+    def on_fold_tick(self) -> None:
+        with self.lock:
+            t = self.now_s()
+            msgs, alpha, rate = self.core.fold_tick(t)
+        self._send(msgs)
+        self.fold_pub.publish(convert.fold_to_msg(t, alpha, rate))
+
+    def on_odometry_tick(self) -> None:
+        with self.lock:
+            msgs = self.core.odometry_tick(self.now_s())
+        self._send(msgs)
+
+    def on_status(self) -> None:
+        with self.lock:
+            t = self.now_s()
+            level, text, values = self.core.status(t)
+            self._flush_log()
+        self.status_pub.publish(status_msg(t, "px4_bridge", level, text, values))
+
+
+def battery_msg(t: float, f: dict) -> BatteryState:
+    msg = BatteryState()
+    msg.header.stamp = convert.sec_to_stamp(t)
+    msg.voltage = float(f["voltage"])
+    msg.current = float(f["current"])
+    msg.percentage = float(f["percentage"])
+    msg.temperature = float(f["temperature"])
+    msg.charge = float(f["charge"])
+    msg.capacity = float("nan")
+    msg.design_capacity = float("nan")
+    msg.cell_voltage = [float(v) for v in f["cell_voltage"]]
+    msg.power_supply_status = BatteryState.POWER_SUPPLY_STATUS_DISCHARGING
+    msg.power_supply_technology = BatteryState.POWER_SUPPLY_TECHNOLOGY_LIPO
+    msg.present = True
+    return msg
+
+
+def main(args=None) -> int:
+    return run_node(Px4BridgeNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

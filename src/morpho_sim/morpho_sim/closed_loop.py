@@ -1,0 +1,309 @@
+"""The closed loop without ROS: trajectory -> controllers -> PX4 mixer -> plant -> sensors.
+
+Pure numpy. One function, :func:`run_closed_loop`, flies a reference with the stack's own
+controllers at PX4-like rates, on the fixed-step plant:
+
+    physics (plant, RK4)             ``physics_hz``  (default 1000 Hz)
+    mocap -> MocapEstimator           the mocap's own rate (default 120 Hz) + latency
+    position controller (eqs. 11-16)  ``position_hz`` (default 100 Hz), also the fold command
+    attitude controller (eqs. 17-25)  ``attitude_hz`` (default 250 Hz), IMU sampled here
+    PX4 mixer (adaptive/fixed)        at the attitude rate: Px4Mixer.normalize -> mix
+    direct allocation (allocation)    at the attitude rate: the controller's rotor thrusts
+
+The controller's fold angle is *estimated* from the fold command with the same servo and
+linkage model the plant runs (the servo has no encoder); give the plant another servo
+speed (``plant_kwargs={'servo_rate_scale': 0.8}``) to fly with a model mismatch.
+
+The reference is a callable ``t -> Reference`` (or anything with ``pos_ned``, ``vel_ned``,
+``acc_ned``, ``yaw_rad``, ``alpha_rad``), or a morpho_trajectory ``Trajectory`` (its
+``sample(t)``); see :func:`as_reference`.
+"""
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from morpho_control.attitude import CONTROLLERS, AttitudeController
+from morpho_control.estimator import (STATUS_OK, STATUS_PREDICTING, EstimatorParams,
+                                      MocapEstimator)
+from morpho_control.fold import FoldServo
+from morpho_control.frames import euler_frd_from_R
+from morpho_control.mixer import Px4Mixer
+from morpho_control.position import PositionController
+
+from .disturbances import Drag
+from .plant import Plant
+from .sensors import Imu, Mocap
+
+__all__ = ["Reference", "as_reference", "run_closed_loop", "ClosedLoopResult"]
+
+
+@dataclass(frozen=True)
+class Reference:
+    """One trajectory sample: NED position/velocity/acceleration, heading, fold angle."""
+
+    pos_ned: np.ndarray
+    vel_ned: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    acc_ned: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    yaw_rad: float = 0.0
+    alpha_rad: float = 0.0
+
+
+def _sample_to_reference(s) -> Reference:
+    if isinstance(s, Reference):
+        return s
+
+    def get(*names, default=None):
+        for n in names:
+            if isinstance(s, dict) and n in s:
+                return s[n]
+            if hasattr(s, n):
+                return getattr(s, n)
+        if default is None:
+            raise TypeError(f"reference sample {s!r} has none of {names}")
+        return default
+
+    return Reference(np.asarray(get("pos_ned", "pos"), dtype=float),
+                     np.asarray(get("vel_ned", "vel", default=np.zeros(3)), dtype=float),
+                     np.asarray(get("acc_ned", "acc", default=np.zeros(3)), dtype=float),
+                     float(get("yaw_rad", "yaw", default=0.0)),
+                     float(get("alpha_rad", "alpha", default=0.0)))
+
+
+def as_reference(ref):
+    """(callable t -> Reference, duration_s or None) from a callable or a Trajectory."""
+    duration = None
+    for name in ("duration_s", "duration", "t_end", "t_final"):
+        d = getattr(ref, name, None)
+        if d is not None:
+            duration = float(d() if callable(d) else d)
+            break
+    if hasattr(ref, "sample"):
+        return (lambda t: _sample_to_reference(ref.sample(t))), duration
+    if callable(ref):
+        return (lambda t: _sample_to_reference(ref(t))), duration
+    raise TypeError(f"reference must be callable or have sample(t), got {type(ref).__name__}")
+
+
+@dataclass
+class ClosedLoopResult:
+    """Logged run (arrays at ``log_hz``) and its metrics."""
+
+    controller: str
+    t: np.ndarray
+    pos_ned: np.ndarray
+    pos_des_ned: np.ndarray
+    vel_ned: np.ndarray
+    vel_des_ned: np.ndarray
+    quat_xyzw: np.ndarray
+    euler_rad: np.ndarray          # roll, pitch, yaw of the body (midline) frame
+    alpha_rad: np.ndarray          # true fold angle
+    alpha_des_rad: np.ndarray      # fold command
+    alpha_est_rad: np.ndarray      # the controller's estimate
+    rotor_thrusts_n: np.ndarray    # actual rotor thrusts
+    rotor_cmd_n: np.ndarray
+    saturated: np.ndarray          # mixer/allocation saturated at the latest attitude step
+    clearance_m: np.ndarray        # rotor discs to world boxes (inf without a world)
+    crashed: bool
+    crash_time_s: float
+    crash_reason: str
+    saturation_frac: float         # over all attitude updates
+    n_attitude_updates: int
+    mocap_dropped_frac: float
+    world: bool = False
+
+    def errors_m(self) -> np.ndarray:
+        return self.pos_ned - self.pos_des_ned
+
+    def metrics(self) -> dict:
+        """The issue's metrics (plus a few more), plain floats/bools for JSON."""
+        e = self.errors_m()
+        if len(e) == 0:
+            raise ValueError("empty run")
+        exy = np.hypot(e[:, 0], e[:, 1])
+        out = {
+            "controller": self.controller,
+            "duration_s": float(self.t[-1] - self.t[0]) if len(self.t) > 1 else 0.0,
+            "rmse_xy_m": float(np.sqrt(np.mean(exy ** 2))),
+            "rmse_z_m": float(np.sqrt(np.mean(e[:, 2] ** 2))),
+            "max_err_m": float(np.max(np.linalg.norm(e, axis=1))),
+            "frac_within_0_1m": float(np.mean(exy <= 0.1)),
+            "motor_saturation_frac": float(self.saturation_frac),
+            "crashed": bool(self.crashed),
+            "crash_time_s": float(self.crash_time_s) if self.crashed else None,
+            "crash_reason": self.crash_reason or None,
+            "alpha_min_flown_rad": float(np.min(self.alpha_rad)),
+            "alpha_max_flown_rad": float(np.max(self.alpha_rad)),
+            "max_tilt_deg": float(np.degrees(np.max(np.arccos(np.clip(
+                np.cos(self.euler_rad[:, 0]) * np.cos(self.euler_rad[:, 1]), -1, 1))))),
+            "mocap_dropped_frac": float(self.mocap_dropped_frac),
+        }
+        if self.world:
+            out["min_clearance_m"] = float(np.min(self.clearance_m))
+        return out
+
+    def to_csv(self, path) -> None:
+        """CSV with t, actual and desired position, attitude, alpha, motor thrusts."""
+        cols = (["t", "x", "y", "z", "x_des", "y_des", "z_des", "vx", "vy", "vz",
+                 "qx", "qy", "qz", "qw", "roll", "pitch", "yaw", "alpha", "alpha_des", "alpha_est"]
+                + [f"thrust{i}" for i in range(4)] + [f"thrust_cmd{i}" for i in range(4)]
+                + ["saturated"] + (["clearance"] if self.world else []))
+        data = np.column_stack([self.t, self.pos_ned, self.pos_des_ned, self.vel_ned,
+                                self.quat_xyzw, self.euler_rad, self.alpha_rad,
+                                self.alpha_des_rad, self.alpha_est_rad, self.rotor_thrusts_n,
+                                self.rotor_cmd_n, self.saturated.astype(float)]
+                               + ([self.clearance_m] if self.world else []))
+        with open(path, "w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh)
+            w.writerow(cols)
+            for row in data:
+                w.writerow([f"{x:.6g}" for x in row])
+
+
+def _rate_divisor(physics_hz: float, rate_hz: float, name: str) -> int:
+    n = physics_hz / rate_hz
+    k = int(round(n))
+    if k < 1 or abs(n - k) > 1e-9:
+        raise ValueError(f"{name} ({rate_hz} Hz) must divide the physics rate ({physics_hz} Hz)")
+    return k
+
+
+def run_closed_loop(vehicle, reference, duration_s: float | None = None, *,
+                    controller: str = "adaptive", seed: int = 0, physics_hz: float = 1000.0,
+                    attitude_hz: float = 250.0, position_hz: float = 100.0,
+                    log_hz: float = 100.0, noise: bool = True, imu: Imu | None = None,
+                    mocap: Mocap | None = None, disturbances=(), drag: Drag | None = Drag(),
+                    world=None, plant_kwargs: dict | None = None,
+                    estimator_params: EstimatorParams | None = None,
+                    position_gains=None, attitude_gains=None, attitude_pitch: str = "consistent",
+                    initial_pos_ned=None, initial_alpha_rad=None,
+                    stop_on_crash: bool = True) -> ClosedLoopResult:
+    """Fly ``reference`` for ``duration_s`` (default: the reference's duration).
+
+    Sensors default to :class:`Imu` / :class:`Mocap` with noise (``noise=False`` for ideal
+    ones), seeded from ``seed``. Returns a :class:`ClosedLoopResult`.
+    """
+    if controller not in CONTROLLERS:
+        raise ValueError(f"controller must be one of {CONTROLLERS}, got {controller!r}")
+    ref_fn, ref_duration = as_reference(reference)
+    duration = duration_s if duration_s is not None else ref_duration
+    if duration is None or not (math.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration_s must be a positive number of seconds, got {duration!r}")
+    n_att = _rate_divisor(physics_hz, attitude_hz, "attitude_hz")
+    n_pos = _rate_divisor(physics_hz, position_hz, "position_hz")
+    n_log = _rate_divisor(physics_hz, log_hz, "log_hz")
+    ss = np.random.SeedSequence(seed)
+    s_imu, s_mocap = (int(x.generate_state(1)[0]) for x in ss.spawn(2))
+    imu = imu if imu is not None else Imu(attitude_hz, noise=noise, seed=s_imu)
+    mocap = mocap if mocap is not None else Mocap(noise=noise, seed=s_mocap)
+
+    plant = Plant(vehicle, physics_hz, seed, drag=drag, disturbances=disturbances, world=world,
+                  **(plant_kwargs or {}))
+    r0 = ref_fn(0.0)
+    p0 = r0.pos_ned if initial_pos_ned is None else np.asarray(initial_pos_ned, dtype=float)
+    a0 = r0.alpha_rad if initial_alpha_rad is None else float(initial_alpha_rad)
+    plant.reset(p0, r0.yaw_rad, a0)
+    fold_est = FoldServo(vehicle, plant_kwargs.get("linkage", "vehicle") if plant_kwargs else "vehicle")
+    fold_est.reset(a0)
+    est = MocapEstimator(estimator_params)
+    mocap.reset(0.0)
+    pc = PositionController(vehicle, position_gains)
+    ac = AttitudeController(vehicle, controller, attitude_gains, pitch=attitude_pitch)
+    mixer = Px4Mixer(vehicle)
+
+    h = 1.0 / physics_hz
+    dt_att = 1.0 / attitude_hz
+    dt_pos = 1.0 / position_hz
+    n_steps = int(round(duration * physics_hz))
+    n_rows = n_steps // n_log + 1
+    L = {k: np.zeros((n_rows, w)) for k, w in (
+        ("pos", 3), ("pos_des", 3), ("vel", 3), ("vel_des", 3), ("quat", 4), ("euler", 3),
+        ("thr", 4), ("cmd", 4))}
+    L_t = np.zeros(n_rows)
+    L_alpha = np.zeros(n_rows)
+    L_alpha_des = np.zeros(n_rows)
+    L_alpha_est = np.zeros(n_rows)
+    L_sat = np.zeros(n_rows, dtype=bool)
+    L_clear = np.full(n_rows, math.inf)
+
+    rotor_cmd = plant.hover_thrusts()
+    alpha_cmd = a0
+    pos_out = None
+    ref = r0
+    sat = False
+    n_sat = 0
+    n_att_updates = 0
+    row = 0
+    crash_time = math.nan
+    for k in range(n_steps + 1):
+        t = k * h
+        # -- motion capture -> estimator ------------------------------------------------
+        if mocap.due(t):
+            mocap.measure(t, plant.pivot_pos_ned, plant.R_fc)
+        for s in mocap.poll(t):
+            est.set_alpha(fold_est.alpha_rad)
+            est.on_pose(s.stamp_s, s.pos_ned, s.quat_xyzw)
+        # -- position controller (and fold command) -------------------------------------
+        if k % n_pos == 0:
+            ref = ref_fn(t)
+            e = est.estimate(t)
+            if e.status in (STATUS_OK, STATUS_PREDICTING):
+                p_est, v_est = e.pos_ned, e.vel_ned
+            else:       # no mocap yet / lost: fly on the reference (open loop hover)
+                p_est, v_est = ref.pos_ned, ref.vel_ned
+            pos_out = pc.update(dt_pos, p_est, v_est, ref.pos_ned, ref.vel_ned, ref.acc_ned,
+                                ref.yaw_rad)
+            alpha_cmd = ref.alpha_rad
+            fold_est.command_alpha(alpha_cmd)
+            plant.fold.command_alpha(alpha_cmd)
+        # -- attitude controller + mixer --------------------------------------------------
+        if k % n_att == 0:
+            sample = imu.sample(t, plant.R_fc, plant.omega_fc, plant.specific_force_fc())
+            out = ac.update(dt_att, sample.R_fc, sample.gyro_frd, fold_est.alpha_rad,
+                            pos_out.R_des, pos_out.f_des_ned)
+            if out.rotor_thrusts_n is not None:
+                rotor_cmd = out.rotor_thrusts_n
+                sat = out.saturated
+            else:
+                rotor_cmd = mixer.mix(mixer.normalize(out.thrust_n, out.torque_frd))
+                sat = mixer.last_saturated
+            plant.set_command(rotor_cmd)
+            n_sat += bool(sat)
+            n_att_updates += 1
+        # -- log ---------------------------------------------------------------------------
+        if k % n_log == 0:
+            y = plant.y
+            L_t[row] = t
+            L["pos"][row] = y[0:3]
+            L["vel"][row] = y[3:6]
+            L["quat"][row] = y[6:10]
+            L["euler"][row] = euler_frd_from_R(plant.R)
+            L["pos_des"][row] = ref.pos_ned
+            L["vel_des"][row] = ref.vel_ned
+            L["thr"][row] = plant.thrusts
+            L["cmd"][row] = rotor_cmd
+            L_alpha[row] = plant.fold.alpha_rad
+            L_alpha_des[row] = alpha_cmd
+            L_alpha_est[row] = fold_est.alpha_rad
+            L_sat[row] = sat
+            if len(plant.boxes):
+                L_clear[row] = plant.clearance_m()
+            row += 1
+        if k == n_steps:
+            break
+        plant.advance(1)
+        fold_est.step(h)
+        if plant.crashed:
+            crash_time = plant.t
+            if stop_on_crash:
+                break
+    sl = slice(0, row)
+    return ClosedLoopResult(
+        controller, L_t[sl], L["pos"][sl], L["pos_des"][sl], L["vel"][sl], L["vel_des"][sl],
+        L["quat"][sl], L["euler"][sl], L_alpha[sl], L_alpha_des[sl], L_alpha_est[sl],
+        L["thr"][sl], L["cmd"][sl], L_sat[sl], L_clear[sl], bool(plant.crashed), crash_time,
+        plant.crash_reason, n_sat / max(1, n_att_updates), n_att_updates,
+        mocap.n_dropped / max(1, mocap.n_sampled), world=bool(len(plant.boxes)))

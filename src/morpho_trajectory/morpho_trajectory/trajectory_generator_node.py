@@ -1,0 +1,179 @@
+"""ROS 2 node `trajectory_generator`: mission (or planned world) -> setpoints at a fixed rate.
+
+Thin shell over :mod:`morpho_trajectory`. On start-up it loads ``mission_file`` or plans
+one from ``world_file`` (a bad file stops the node with exit code 2, naming the field).
+Before the start it streams only the fold setpoint of the mission's first waypoint (fold
+on the ground). It starts on the ``/morpho/trajectory/start`` service (std_srvs/Trigger)
+or, with ``auto_start``, once the PX4 status reports armed and OFFBOARD. At the start it
+prepends a take-off segment from the current odometry position to the first waypoint,
+streams ``/morpho/trajectory/setpoint`` and ``/morpho/fold/setpoint`` at ``rate_hz``,
+holds the final point at the end and reports ``complete`` on ``/morpho/trajectory/status``.
+"""
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import replace
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from morpho_model.config import ConfigError
+from morpho_model.vehicle import load_vehicle
+from morpho_msgs_py import convert
+from morpho_msgs_py.diagnostics import status_msg, status_values
+from morpho_msgs_py.node_params import ParameterError, declare, run_node
+from morpho_msgs_py.qos import qos_for
+
+from .mission import Waypoint, load_mission, resolved_yaw_alpha
+from .trajectory import solve_mission
+
+WAITING, RUNNING, COMPLETE = "waiting", "running", "complete"
+
+
+def with_takeoff(mission, pos_ned, takeoff_speed_mps: float, min_time_s: float):
+    """The mission with a first segment from ``pos_ned`` to its first waypoint.
+
+    Given waypoint times are shifted by the take-off duration, max(min_time_s, 1.5 d / v).
+    The take-off waypoint keeps the first waypoint's yaw and fold angle.
+    """
+    first = mission.waypoints[0]
+    d = float(np.linalg.norm(np.asarray(first.pos_ned) - np.asarray(pos_ned)))
+    t_to = max(min_time_s, 1.5 * d / takeoff_speed_mps)
+    yaw, alpha = resolved_yaw_alpha(mission, mission.alpha_rad or 0.0)
+    shifted = [replace(w, t=None if w.t is None else w.t + t_to) for w in mission.waypoints]
+    if shifted[0].t is None:
+        shifted[0] = replace(shifted[0], t=t_to)
+    takeoff = Waypoint(tuple(float(x) for x in pos_ned), t=0.0, yaw_rad=float(yaw[0]), alpha_rad=float(alpha[0]))
+    return replace(mission, waypoints=[takeoff] + shifted, start_vel_ned=None)
+
+
+class TrajectoryGeneratorNode(Node):
+    def __init__(self):
+        super().__init__("trajectory_generator")
+        vehicle_file = declare(self, "vehicle_file", "", "vehicle YAML ('' = the shipped MorphoCopter 4-2)")
+        mission_file = declare(self, "mission_file", "", "mission YAML to fly (or set world_file)")
+        world_file = declare(self, "world_file", "", "world YAML to plan a narrow-gap mission through")
+        margin = declare(self, "margin_m", 0.03, "planner safety margin around the real footprint [m]", lo=0.0, hi=1.0)
+        alpha = declare(self, "alpha_rad", -1.0, "mission-level fold angle override (-1 = use the file's)", lo=-1.0, hi=math.pi / 2 + 1e-4)
+        rate = declare(self, "rate_hz", 100.0, "setpoint rate [Hz]", lo=10.0, hi=1000.0)
+        self.auto_start = declare(self, "auto_start", True, "start once PX4 reports armed + OFFBOARD")
+        self.takeoff_speed = declare(self, "takeoff_speed_mps", 0.5, "average speed of the take-off segment [m/s]", lo=0.05, hi=5.0)
+        self.takeoff_min_s = declare(self, "takeoff_min_time_s", 3.0, "shortest take-off segment [s]", lo=0.5, hi=60.0)
+        try:
+            self.vehicle = load_vehicle(vehicle_file or None)
+        except ConfigError as exc:
+            raise ParameterError(self.get_name(), "vehicle_file", vehicle_file, str(exc)) from None
+        if bool(mission_file) == bool(world_file):
+            raise ParameterError(self.get_name(), "mission_file", mission_file,
+                                 "set exactly one of mission_file and world_file")
+        try:
+            if mission_file:
+                self.mission = load_mission(mission_file)
+                source = mission_file
+            else:
+                from .planner import plan
+                from .world import load_world
+
+                self.mission = plan(load_world(world_file), self.vehicle, margin_m=margin)
+                source = f"plan of {world_file}"
+            if alpha >= 0.0:
+                self.mission = self.mission.with_default_alpha(alpha)
+            self.trajectory = solve_mission(self.mission, self.vehicle)   # validates it flies
+        except (ConfigError, ValueError) as exc:
+            name = "mission_file" if mission_file else "world_file"
+            raise ParameterError(self.get_name(), name, mission_file or world_file, str(exc)) from None
+        _, alphas = resolved_yaw_alpha(self.mission, self.mission.alpha_rad or 0.0)
+        self.alpha0 = float(alphas[0])
+        self.state = WAITING
+        self.t_start = None
+        self.odom = None
+        self.px4 = {}
+        self.dt = 1.0 / rate
+        self.sp_pub = self.create_publisher(MultiDOFJointTrajectory, "/morpho/trajectory/setpoint",
+                                            qos_for("/morpho/trajectory/setpoint"))
+        self.fold_pub = self.create_publisher(JointState, "/morpho/fold/setpoint", qos_for("/morpho/fold/setpoint"))
+        self.status_pub = self.create_publisher(DiagnosticArray, "/morpho/trajectory/status",
+                                                qos_for("/morpho/trajectory/status"))
+        self.create_subscription(Odometry, "/morpho/odometry", self.on_odom, qos_for("/morpho/odometry"))
+        self.create_subscription(DiagnosticArray, "/morpho/px4/status", self.on_px4, qos_for("/morpho/px4/status"))
+        self.create_service(Trigger, "/morpho/trajectory/start", self.on_start_srv)
+        self.create_timer(self.dt, self.on_timer)
+        self.create_timer(0.5, self.publish_status)
+        self.get_logger().info(f"{source}: {len(self.mission.waypoints)} waypoints, "
+                               f"{self.trajectory.duration_s:.1f} s; waiting for start")
+
+    def now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def on_odom(self, msg) -> None:
+        try:
+            self.odom = convert.odometry_from_msg(msg)
+        except convert.NonFiniteMessage as exc:
+            self.get_logger().warn(f"odometry rejected: {exc}", throttle_duration_sec=1.0)
+
+    def on_px4(self, msg) -> None:
+        self.px4 = status_values(msg)
+        if (self.auto_start and self.state == WAITING and self.px4.get("armed") == "True"
+                and self.px4.get("offboard") == "True"):
+            ok, why = self.start()
+            if not ok:
+                self.get_logger().warn(f"auto start failed: {why}", throttle_duration_sec=2.0)
+
+    def on_start_srv(self, request, response):
+        response.success, response.message = self.start()
+        return response
+
+    def start(self) -> tuple[bool, str]:
+        if self.state != WAITING:
+            return False, f"already {self.state}"
+        if self.odom is None:
+            return False, "no odometry yet: cannot plan the take-off"
+        mission = with_takeoff(self.mission, self.odom.pos_ned, self.takeoff_speed, self.takeoff_min_s)
+        try:
+            self.trajectory = solve_mission(mission, self.vehicle)
+        except (ConfigError, ValueError) as exc:
+            return False, f"take-off segment does not fly: {exc}"
+        self.t_start = self.now_s()
+        self.state = RUNNING
+        msg = f"started: {self.trajectory.duration_s:.1f} s including take-off"
+        self.get_logger().info(msg)
+        return True, msg
+
+    def on_timer(self) -> None:
+        now = self.now_s()
+        if self.state == WAITING:
+            self.fold_pub.publish(convert.fold_to_msg(now, self.alpha0, 0.0))
+            return
+        t = now - self.t_start
+        if t >= self.trajectory.duration_s and self.state == RUNNING:
+            self.state = COMPLETE
+            self.get_logger().info("trajectory complete: holding the final point")
+            self.publish_status()
+        s = self.trajectory.sample(min(t, self.trajectory.duration_s))
+        hold = self.state == COMPLETE
+        self.sp_pub.publish(convert.trajectory_setpoint_to_msg(convert.TrajectorySetpoint(
+            now, s.pos_ned, np.zeros(3) if hold else s.vel_ned, np.zeros(3) if hold else s.acc_ned,
+            s.yaw_rad, 0.0 if hold else s.yaw_rate_rad_s)))
+        self.fold_pub.publish(convert.fold_to_msg(now, s.alpha_rad, 0.0 if hold else s.alpha_rate_rad_s))
+
+    def publish_status(self) -> None:
+        now = self.now_s()
+        t = 0.0 if self.t_start is None else now - self.t_start
+        dur = self.trajectory.duration_s
+        self.status_pub.publish(status_msg(now, "trajectory_generator", "ok", self.state, {
+            "state": self.state, "t_s": f"{min(t, dur):.3f}", "duration_s": f"{dur:.3f}",
+            "progress": f"{min(1.0, t / dur) if dur > 0 else 1.0:.3f}"}))
+
+
+def main(args=None) -> int:
+    return run_node(TrajectoryGeneratorNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -87,7 +87,7 @@ class AttitudeOutput:
 
 def _finite(name: str, value, shape) -> np.ndarray:
     a = np.asarray(value, dtype=float)
-    if a.shape != shape or not np.all(np.isfinite(a)):
+    if a.shape != shape or not math.isfinite(float(a.sum())):   # a finite sum: all finite
         raise ValueError(f"{name} must be finite with shape {shape}, got {value!r}")
     return a
 

@@ -64,7 +64,7 @@ class PositionOutput:
 
 def _finite_vec(name: str, v, n: int = 3) -> np.ndarray:
     a = np.asarray(v, dtype=float).reshape(-1)
-    if a.shape != (n,) or not np.all(np.isfinite(a)):
+    if a.shape != (n,) or not math.isfinite(float(a.sum())):   # a finite sum: all finite
         raise ValueError(f"{name} must be {n} finite numbers, got {v!r}")
     return a
 

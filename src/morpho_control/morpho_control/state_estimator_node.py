@@ -95,8 +95,11 @@ class StateEstimatorNode(Node):
     def on_watchdog(self) -> None:
         e = self.est.estimate(self.now_s())
         if e.status != self.last_status:
-            log = self.get_logger().info if e.status == STATUS_OK else self.get_logger().warn
-            log(f"mocap status: {e.status} (age {e.age_s:.3f} s)")
+            text = f"mocap status: {e.status} (age {e.age_s:.3f} s)"
+            if e.status == STATUS_OK:
+                self.get_logger().info(text)
+            else:
+                self.get_logger().warn(text)
             self.last_status = e.status
         if e.status == STATUS_PREDICTING:
             self.publish(e)

@@ -29,15 +29,15 @@ def test_enu_pose_becomes_ned_odometry_and_nan_is_dropped(processes, ros_probe):
         pub.publish(convert.pose_to_msg(t0 + k / 120, pos, [0, 0, 0, 1], "world"))
         ros_probe.spin_for(1 / 120)
     bad = convert.pose_to_msg(t0 + 41 / 120, [math.nan, 0, 0], [0, 0, 0, 1], "world")
-    n_before = None
-    assert ros_probe.spin_until(lambda: len(got) >= 30, 10.0), processes.log_text(node)
-    n_before = len(got)
+    stamps = lambda: {round(convert.odometry_from_msg(o).t, 6) for o in got}
+    assert ros_probe.spin_until(lambda: round(t0 + 39 / 120, 6) in stamps(), 10.0), processes.log_text(node)
     pub.publish(bad)
     ros_probe.spin_for(0.2)
     assert node.poll() is None, processes.log_text(node)
-    d = convert.odometry_from_msg(got[n_before - 1])
+    t_last = t0 + 39 / 120   # the odometry stamped with the last pose (others are predictions)
+    d = next(o for o in map(convert.odometry_from_msg, got) if abs(o.t - t_last) < 1e-6)
     assert got[-1].header.frame_id == "map_ned" and got[-1].child_frame_id == "base_link_frd"
-    assert d.pos_ned[1] == pytest.approx(1.0 + 0.01 * (n_before - 1), abs=0.05)   # east
+    assert d.pos_ned[1] == pytest.approx(1.39, abs=0.02)                         # east (last pose)
     assert d.pos_ned[0] == pytest.approx(2.0, abs=0.01)                          # north
     assert d.pos_ned[2] == pytest.approx(-1.2, abs=0.01)                         # up = -down
     assert d.vel_ned[1] == pytest.approx(1.2, abs=0.3)                           # 0.01 m per 1/120 s

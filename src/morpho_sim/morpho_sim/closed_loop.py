@@ -261,7 +261,7 @@ def run_closed_loop(vehicle, reference, duration_s: float | None = None, *,
             plant.fold.command_alpha(alpha_cmd)
         # -- attitude controller + mixer --------------------------------------------------
         if k % n_att == 0:
-            sample = imu.sample(t, plant.R_fc, plant.omega_fc, plant.specific_force_fc())
+            sample = imu.sample(t, plant.R_fc, plant.omega_fc)
             out = ac.update(dt_att, sample.R_fc, sample.gyro_frd, fold_est.alpha_rad,
                             pos_out.R_des, pos_out.f_des_ned)
             if out.rotor_thrusts_n is not None:

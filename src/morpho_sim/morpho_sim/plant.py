@@ -44,8 +44,9 @@ Physics
   (``geometry.footprint_diameter_m``) with a box of the world. A crashed plant stops.
 
 The wrench and inertia depend on alpha only; they are tabulated over the fold range at
-construction (1001 points, linear interpolation: relative error < 1e-6) so that the
-physics step stays cheap.
+construction (257 points over [alpha_min, alpha_max], linear interpolation: relative
+error ~1e-5, checked by the tests against the model) so that the physics step stays cheap;
+tables are cached per vehicle and options.
 """
 from __future__ import annotations
 
@@ -62,7 +63,9 @@ from .disturbances import Drag, total_force_torque, total_wind
 
 __all__ = ["Plant", "PlantState", "overlap_fraction", "world_boxes"]
 
-_TABLE_N = 1001
+_TABLE_N = 257
+#: tables already built, keyed by the vehicle's repr and the options that shape them
+_TABLE_CACHE: dict = {}
 
 
 def overlap_fraction(distance_m: float, diameter_m: float) -> float:
@@ -212,10 +215,16 @@ class Plant:
         lo, hi = self.vehicle.fold.alpha_min_rad, self.vehicle.fold.alpha_max_rad
         self._a_lo, self._a_hi = lo, hi
         self._a_step = (hi - lo) / (_TABLE_N - 1)
-        grid = np.linspace(lo, hi, _TABLE_N)
-        self._W_tab = np.stack([self.wrench_matrix(a) for a in grid])
-        self._Jinv_tab = np.stack([np.linalg.inv(self.inertia_frd(a)) for a in grid])
-        self._rc_tab = np.stack([self.com_offset_frd(a) for a in grid])
+        key = (repr(self.vehicle), self.overlap_lift_loss, self._com_offsets, self._mu)
+        if key not in _TABLE_CACHE:
+            grid = np.linspace(lo, hi, _TABLE_N)
+            _TABLE_CACHE[key] = (
+                np.stack([self.wrench_matrix(a) for a in grid]),
+                np.stack([np.linalg.inv(self.inertia_frd(a)) for a in grid]),
+                np.stack([self.com_offset_frd(a) for a in grid]))
+            if len(_TABLE_CACHE) > 32:
+                _TABLE_CACHE.pop(next(iter(_TABLE_CACHE)))
+        self._W_tab, self._Jinv_tab, self._rc_tab = _TABLE_CACHE[key]
         self._alpha_cached = None
 
     def _tables_at(self, alpha: float):

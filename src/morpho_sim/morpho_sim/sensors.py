@@ -34,14 +34,18 @@ __all__ = ["Imu", "ImuSample", "Mocap", "MocapSample", "small_rotation"]
 
 
 def small_rotation(rotvec) -> np.ndarray:
-    """Rotation matrix exp(hat(rotvec)) (Rodrigues)."""
-    r = np.asarray(rotvec, dtype=float)
-    th = float(np.linalg.norm(r))
-    if th < 1e-12:
+    """Rotation matrix exp(hat(rotvec)) (Rodrigues), plain-float arithmetic."""
+    x, y, z = float(rotvec[0]), float(rotvec[1]), float(rotvec[2])
+    th2 = x * x + y * y + z * z
+    if th2 < 1e-24:
         return np.eye(3)
-    k = r / th
-    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    return np.eye(3) + math.sin(th) * K + (1.0 - math.cos(th)) * (K @ K)
+    th = math.sqrt(th2)
+    a = math.sin(th) / th
+    b = (1.0 - math.cos(th)) / th2
+    return np.array([
+        [1.0 - b * (y * y + z * z), b * x * y - a * z, b * x * z + a * y],
+        [b * x * y + a * z, 1.0 - b * (x * x + z * z), b * y * z - a * x],
+        [b * x * z - a * y, b * y * z + a * x, 1.0 - b * (x * x + y * y)]])
 
 
 def _nonneg(name, v) -> float:
@@ -56,7 +60,7 @@ class ImuSample:
     t: float
     R_fc: np.ndarray          # attitude estimate, FC FRD -> NED
     gyro_frd: np.ndarray      # rad/s, FC frame
-    accel_frd: np.ndarray     # specific force m/s^2, FC frame
+    accel_frd: np.ndarray | None   # specific force m/s^2, FC frame (None if not asked)
 
     @property
     def quat_fc_xyzw(self) -> np.ndarray:
@@ -89,14 +93,20 @@ class Imu:
         off = rng.normal(0.0, a_o, 3) * np.array([1.0, 1.0, 0.5]) if self.noise else np.zeros(3)
         self._R_offset = small_rotation(off)
 
-    def sample(self, t: float, R_fc_true: np.ndarray, omega_fc_true, specific_force_fc) -> ImuSample:
-        """One IMU + attitude-estimate sample from the true FC-frame quantities."""
+    def sample(self, t: float, R_fc_true: np.ndarray, omega_fc_true,
+               specific_force_fc=None) -> ImuSample:
+        """One IMU + attitude-estimate sample from the true FC-frame quantities.
+
+        ``specific_force_fc`` may be None when the accelerometer is not needed (the
+        controllers use attitude and rates only); ``accel_frd`` is then None.
+        """
         if not self.noise:
             return ImuSample(t, np.array(R_fc_true, dtype=float), np.array(omega_fc_true, dtype=float),
-                             np.array(specific_force_fc, dtype=float))
+                             None if specific_force_fc is None else np.array(specific_force_fc, dtype=float))
         n = self._rng.normal(0.0, 1.0, 9)
         gyro = np.asarray(omega_fc_true) + self.gyro_bias + self.gyro_noise * n[0:3]
-        acc = np.asarray(specific_force_fc) + self.accel_bias + self.accel_noise * n[3:6]
+        acc = (None if specific_force_fc is None else
+               np.asarray(specific_force_fc) + self.accel_bias + self.accel_noise * n[3:6])
         R = self._R_offset @ small_rotation(self.att_noise * n[6:9]) @ np.asarray(R_fc_true)
         # (error expressed in the world frame, like an EKF's tilt error)
         return ImuSample(t, R, gyro, acc)

@@ -286,7 +286,7 @@ class Runner:
             self.wait_ready(p, timeout=45.0)
         self.log("all nodes up; waiting for the MAVLink link")
         deadline = time.monotonic() + 30.0
-        while self.state["px4"].get("link") != "ok":
+        while self.state["px4"].get("link") != "up":
             self.spin(0.1)
             self.check_processes()
             if time.monotonic() > deadline:
@@ -306,7 +306,7 @@ class Runner:
             self.spin(0.05)
             self.check_processes()
             px4, traj = self.state["px4"], self.state["traj"]
-            if px4.get("armed") == "True" and not self.flying:
+            if px4.get("armed") == "true" and not self.flying:
                 self.flying = True
                 self.log(f"armed (mode {px4.get('mode', '?')})")
             if traj.get("state") == "complete" and complete_at is None:
@@ -345,11 +345,11 @@ class Runner:
             if future.done() and future.result() is not None:
                 self.log(f"land: {future.result().message}")
         deadline = time.monotonic() + 20.0 / self.args.speed + 5.0
-        while self.state["px4"].get("armed") == "True" and time.monotonic() < deadline:
+        while self.state["px4"].get("armed") == "true" and time.monotonic() < deadline:
             self.spin(0.1)
             if any(not p.alive() for p in self.procs if p.spec.name in ("sim", "px4_bridge")):
                 break
-        self.log("disarmed" if self.state["px4"].get("armed") != "True" else "still armed after the land timeout")
+        self.log("disarmed" if self.state["px4"].get("armed") != "true" else "still armed after the land timeout")
 
     def shutdown(self) -> None:
         for p in reversed(self.procs):

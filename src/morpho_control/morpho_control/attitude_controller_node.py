@@ -13,14 +13,12 @@ the IMU is stale it publishes nothing (the bridge then stops forwarding and land
 """
 from __future__ import annotations
 
-import math
 import sys
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
-from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import Imu, JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -33,7 +31,7 @@ from morpho_msgs_py.node_params import ParameterError, declare, on_set, run_node
 from morpho_msgs_py.qos import qos_for
 
 from .attitude import CONTROLLERS, AttitudeController, AttitudeGains
-from .frames import R_body_from_imu
+from .loops import AttitudeLoop
 
 
 class AttitudeControllerNode(Node):
@@ -58,21 +56,14 @@ class AttitudeControllerNode(Node):
                 self.gain_specs[pname] = {"default": float(default), "lo": 0.0, "hi": 100.0}
         self.ctrl = AttitudeController(self.vehicle, self.mode, self._gains())
         on_set(self, {k: (lambda v, k=k: self._set_gain(k, v)) for k in self.gain_specs}, self.gain_specs)
-        self.B0 = effectiveness_matrix(0.0, self.vehicle)
-        self.dt = 1.0 / rate
-        self.imu = None
-        self.imu_rx = None
-        self.sp = None
-        self.sp_rx = None
-        self.alpha = 0.0
-        self.armed = None
-        self.in_failsafe = False
+        self.loop = AttitudeLoop(self.ctrl, rate, effectiveness_matrix(0.0, self.vehicle), self.sp_timeout,
+                                 self.imu_timeout, self.failsafe_thrust)
         self.pub = self.create_publisher(WrenchStamped, "/morpho/wrench/setpoint", qos_for("/morpho/wrench/setpoint"))
         self.create_subscription(MultiDOFJointTrajectory, "/morpho/attitude/setpoint", self.on_sp, qos_for("/morpho/attitude/setpoint"))
         self.create_subscription(Imu, "/morpho/imu", self.on_imu, qos_for("/morpho/imu"))
         self.create_subscription(JointState, "/morpho/fold/state", self.on_fold, qos_for("/morpho/fold/state"))
         self.create_subscription(DiagnosticArray, "/morpho/px4/status", self.on_status, qos_for("/morpho/px4/status"))
-        self.create_timer(self.dt, self.on_timer)
+        self.create_timer(1.0 / rate, self.on_timer)
         if self.mode == "allocation":
             self.get_logger().info("allocation: publishing B(0) T_alloc, the wrench PX4's fixed mixer turns into T_alloc")
 
@@ -94,69 +85,43 @@ class AttitudeControllerNode(Node):
 
     def on_sp(self, msg) -> None:
         try:
-            self.sp = convert.attitude_setpoint_from_msg(msg)
-            self.sp_rx = self.now_s()
+            sp = convert.attitude_setpoint_from_msg(msg)
         except convert.NonFiniteMessage as exc:
             self.get_logger().warn(f"attitude setpoint rejected: {exc}", throttle_duration_sec=1.0)
+            return
+        self.loop.on_setpoint(self.now_s(), sp.R_des, sp.f_des_over_m_ned)
 
     def on_imu(self, msg) -> None:
         try:
-            self.imu = convert.imu_from_msg(msg)
-            self.imu_rx = self.now_s()
+            _, q, w, _ = convert.imu_from_msg(msg)
         except convert.NonFiniteMessage as exc:
             self.get_logger().warn(f"IMU rejected: {exc}", throttle_duration_sec=1.0)
+            return
+        self.loop.on_imu(self.now_s(), q, w)
 
     def on_fold(self, msg) -> None:
         try:
-            _, self.alpha, _ = convert.fold_from_msg(msg)
+            self.loop.on_fold(convert.fold_from_msg(msg)[1])
         except convert.NonFiniteMessage as exc:
             self.get_logger().warn(f"fold state rejected: {exc}", throttle_duration_sec=1.0)
 
     def on_status(self, msg) -> None:
         armed = status_values(msg).get("armed")
         if armed is not None:
-            self.armed = armed == "True"
-
-    def _safe_setpoint(self, R_fc: np.ndarray):
-        """Level attitude at the current body yaw, failsafe_thrust_fraction of hover."""
-        R_body = R_body_from_imu(R_fc, self.alpha)
-        yaw = math.atan2(R_body[1, 0], R_body[0, 0])
-        R_des = Rotation.from_euler("z", yaw).as_matrix()
-        f = np.array([0.0, 0.0, -self.failsafe_thrust * self.vehicle.weight_n])
-        return R_des, f
+            self.loop.on_armed(armed == "true")
 
     def on_timer(self) -> None:
         now = self.now_s()
-        if self.imu is None or now - self.imu_rx > self.imu_timeout:
-            return
-        _, q_fc, w_fc, _ = self.imu
-        R_fc = Rotation.from_quat(q_fc).as_matrix()
-        if self.sp is not None and now - self.sp_rx <= self.sp_timeout:
-            R_des, f_des = self.sp.R_des, self.sp.f_des_over_m_ned * self.vehicle.mass_kg
-            if self.in_failsafe:
-                self.get_logger().info("attitude setpoints back: leaving the safe output")
-                self.in_failsafe = False
-        else:
-            if self.sp is None:
-                return          # nothing commanded yet: no output before the first setpoint
-            if not self.in_failsafe:
-                self.get_logger().error(f"attitude setpoint stale (> {self.sp_timeout} s): level, "
-                                        f"{self.failsafe_thrust:.2f} x hover thrust")
-                self.in_failsafe = True
-            R_des, f_des = self._safe_setpoint(R_fc)
-        if self.armed is False:
-            self.ctrl.reset()
         try:
-            out = self.ctrl.update(self.dt, R_fc, w_fc, self.alpha, R_des, f_des)
+            cmd = self.loop.tick(now)
         except ValueError as exc:
             self.get_logger().error(f"attitude controller rejected its input: {exc}", throttle_duration_sec=1.0)
             return
-        if out.rotor_thrusts_n is not None:
-            w = self.B0 @ out.rotor_thrusts_n
-            thrust, torque = float(w[0]), w[1:]
-        else:
-            thrust, torque = out.thrust_n, out.torque_frd
-        self.pub.publish(convert.wrench_to_msg(now, thrust, torque))
+        for event in self.loop.events:
+            self.get_logger().warn(event)
+        self.loop.events.clear()
+        if cmd is not None:
+            self.pub.publish(convert.wrench_to_msg(now, cmd.thrust_n, cmd.torque_frd))
 
 
 def main(args=None) -> int:

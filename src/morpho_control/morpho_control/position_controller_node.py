@@ -23,6 +23,7 @@ from morpho_msgs_py.diagnostics import status_values
 from morpho_msgs_py.node_params import ParameterError, declare, on_set, run_node
 from morpho_msgs_py.qos import qos_for
 
+from .loops import PositionLoop, PositionTargets
 from .position import PositionController, PositionGains
 
 
@@ -49,21 +50,15 @@ class PositionControllerNode(Node):
         self.ctrl = PositionController(self.vehicle, self._gains())
         on_set(self, {k: (lambda v, k=k: self._set_gain(k, v)) for k in self.gain_specs}, self.gain_specs)
 
-        self.odom = None
-        self.odom_rx = None
-        self.sp = None
-        self.sp_rx = None
-        self.hold = None
-        self.armed = None
-        self.dt = 1.0 / rate
+        self.loop = PositionLoop(self.ctrl, rate, self.odom_timeout, self.sp_timeout)
+        self.was_publishing = False
         self.pub = self.create_publisher(MultiDOFJointTrajectory, "/morpho/attitude/setpoint",
                                          qos_for("/morpho/attitude/setpoint"))
         self.create_subscription(Odometry, "/morpho/odometry", self.on_odom, qos_for("/morpho/odometry"))
         self.create_subscription(MultiDOFJointTrajectory, "/morpho/trajectory/setpoint", self.on_sp,
                                  qos_for("/morpho/trajectory/setpoint"))
         self.create_subscription(DiagnosticArray, "/morpho/px4/status", self.on_status, qos_for("/morpho/px4/status"))
-        self.create_timer(self.dt, self.on_timer)
-        self.was_publishing = False
+        self.create_timer(1.0 / rate, self.on_timer)
 
     def _gains(self) -> PositionGains:
         G = self.gains
@@ -82,59 +77,42 @@ class PositionControllerNode(Node):
 
     def on_odom(self, msg: Odometry) -> None:
         try:
-            self.odom = convert.odometry_from_msg(msg)
-            self.odom_rx = self.now_s()
+            o = convert.odometry_from_msg(msg)
         except convert.NonFiniteMessage as exc:
             self.get_logger().warn(f"odometry rejected: {exc}", throttle_duration_sec=1.0)
+            return
+        self.loop.on_odometry(self.now_s(), o.pos_ned, o.vel_ned, o.quat_xyzw)
 
     def on_sp(self, msg: MultiDOFJointTrajectory) -> None:
         try:
-            self.sp = convert.trajectory_setpoint_from_msg(msg)
-            self.sp_rx = self.now_s()
+            sp = convert.trajectory_setpoint_from_msg(msg)
         except convert.NonFiniteMessage as exc:
             self.get_logger().warn(f"trajectory setpoint rejected: {exc}", throttle_duration_sec=1.0)
+            return
+        self.loop.on_setpoint(self.now_s(), PositionTargets(sp.pos_ned, sp.vel_ned, sp.acc_ned, sp.yaw_rad))
 
     def on_status(self, msg: DiagnosticArray) -> None:
         armed = status_values(msg).get("armed")
         if armed is not None:
-            self.armed = armed == "True"
+            self.loop.on_armed(armed == "true")
 
     def on_timer(self) -> None:
         now = self.now_s()
-        if self.odom is None or now - self.odom_rx > self.odom_timeout:
+        try:
+            cmd = self.loop.tick(now)
+        except ValueError as exc:
+            self.get_logger().error(f"position controller rejected its input: {exc}", throttle_duration_sec=1.0)
+            return
+        for event in self.loop.events:
+            self.get_logger().info(event)
+        self.loop.events.clear()
+        if cmd is None:
             if self.was_publishing:
                 self.get_logger().error("odometry stale: attitude setpoints stopped")
                 self.was_publishing = False
             return
-        o = self.odom
-        if self.sp is not None and now - self.sp_rx <= self.sp_timeout:
-            sp = self.sp
-            self.hold = None
-        else:
-            if self.hold is None:
-                src = self.sp if self.sp is not None else None
-                pos = src.pos_ned if src is not None else o.pos_ned
-                yaw = src.yaw_rad if src is not None else float(np.arctan2(
-                    *_yaw_vec(o.quat_xyzw)))
-                self.hold = convert.TrajectorySetpoint(now, pos.copy(), np.zeros(3), np.zeros(3), yaw)
-                self.get_logger().info(f"no fresh trajectory setpoint: holding {np.round(pos, 3).tolist()}")
-            sp = self.hold
-        if self.armed is False:
-            self.ctrl.reset()
-        try:
-            out = self.ctrl.update(self.dt, o.pos_ned, o.vel_ned, sp.pos_ned, sp.vel_ned, sp.acc_ned, sp.yaw_rad)
-        except ValueError as exc:
-            self.get_logger().error(f"position controller rejected its input: {exc}", throttle_duration_sec=1.0)
-            return
-        self.pub.publish(convert.attitude_setpoint_to_msg(
-            convert.AttitudeSetpoint(now, out.R_des, out.f_des_ned / self.vehicle.mass_kg)))
+        self.pub.publish(convert.attitude_setpoint_to_msg(convert.AttitudeSetpoint(now, cmd.R_des, cmd.f_des_over_m_ned)))
         self.was_publishing = True
-
-
-def _yaw_vec(q_xyzw):
-    """(sin yaw, cos yaw) of a body->NED quaternion, for arctan2."""
-    x, y, z, w = q_xyzw
-    return 2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)
 
 
 def main(args=None) -> int:

@@ -74,18 +74,28 @@ def _sample_to_reference(s) -> Reference:
 
 
 def as_reference(ref):
-    """(callable t -> Reference, duration_s or None) from a callable or a Trajectory."""
+    """(function ts -> list of Reference, duration_s or None) from a callable or a Trajectory.
+
+    A morpho_trajectory Trajectory is sampled in one vectorised call (``sample_many``);
+    a plain callable ``t -> sample`` is called per time.
+    """
     duration = None
     for name in ("duration_s", "duration", "t_end", "t_final"):
         d = getattr(ref, name, None)
         if d is not None:
             duration = float(d() if callable(d) else d)
             break
-    if hasattr(ref, "sample"):
-        return (lambda t: _sample_to_reference(ref.sample(t))), duration
-    if callable(ref):
-        return (lambda t: _sample_to_reference(ref(t))), duration
-    raise TypeError(f"reference must be callable or have sample(t), got {type(ref).__name__}")
+    if hasattr(ref, "sample_many"):
+        def table(ts):
+            d = ref.sample_many(np.asarray(ts, dtype=float))
+            return [Reference(d["pos_ned"][i], d["vel_ned"][i], d["acc_ned"][i],
+                              float(d["yaw_rad"][i]), float(d["alpha_rad"][i]))
+                    for i in range(len(ts))]
+        return table, duration
+    f = ref.sample if hasattr(ref, "sample") else ref
+    if not callable(f):
+        raise TypeError(f"reference must be callable or have sample(t), got {type(ref).__name__}")
+    return (lambda ts: [_sample_to_reference(f(float(t))) for t in ts]), duration
 
 
 @dataclass
@@ -188,7 +198,7 @@ def run_closed_loop(vehicle, reference, duration_s: float | None = None, *,
     """
     if controller not in CONTROLLERS:
         raise ValueError(f"controller must be one of {CONTROLLERS}, got {controller!r}")
-    ref_fn, ref_duration = as_reference(reference)
+    ref_table, ref_duration = as_reference(reference)
     duration = duration_s if duration_s is not None else ref_duration
     if duration is None or not (math.isfinite(duration) and duration > 0):
         raise ValueError(f"duration_s must be a positive number of seconds, got {duration!r}")
@@ -202,7 +212,9 @@ def run_closed_loop(vehicle, reference, duration_s: float | None = None, *,
 
     plant = Plant(vehicle, physics_hz, seed, drag=drag, disturbances=disturbances, world=world,
                   **(plant_kwargs or {}))
-    r0 = ref_fn(0.0)
+    n_steps = int(round(duration * physics_hz))
+    refs = ref_table(np.arange(n_steps // n_pos + 1) * (n_pos / physics_hz))
+    r0 = refs[0]
     p0 = r0.pos_ned if initial_pos_ned is None else np.asarray(initial_pos_ned, dtype=float)
     a0 = r0.alpha_rad if initial_alpha_rad is None else float(initial_alpha_rad)
     plant.reset(p0, r0.yaw_rad, a0)
@@ -217,7 +229,6 @@ def run_closed_loop(vehicle, reference, duration_s: float | None = None, *,
     h = 1.0 / physics_hz
     dt_att = 1.0 / attitude_hz
     dt_pos = 1.0 / position_hz
-    n_steps = int(round(duration * physics_hz))
     n_rows = n_steps // n_log + 1
     L = {k: np.zeros((n_rows, w)) for k, w in (
         ("pos", 3), ("pos_des", 3), ("vel", 3), ("vel_des", 3), ("quat", 4), ("euler", 3),
@@ -248,7 +259,7 @@ def run_closed_loop(vehicle, reference, duration_s: float | None = None, *,
             est.on_pose(s.stamp_s, s.pos_ned, s.quat_xyzw)
         # -- position controller (and fold command) -------------------------------------
         if k % n_pos == 0:
-            ref = ref_fn(t)
+            ref = refs[k // n_pos]
             e = est.estimate(t)
             if e.status in (STATUS_OK, STATUS_PREDICTING):
                 p_est, v_est = e.pos_ned, e.vel_ned

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import math
 import sys
-from dataclasses import replace
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -30,27 +29,11 @@ from morpho_msgs_py.diagnostics import status_msg, status_values
 from morpho_msgs_py.node_params import ParameterError, declare, run_node
 from morpho_msgs_py.qos import qos_for
 
-from .mission import Waypoint, load_mission, resolved_yaw_alpha
+from .mission import load_mission, resolved_yaw_alpha
+from .takeoff import with_takeoff
 from .trajectory import solve_mission
 
 WAITING, RUNNING, COMPLETE = "waiting", "running", "complete"
-
-
-def with_takeoff(mission, pos_ned, takeoff_speed_mps: float, min_time_s: float):
-    """The mission with a first segment from ``pos_ned`` to its first waypoint.
-
-    Given waypoint times are shifted by the take-off duration, max(min_time_s, 1.5 d / v).
-    The take-off waypoint keeps the first waypoint's yaw and fold angle.
-    """
-    first = mission.waypoints[0]
-    d = float(np.linalg.norm(np.asarray(first.pos_ned) - np.asarray(pos_ned)))
-    t_to = max(min_time_s, 1.5 * d / takeoff_speed_mps)
-    yaw, alpha = resolved_yaw_alpha(mission, mission.alpha_rad or 0.0)
-    shifted = [replace(w, t=None if w.t is None else w.t + t_to) for w in mission.waypoints]
-    if shifted[0].t is None:
-        shifted[0] = replace(shifted[0], t=t_to)
-    takeoff = Waypoint(tuple(float(x) for x in pos_ned), t=0.0, yaw_rad=float(yaw[0]), alpha_rad=float(alpha[0]))
-    return replace(mission, waypoints=[takeoff] + shifted, start_vel_ned=None)
 
 
 class TrajectoryGeneratorNode(Node):
@@ -119,8 +102,8 @@ class TrajectoryGeneratorNode(Node):
 
     def on_px4(self, msg) -> None:
         self.px4 = status_values(msg)
-        if (self.auto_start and self.state == WAITING and self.px4.get("armed") == "True"
-                and self.px4.get("offboard") == "True"):
+        if (self.auto_start and self.state == WAITING and self.px4.get("armed") == "true"
+                and self.px4.get("offboard") == "true"):
             ok, why = self.start()
             if not ok:
                 self.get_logger().warn(f"auto start failed: {why}", throttle_duration_sec=2.0)

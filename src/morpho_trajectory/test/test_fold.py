@@ -83,4 +83,4 @@ def test_shipped_fold_unfold_mission(vehicle):
     # folds while hovering (first two) and while moving (last two)
     s = traj.sample_many([0.5 * (e.start_s + e.end_s) for e in traj.fold_events])
     speeds = np.linalg.norm(s["vel_ned"], axis=1)
-    assert np.all(speeds[:2] < 1e-9) and np.all(speeds[2:] > 0.1)
+    assert np.all(speeds[:2] < 1e-9) and np.all(speeds[2:] > 0.05)

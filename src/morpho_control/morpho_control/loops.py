@@ -1,0 +1,177 @@
+"""The decision logic of the control nodes, without ROS: what to output at each tick.
+
+:class:`PositionLoop` and :class:`AttitudeLoop` hold the newest inputs with their receive
+times and produce the node's output for a timer tick. The ROS nodes only convert messages
+and call these; the rosbag replay harness calls them with the recorded inputs, so a
+replay runs exactly the code that flew.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .attitude import AttitudeController
+from .frames import R_body_from_imu, quat_xyzw_to_R
+from .position import PositionController
+
+
+@dataclass
+class PositionTargets:
+    """What the position loop tracks: position, velocity, acceleration (NED), yaw."""
+
+    pos_ned: np.ndarray
+    vel_ned: np.ndarray
+    acc_ned: np.ndarray
+    yaw_rad: float
+
+
+@dataclass
+class AttitudeCommand:
+    """Output of the position loop: R_des (body FRD -> NED) and f_des / m (NED)."""
+
+    R_des: np.ndarray
+    f_des_over_m_ned: np.ndarray
+
+
+def _yaw_of_quat(q_xyzw) -> float:
+    x, y, z, w = q_xyzw
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+class PositionLoop:
+    """Position controller node logic at a fixed rate (paper eq. 11-16 inside).
+
+    * no odometry newer than ``odometry_timeout_s``: no output (the attitude loop's own
+      timeout then gives the safe output);
+    * no trajectory setpoint newer than ``setpoint_timeout_s``: hold the last setpoint's
+      position (or the first odometry position), zero velocity and acceleration;
+    * not armed: the integral is reset every tick, so nothing winds up on the ground.
+    """
+
+    def __init__(self, controller: PositionController, rate_hz: float,
+                 odometry_timeout_s: float = 0.1, setpoint_timeout_s: float = 0.2):
+        self.ctrl = controller
+        self.dt = 1.0 / rate_hz
+        self.odometry_timeout_s = odometry_timeout_s
+        self.setpoint_timeout_s = setpoint_timeout_s
+        self.odom = None            # (rx_t, pos_ned, vel_ned, quat_xyzw)
+        self.setpoint = None        # (rx_t, PositionTargets)
+        self.hold: PositionTargets | None = None
+        self.armed: bool | None = None
+        self.events: list[str] = []
+
+    def on_odometry(self, t: float, pos_ned, vel_ned, quat_xyzw) -> None:
+        self.odom = (t, np.asarray(pos_ned, float), np.asarray(vel_ned, float), np.asarray(quat_xyzw, float))
+
+    def on_setpoint(self, t: float, targets: PositionTargets) -> None:
+        self.setpoint = (t, targets)
+
+    def on_armed(self, armed: bool) -> None:
+        self.armed = bool(armed)
+
+    def odometry_fresh(self, t: float) -> bool:
+        return self.odom is not None and t - self.odom[0] <= self.odometry_timeout_s
+
+    def tick(self, t: float) -> AttitudeCommand | None:
+        if not self.odometry_fresh(t):
+            return None
+        _, pos, vel, quat = self.odom
+        if self.setpoint is not None and t - self.setpoint[0] <= self.setpoint_timeout_s:
+            target = self.setpoint[1]
+            if self.hold is not None:
+                self.events.append(f"{t:.3f}: setpoints back")
+            self.hold = None
+        else:
+            if self.hold is None:
+                if self.setpoint is not None:
+                    last = self.setpoint[1]
+                    self.hold = PositionTargets(last.pos_ned.copy(), np.zeros(3), np.zeros(3), last.yaw_rad)
+                else:
+                    self.hold = PositionTargets(pos.copy(), np.zeros(3), np.zeros(3), _yaw_of_quat(quat))
+                self.events.append(f"{t:.3f}: holding {np.round(self.hold.pos_ned, 3).tolist()}")
+            target = self.hold
+        if self.armed is False:
+            self.ctrl.reset()
+        out = self.ctrl.update(self.dt, pos, vel, target.pos_ned, target.vel_ned, target.acc_ned, target.yaw_rad)
+        return AttitudeCommand(out.R_des, out.f_des_ned / self.ctrl.mass_kg)
+
+
+@dataclass
+class WrenchCommand:
+    thrust_n: float
+    torque_frd: np.ndarray
+    failsafe: bool
+
+
+class AttitudeLoop:
+    """Attitude controller node logic at a fixed rate (paper eq. 17-25 inside).
+
+    * no IMU newer than ``imu_timeout_s``: no output;
+    * no attitude setpoint yet: no output; one older than ``setpoint_timeout_s``: the safe
+      output, level at the current body yaw with ``failsafe_thrust_fraction`` of the weight;
+    * ``allocation`` mode outputs B(0) T_alloc, the wrench PX4's fixed alpha = 0 mixer
+      turns into the allocated rotor thrusts T_alloc.
+    """
+
+    def __init__(self, controller: AttitudeController, rate_hz: float, B0: np.ndarray,
+                 setpoint_timeout_s: float = 0.1, imu_timeout_s: float = 0.05,
+                 failsafe_thrust_fraction: float = 0.9):
+        self.ctrl = controller
+        self.dt = 1.0 / rate_hz
+        self.B0 = np.asarray(B0, float)
+        self.setpoint_timeout_s = setpoint_timeout_s
+        self.imu_timeout_s = imu_timeout_s
+        self.failsafe_thrust_fraction = failsafe_thrust_fraction
+        self.imu = None         # (rx_t, quat_fc_xyzw, omega_fc_frd)
+        self.setpoint = None    # (rx_t, R_des, f_des_over_m)
+        self.alpha_rad = 0.0
+        self.armed: bool | None = None
+        self.in_failsafe = False
+        self.events: list[str] = []
+
+    def on_imu(self, t: float, quat_fc_xyzw, omega_fc_frd) -> None:
+        self.imu = (t, np.asarray(quat_fc_xyzw, float), np.asarray(omega_fc_frd, float))
+
+    def on_setpoint(self, t: float, R_des, f_des_over_m_ned) -> None:
+        self.setpoint = (t, np.asarray(R_des, float), np.asarray(f_des_over_m_ned, float))
+
+    def on_fold(self, alpha_rad: float) -> None:
+        if math.isfinite(alpha_rad):
+            self.alpha_rad = float(alpha_rad)
+
+    def on_armed(self, armed: bool) -> None:
+        self.armed = bool(armed)
+
+    def safe_setpoint(self, R_fc: np.ndarray):
+        """Level attitude at the current body yaw, ``failsafe_thrust_fraction`` of the weight."""
+        R_body = R_body_from_imu(R_fc, self.alpha_rad)
+        yaw = math.atan2(R_body[1, 0], R_body[0, 0])
+        c, s = math.cos(yaw), math.sin(yaw)
+        R_des = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        v = self.ctrl.vehicle
+        return R_des, np.array([0.0, 0.0, -self.failsafe_thrust_fraction * v.weight_n])
+
+    def tick(self, t: float) -> WrenchCommand | None:
+        if self.imu is None or t - self.imu[0] > self.imu_timeout_s or self.setpoint is None:
+            return None
+        _, q_fc, w_fc = self.imu
+        R_fc = quat_xyzw_to_R(q_fc)
+        if t - self.setpoint[0] <= self.setpoint_timeout_s:
+            R_des, f_des = self.setpoint[1], self.setpoint[2] * self.ctrl.vehicle.mass_kg
+            if self.in_failsafe:
+                self.events.append(f"{t:.3f}: setpoints back, leaving the safe output")
+            self.in_failsafe = False
+        else:
+            if not self.in_failsafe:
+                self.events.append(f"{t:.3f}: attitude setpoint stale, safe output")
+            self.in_failsafe = True
+            R_des, f_des = self.safe_setpoint(R_fc)
+        if self.armed is False:
+            self.ctrl.reset()
+        out = self.ctrl.update(self.dt, R_fc, w_fc, self.alpha_rad, R_des, f_des)
+        if out.rotor_thrusts_n is not None:
+            w = self.B0 @ out.rotor_thrusts_n
+            return WrenchCommand(float(w[0]), w[1:], self.in_failsafe)
+        return WrenchCommand(out.thrust_n, np.asarray(out.torque_frd, float), self.in_failsafe)

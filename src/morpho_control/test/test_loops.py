@@ -1,0 +1,92 @@
+"""Node decision logic (shared by the nodes and the replay harness): timeouts, hold, failsafe."""
+import math
+
+import numpy as np
+import pytest
+
+from morpho_control.attitude import AttitudeController
+from morpho_control.loops import AttitudeLoop, PositionLoop, PositionTargets
+from morpho_control.position import PositionController
+from morpho_model.geometry import effectiveness_matrix
+from morpho_model.vehicle import load_vehicle
+
+V = load_vehicle()
+LEVEL = [0.0, 0.0, 0.0, 1.0]
+
+
+def test_position_loop_needs_fresh_odometry_and_holds_without_setpoints():
+    loop = PositionLoop(PositionController(V), 100.0, odometry_timeout_s=0.1, setpoint_timeout_s=0.2)
+    assert loop.tick(0.0) is None
+    loop.on_odometry(0.0, [1.0, 2.0, -1.0], np.zeros(3), LEVEL)
+    cmd = loop.tick(0.01)
+    assert cmd is not None and loop.hold.pos_ned == pytest.approx([1.0, 2.0, -1.0])
+    assert cmd.f_des_over_m_ned == pytest.approx([0, 0, -V.gravity_mps2], abs=1e-6)  # hover, no error
+    assert loop.tick(0.2) is None                                   # odometry 0.2 s old
+    loop.on_odometry(0.3, [1.0, 2.0, -1.0], np.zeros(3), LEVEL)
+    loop.on_setpoint(0.3, PositionTargets(np.array([1.0, 2.0, -2.0]), np.zeros(3), np.zeros(3), 0.0))
+    up = loop.tick(0.31)
+    assert up.f_des_over_m_ned[2] < -V.gravity_mps2                 # climb towards -2 m
+    assert loop.hold is None
+    loop.on_odometry(0.7, [1.0, 2.0, -1.0], np.zeros(3), LEVEL)
+    loop.tick(0.71)                                                 # setpoint 0.41 s old: hold it
+    assert loop.hold.pos_ned == pytest.approx([1.0, 2.0, -2.0])
+
+
+def test_position_loop_resets_the_integral_while_disarmed():
+    loop = PositionLoop(PositionController(V), 100.0)
+    loop.on_setpoint(0.0, PositionTargets(np.array([0.0, 0.0, -1.2]), np.zeros(3), np.zeros(3), 0.0))
+    loop.on_armed(False)
+    for k in range(100):
+        loop.on_odometry(k * 0.01, [0.0, 0.0, 0.0], np.zeros(3), LEVEL)
+        loop.on_setpoint(k * 0.01, PositionTargets(np.array([0.0, 0.0, -1.2]), np.zeros(3), np.zeros(3), 0.0))
+        loop.tick(k * 0.01 + 0.001)
+    assert np.allclose(loop.ctrl.e_i[:2], 0.0) and abs(loop.ctrl.e_i[2]) <= 0.012 + 1e-9
+    loop.on_armed(True)
+    for k in range(100, 200):
+        loop.on_odometry(k * 0.01, [0.0, 0.0, 0.0], np.zeros(3), LEVEL)
+        loop.on_setpoint(k * 0.01, PositionTargets(np.array([0.0, 0.0, -1.2]), np.zeros(3), np.zeros(3), 0.0))
+        loop.tick(k * 0.01 + 0.001)
+    assert abs(loop.ctrl.e_i[2]) > 0.05      # integrates once armed
+
+
+def make_att(mode="adaptive"):
+    return AttitudeLoop(AttitudeController(V, mode), 250.0, effectiveness_matrix(0.0, V),
+                        setpoint_timeout_s=0.1, imu_timeout_s=0.05, failsafe_thrust_fraction=0.9)
+
+
+def test_attitude_loop_outputs_nothing_without_imu_or_setpoint():
+    loop = make_att()
+    assert loop.tick(0.0) is None
+    loop.on_imu(0.0, LEVEL, np.zeros(3))
+    assert loop.tick(0.001) is None          # nothing commanded yet
+    loop.on_setpoint(0.0, np.eye(3), np.array([0, 0, -V.gravity_mps2]))
+    cmd = loop.tick(0.002)
+    assert cmd.thrust_n == pytest.approx(V.weight_n) and not cmd.failsafe
+    assert loop.tick(0.2) is None            # IMU 0.2 s old
+
+
+def test_attitude_loop_safe_output_when_setpoints_stop():
+    loop = make_att()
+    yaw = 0.7
+    q_yaw = [0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)]
+    loop.on_imu(0.0, q_yaw, np.zeros(3))
+    loop.on_setpoint(0.0, np.eye(3), np.array([3.0, 0.0, -V.gravity_mps2]))
+    loop.on_imu(0.5, q_yaw, np.zeros(3))
+    cmd = loop.tick(0.5)
+    assert cmd.failsafe and cmd.thrust_n == pytest.approx(0.9 * V.weight_n)
+    assert np.allclose(cmd.torque_frd, 0.0, atol=1e-9)     # already level at its own yaw
+    assert any("stale" in e for e in loop.events)
+
+
+def test_allocation_publishes_the_wrench_px4_must_be_asked_for():
+    loop = make_att("allocation")
+    loop.on_fold(math.pi / 2)
+    loop.on_imu(0.0, LEVEL, np.zeros(3))
+    R_des = np.array([[1, 0, 0], [0, math.cos(0.1), -math.sin(0.1)], [0, math.sin(0.1), math.cos(0.1)]])
+    loop.on_setpoint(0.0, R_des, np.array([0, 0, -V.gravity_mps2]))
+    cmd = loop.tick(0.004)
+    fresh = AttitudeController(V, "allocation")
+    out = fresh.update(loop.dt, np.eye(3), np.zeros(3), math.pi / 2, R_des, np.array([0, 0, -V.weight_n]))
+    # what PX4's alpha = 0 mixer would turn this wrench into: the thrusts the allocation chose
+    thrusts = np.linalg.solve(effectiveness_matrix(0.0, V), np.array([cmd.thrust_n, *cmd.torque_frd]))
+    assert thrusts == pytest.approx(out.rotor_thrusts_n, rel=1e-6)

@@ -1,0 +1,661 @@
+"""A simulated PX4 that flies the MorphoCopter plant: the functional core of the `sim` node.
+
+Pure Python/numpy (no rclpy, no sockets): MAVLink message objects in (:meth:`Px4Sitl.handle`),
+MAVLink message objects out (:meth:`Px4Sitl.drain`), time advanced by :meth:`Px4Sitl.step`
+in fixed controller periods (lockstep: the simulation has its own clock and never reads
+the wall clock). The node puts this on UDP like PX4 SITL's offboard link.
+
+What it emulates (from PX4-Autopilot's Commander, mavlink_receiver and mc_* modules;
+DESIGN.md section 5):
+
+* **Setpoints** -- ``SET_ACTUATOR_CONTROL_TARGET`` group 0 (``px4_version`` '1.13' only:
+  removed in v1.14), ``SET_ATTITUDE_TARGET`` with type_mask attitude (bit 7 clear) or body
+  rates (bit 7 set, roll and pitch rate bits clear), thrust 0..1 unless bit 6. Non-finite
+  or mis-addressed setpoints are ignored. Any accepted setpoint is the offboard signal.
+* **Mixing** -- :class:`morpho_control.mixer.Px4Mixer`: PX4's quad-X mixer with the fixed
+  alpha = 0 geometry; the plant then produces the true wrench at the current alpha.
+* **Rate/attitude loops** (``attitude``/``attitude_rates``, and the hold/land fallbacks) --
+  PX4's structure: quaternion attitude P control with reduced-attitude (tilt first, yaw
+  weighted by K_yaw/K_roll) and rate limits, then a PID rate controller with D on the
+  measured rate, integrator limits and frozen integration while the mixer saturates,
+  output as normalised torque. Both run on the flight controller's IMU, i.e. in the FC
+  frame (yawed alpha/2 from the body): PX4 does not know the fold.
+* **Commands** -- COMMAND_ACK with PX4's results: DO_SET_MODE (param1 & 1, param2 = main,
+  param3 = sub) ACCEPTED or TEMPORARILY_REJECTED (OFFBOARD without a setpoint newer than
+  COM_OF_LOSS_T; manual modes: no RC in SITL); COMPONENT_ARM_DISARM ACCEPTED or
+  TEMPORARILY_REJECTED (disarm in the air unless forced with 21196); NAV_LAND; DO_SET_ACTUATOR
+  ACCEPTED (drives the fold servo from ``fold_actuator_set``, NaN = leave);
+  DO_SET_SERVO ACCEPTED on '1.13', UNSUPPORTED on '1.14'; SET_MESSAGE_INTERVAL; anything
+  else UNSUPPORTED. Commands for another system/component are not answered.
+* **Failsafes** -- OFFBOARD with no setpoint for ``com_of_loss_t_s`` switches to
+  ``offboard_loss_action`` (AUTO.LAND: descend at MPC_LAND_SPEED, then disarm COM_DISARM_LAND
+  after touchdown; or AUTO.LOITER: hold the position). Armed on the ground without taking
+  off for COM_DISARM_PRFLT disarms. (PX4 v1.14+ first holds for COM_FAIL_ACT_T; not modelled.)
+* **Telemetry** -- HEARTBEAT 1 Hz (custom_mode main << 16 | sub << 24), ATTITUDE_QUATERNION and
+  HIGHRES_IMU (default 250 Hz, FC frame), BATTERY_STATUS 1 Hz, rates changeable with
+  SET_MESSAGE_INTERVAL; STATUSTEXT on mode changes and failsafes.
+
+Hold and land use the true position (PX4 would use EKF2 fed by the mocap ODOMETRY).
+"""
+from __future__ import annotations
+
+import math
+import os
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+os.environ["MAVLINK20"] = "1"
+from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
+
+from morpho_control.frames import R_to_quat_xyzw, quat_xyzw_to_R, rot_z  # noqa: E402
+from morpho_control.mixer import Px4Mixer  # noqa: E402
+
+from .plant import Plant  # noqa: E402
+from .sensors import Imu  # noqa: E402
+
+__all__ = ["SitlConfig", "Px4Sitl", "RateControl", "AttitudeControl", "PositionHold",
+           "NAV_OFFBOARD", "NAV_LOITER", "NAV_LAND", "PX4_VERSIONS"]
+
+PX4_VERSIONS = ("1.13", "1.14")
+LOSS_ACTIONS = ("land", "hold")
+
+# PX4 custom modes (main, sub)
+NAV_OFFBOARD = (6, 0)
+NAV_LOITER = (4, 3)
+NAV_LAND = (4, 6)
+_NAV_NAMES = {NAV_OFFBOARD: "OFFBOARD", NAV_LOITER: "AUTO.LOITER", NAV_LAND: "AUTO.LAND"}
+
+MAV_RESULT_ACCEPTED = 0
+MAV_RESULT_TEMPORARILY_REJECTED = 1
+MAV_RESULT_DENIED = 2
+MAV_RESULT_UNSUPPORTED = 3
+MAV_RESULT_FAILED = 4
+
+_ATT_MASK_THROTTLE_IGNORE = 64
+_ATT_MASK_ATTITUDE_IGNORE = 128
+_ATT_MASK_ROLL_RATE_IGNORE = 1
+_ATT_MASK_PITCH_RATE_IGNORE = 2
+
+_STREAMS = {  # message id -> name
+    mavlink2.MAVLINK_MSG_ID_HEARTBEAT: "HEARTBEAT",
+    mavlink2.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: "ATTITUDE_QUATERNION",
+    mavlink2.MAVLINK_MSG_ID_HIGHRES_IMU: "HIGHRES_IMU",
+    mavlink2.MAVLINK_MSG_ID_BATTERY_STATUS: "BATTERY_STATUS",
+}
+
+
+@dataclass
+class SitlConfig:
+    system_id: int = 1
+    component_id: int = 1
+    px4_version: str = "1.13"
+    com_of_loss_t_s: float = 1.0          # COM_OF_LOSS_T
+    offboard_loss_action: str = "land"    # what COM_OBL_RC_ACT does without RC: land | hold
+    disarm_land_s: float = 2.0            # COM_DISARM_LAND
+    disarm_preflight_s: float = 10.0      # COM_DISARM_PRFLT
+    land_speed_mps: float = 0.7           # MPC_LAND_SPEED
+    control_rate_hz: float = 250.0
+    physics_rate_hz: float = 1000.0
+    attitude_rate_hz: float = 250.0
+    imu_rate_hz: float = 250.0
+    battery_rate_hz: float = 1.0
+    sensor_noise: bool = True
+    fold_actuator_set: int = 1
+    fold_servo_output: int = 9
+    fold_value_at_alpha_min: float = -1.0
+    fold_value_at_alpha_max: float = 1.0
+    fold_pwm_at_alpha_min_us: float = 1000.0
+    fold_pwm_at_alpha_max_us: float = 2000.0
+    initial_pos_ned: tuple = (0.0, 0.0, 0.0)
+    initial_yaw_rad: float = 0.0
+    initial_alpha_rad: float = 0.0
+    battery_cells: int = 4
+    battery_capacity_mah: float = 3300.0
+
+    def __post_init__(self):
+        if self.px4_version not in PX4_VERSIONS:
+            raise ValueError(f"px4_version must be one of {PX4_VERSIONS}, got {self.px4_version!r}")
+        if self.offboard_loss_action not in LOSS_ACTIONS:
+            raise ValueError(f"offboard_loss_action must be one of {LOSS_ACTIONS}")
+        if not 1 <= self.fold_actuator_set <= 6:
+            raise ValueError("fold_actuator_set must be 1..6")
+        if not self.com_of_loss_t_s > 0:
+            raise ValueError("com_of_loss_t_s must be > 0")
+        ratio = self.physics_rate_hz / self.control_rate_hz
+        if abs(ratio - round(ratio)) > 1e-9 or ratio < 1:
+            raise ValueError("physics_rate_hz must be a whole multiple of control_rate_hz")
+        if self.fold_value_at_alpha_min == self.fold_value_at_alpha_max:
+            raise ValueError("fold value endpoints must differ")
+        if self.fold_pwm_at_alpha_min_us == self.fold_pwm_at_alpha_max_us:
+            raise ValueError("fold PWM endpoints must differ")
+
+
+# --- PX4-like controllers ---------------------------------------------------------------------
+
+def _quat_imag_error(R: np.ndarray, R_sp: np.ndarray) -> np.ndarray:
+    """2 * imag(q_e), q_e = q^-1 q_sp with w >= 0 (PX4's attitude error, body frame)."""
+    x, y, z, w = R_to_quat_xyzw(R.T @ R_sp)
+    s = 1.0 if w >= 0.0 else -1.0
+    return 2.0 * s * np.array([x, y, z])
+
+
+def _rot_axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
+    n = np.linalg.norm(axis)
+    if n < 1e-12 or abs(angle) < 1e-12:
+        return np.eye(3)
+    k = axis / n
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * (K @ K)
+
+
+class AttitudeControl:
+    """PX4 mc_att_control: rate setpoint (FC frame) from attitude and attitude setpoint.
+
+    Reduced attitude first: the shortest rotation that aligns the thrust axis, then the
+    remaining yaw rotation weighted by yaw_w = clip(K_yaw / K_roll, 0, 1); the error is
+    2 imag(q^-1 q_sp) times the P gains (MC_ROLL_P, MC_PITCH_P, MC_YAW_P), clipped to the
+    rate limits (MC_*RATE_MAX).
+    """
+
+    def __init__(self, kp=(6.5, 6.5, 2.8), rate_max=(math.radians(220), math.radians(220), math.radians(200))):
+        self.kp = np.asarray(kp, dtype=float)
+        self.rate_max = np.asarray(rate_max, dtype=float)
+        self.yaw_w = float(np.clip(self.kp[2] / self.kp[0], 0.0, 1.0))
+
+    def update(self, R: np.ndarray, R_sp: np.ndarray, yawspeed_ff: float = 0.0) -> np.ndarray:
+        e_z, e_zd = R[:, 2], R_sp[:, 2]
+        c = float(np.clip(np.dot(e_z, e_zd), -1.0, 1.0))
+        axis = np.cross(e_z, e_zd)
+        if np.linalg.norm(axis) < 1e-9 and c < 0.0:        # upside down: full attitude error
+            R_d = R_sp
+        else:
+            R_red = _rot_axis_angle(axis, math.acos(c)) @ R
+            M = R_red.T @ R_sp                              # rotation about (reduced) body z
+            psi = math.atan2(M[1, 0], M[0, 0])
+            R_d = R_red @ rot_z(self.yaw_w * psi)
+        rate_sp = self.kp * _quat_imag_error(R, R_d)
+        rate_sp[2] += yawspeed_ff
+        return np.clip(rate_sp, -self.rate_max, self.rate_max)
+
+
+class RateControl:
+    """PX4 mc_rate_control: normalised torque from the rate error (FC frame).
+
+    torque = K_P e + I + K_D (-d omega/dt, low-passed) + K_FF omega_sp; the integrator is
+    clamped to +-int_lim (MC_RR_INT_LIM), frozen while the mixer saturates, reset on the
+    ground. The gains stand in for a PX4 tuned on this airframe at alpha = 0 (the rate loop
+    crossover ~ 20 rad/s against the 30 ms motor lag).
+    """
+
+    def __init__(self, kp=(0.07, 0.085, 0.25), ki=(0.1, 0.12, 0.1), kd=(0.0015, 0.0018, 0.0),
+                 int_lim=(0.3, 0.3, 0.3), d_cutoff_hz: float = 30.0):
+        self.kp, self.ki, self.kd = (np.asarray(v, dtype=float) for v in (kp, ki, kd))
+        self.int_lim = np.asarray(int_lim, dtype=float)
+        self.d_cutoff_hz = float(d_cutoff_hz)
+        self.reset()
+
+    def reset(self) -> None:
+        self.integral = np.zeros(3)
+        self._prev_rate = None
+        self._accel = np.zeros(3)
+
+    def update(self, rate_sp: np.ndarray, rate: np.ndarray, dt: float, landed: bool,
+               saturated: bool) -> np.ndarray:
+        if self._prev_rate is not None:
+            raw = (rate - self._prev_rate) / dt
+            a = dt / (dt + 1.0 / (2.0 * math.pi * self.d_cutoff_hz))
+            self._accel = self._accel + a * (raw - self._accel)
+        self._prev_rate = rate.copy()
+        err = rate_sp - rate
+        if landed:
+            self.integral[:] = 0.0
+        elif not saturated:
+            self.integral = np.clip(self.integral + self.ki * err * dt, -self.int_lim, self.int_lim)
+        return self.kp * err + self.integral - self.kd * self._accel
+
+
+class PositionHold:
+    """PX4 mc_pos_control, reduced: position P -> velocity PID -> tilt + collective thrust.
+
+    MPC_XY_P 0.95, MPC_Z_P 1.0, MPC_XY_VEL_P/I 1.8/0.4, MPC_Z_VEL_P/I 4.0/2.0 (per s^2),
+    tilt limit MPC_TILTMAX_AIR 35 deg, horizontal speed 2 m/s, vertical 1 m/s. ``vz_sp``
+    overrides the vertical velocity (AUTO.LAND descends at MPC_LAND_SPEED).
+    Returns the FC attitude setpoint (keeping the FC heading) and thrust in newtons.
+    """
+
+    def __init__(self, mass_kg: float, g: float, max_tilt_rad: float = math.radians(35.0)):
+        self.m, self.g = float(mass_kg), float(g)
+        self.kp = np.array([0.95, 0.95, 1.0])
+        self.kv = np.array([1.8, 1.8, 4.0])
+        self.ki = np.array([0.4, 0.4, 2.0])
+        self.vmax = np.array([2.0, 2.0, 1.0])
+        self.tan_tilt = math.tan(max_tilt_rad)
+        self.integral = np.zeros(3)
+
+    def reset(self) -> None:
+        self.integral = np.zeros(3)
+
+    def update(self, dt: float, pos, vel, pos_sp, yaw_sp: float, vz_sp: float | None = None):
+        vel_sp = np.clip(self.kp * (np.asarray(pos_sp) - pos), -self.vmax, self.vmax)
+        if vz_sp is not None:
+            vel_sp[2] = vz_sp
+        e_v = vel_sp - vel
+        self.integral = np.clip(self.integral + self.ki * e_v * dt, -3.0, 3.0)
+        acc = self.kv * e_v + self.integral
+        f = acc - np.array([0.0, 0.0, self.g])           # specific thrust, NED (up = -z)
+        up = max(-f[2], 0.1 * self.g)
+        h = f[:2]
+        hn = float(np.hypot(h[0], h[1]))
+        if hn > up * self.tan_tilt:
+            h = h * (up * self.tan_tilt / hn)
+        f = np.array([h[0], h[1], -up])
+        z_b = -f / np.linalg.norm(f)
+        x_c = np.array([math.cos(yaw_sp), math.sin(yaw_sp), 0.0])
+        y_b = np.cross(z_b, x_c)
+        y_b /= np.linalg.norm(y_b)
+        x_b = np.cross(y_b, z_b)
+        return np.column_stack([x_b, y_b, z_b]), self.m * float(np.linalg.norm(f))
+
+
+# --- the simulated autopilot -----------------------------------------------------------------------
+
+@dataclass
+class _Setpoint:
+    t: float
+    kind: str            # actuator | attitude | rates
+    values: tuple
+
+
+class Px4Sitl:
+    """The PX4 stand-in. See the module docstring for its semantics."""
+
+    def __init__(self, vehicle, cfg: SitlConfig | None = None, seed: int = 0, plant: Plant | None = None):
+        self.cfg = cfg = cfg or SitlConfig()
+        self.vehicle = vehicle
+        self.plant = plant or Plant(vehicle, rate_hz=cfg.physics_rate_hz, seed=seed)
+        self.plant.reset(cfg.initial_pos_ned, cfg.initial_yaw_rad, cfg.initial_alpha_rad)
+        self.imu = Imu(rate_hz=cfg.control_rate_hz, noise=cfg.sensor_noise, seed=seed + 1)
+        self.mixer = Px4Mixer(vehicle)
+        self.hover_throttle = self.mixer.hover_throttle
+        self.rate_ctrl = RateControl()
+        self.att_ctrl = AttitudeControl()
+        self.pos_ctrl = PositionHold(vehicle.mass_kg, vehicle.gravity_mps2)
+        self.enc = mavlink2.MAVLink(None, srcSystem=cfg.system_id, srcComponent=cfg.component_id)
+        self.dt = 1.0 / cfg.control_rate_hz
+        self.t = 0.0
+        self.armed = False
+        self.nav = NAV_LOITER
+        self.setpoint: _Setpoint | None = None
+        self.hold_pos: np.ndarray | None = None
+        self.hold_yaw = 0.0
+        self.took_off = False
+        self.armed_t = 0.0
+        self.landed_since: float | None = None
+        self.failsafe = False
+        self.servo_cmd_rad: float | None = None
+        self.last_imu = None
+        self.last_controls = np.zeros(4)
+        self.consumed_mah = 0.0
+        self.out: deque = deque()
+        self.events: list[tuple[float, str]] = []
+        self.counts = dict(setpoints=0, ignored_setpoints=0, commands=0, bad=0, unknown=0)
+        self._intervals = {mavlink2.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+                           mavlink2.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 1.0 / cfg.attitude_rate_hz,
+                           mavlink2.MAVLINK_MSG_ID_HIGHRES_IMU: 1.0 / cfg.imu_rate_hz,
+                           mavlink2.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0 / cfg.battery_rate_hz}
+        self._defaults = dict(self._intervals)
+        self._next_due = {k: 0.0 for k in self._intervals}
+        from morpho_control.fold import FoldServo
+        self._servo_range = FoldServo(vehicle).servo_max
+
+    # --- helpers --------------------------------------------------------------------------
+    @property
+    def main_sub(self) -> tuple[int, int]:
+        return self.nav
+
+    @property
+    def mode_name(self) -> str:
+        return _NAV_NAMES[self.nav]
+
+    def offboard_signal(self) -> bool:
+        """PX4's offboard availability: a setpoint newer than COM_OF_LOSS_T."""
+        sp = self.setpoint
+        return sp is not None and self.t - sp.t < self.cfg.com_of_loss_t_s
+
+    def _event(self, text: str, severity: int = mavlink2.MAV_SEVERITY_INFO) -> None:
+        self.events.append((self.t, text))
+        self.out.append(self.enc.statustext_encode(severity, text[:50].encode()))
+
+    def _set_nav(self, nav: tuple[int, int], why: str = "") -> None:
+        if nav == self.nav:
+            return
+        self.nav = nav
+        s = self.plant.state
+        if nav in (NAV_LOITER, NAV_LAND):
+            self.hold_pos = s.pos_ned.copy()
+            self.hold_yaw = _yaw(self.plant.R_fc)
+            self.pos_ctrl.reset()
+        self._event(f"mode {_NAV_NAMES[nav]}{': ' + why if why else ''}")
+
+    def _ack(self, msg, command: int, result: int) -> None:
+        self.out.append(self.enc.command_ack_encode(command, result, 0, 0, msg.get_srcSystem(),
+                                                    msg.get_srcComponent()))
+
+    def _for_me(self, target_system: int, target_component: int) -> bool:
+        return (target_system in (0, self.cfg.system_id)
+                and target_component in (0, self.cfg.component_id))
+
+    # --- MAVLink in ------------------------------------------------------------------------------
+    def handle(self, msg) -> None:
+        """Process one received MAVLink message at the current simulation time."""
+        mtype = msg.get_type()
+        if mtype == "BAD_DATA":
+            self.counts["bad"] += 1
+            return
+        try:
+            if mtype == "SET_ACTUATOR_CONTROL_TARGET":
+                self._on_actuator_target(msg)
+            elif mtype == "SET_ATTITUDE_TARGET":
+                self._on_attitude_target(msg)
+            elif mtype in ("COMMAND_LONG", "COMMAND_INT"):
+                self._on_command(msg)
+            elif mtype.startswith("UNKNOWN"):
+                self.counts["unknown"] += 1
+        except (AttributeError, TypeError, ValueError, IndexError):
+            self.counts["bad"] += 1
+
+    def _on_actuator_target(self, m) -> None:
+        if self.cfg.px4_version != "1.13" or not self._for_me(m.target_system, m.target_component):
+            self.counts["ignored_setpoints"] += 1      # removed in PX4 v1.14 (PR #20837)
+            return
+        c = np.asarray(m.controls, dtype=float)
+        if m.group_mlx != 0 or c.shape != (8,) or not np.all(np.isfinite(c)):
+            self.counts["ignored_setpoints"] += 1
+            return
+        self.setpoint = _Setpoint(self.t, "actuator", tuple(c[:4]))
+        self.counts["setpoints"] += 1
+
+    def _on_attitude_target(self, m) -> None:
+        if not self._for_me(m.target_system, m.target_component):
+            self.counts["ignored_setpoints"] += 1
+            return
+        mask = int(m.type_mask)
+        thrust = None if mask & _ATT_MASK_THROTTLE_IGNORE else float(m.thrust)
+        if not mask & _ATT_MASK_ATTITUDE_IGNORE:
+            w, x, y, z = (float(v) for v in m.q)
+            n = math.sqrt(w * w + x * x + y * y + z * z)
+            if not (math.isfinite(n) and n > 0.5) or (thrust is not None and not math.isfinite(thrust)):
+                self.counts["ignored_setpoints"] += 1
+                return
+            self.setpoint = _Setpoint(self.t, "attitude", (quat_xyzw_to_R([x, y, z, w]), thrust))
+        elif not mask & (_ATT_MASK_ROLL_RATE_IGNORE | _ATT_MASK_PITCH_RATE_IGNORE):
+            rates = np.array([m.body_roll_rate, m.body_pitch_rate, m.body_yaw_rate], dtype=float)
+            if not np.all(np.isfinite(rates)) or (thrust is not None and not math.isfinite(thrust)):
+                self.counts["ignored_setpoints"] += 1
+                return
+            self.setpoint = _Setpoint(self.t, "rates", (rates, thrust))
+        else:
+            self.counts["ignored_setpoints"] += 1
+            return
+        self.counts["setpoints"] += 1
+
+    def _on_command(self, m) -> None:
+        if not self._for_me(m.target_system, m.target_component):
+            return
+        self.counts["commands"] += 1
+        cmd = int(m.command)
+        if m.get_type() == "COMMAND_INT":
+            p = [float(v) for v in (m.param1, m.param2, m.param3, m.param4, m.x, m.y, m.z)]
+        else:
+            p = [float(v) for v in (m.param1, m.param2, m.param3, m.param4, m.param5, m.param6, m.param7)]
+        if cmd == mavlink2.MAV_CMD_DO_SET_MODE:
+            self._ack(m, cmd, self._do_set_mode(p))
+        elif cmd == mavlink2.MAV_CMD_COMPONENT_ARM_DISARM:
+            self._ack(m, cmd, self._arm_disarm(p))
+        elif cmd == mavlink2.MAV_CMD_NAV_LAND:
+            self._set_nav(NAV_LAND, "commanded")
+            self.failsafe = False
+            self._ack(m, cmd, MAV_RESULT_ACCEPTED)
+        elif cmd == mavlink2.MAV_CMD_DO_SET_ACTUATOR:
+            if int(round(p[6])) == 0:
+                v = p[self.cfg.fold_actuator_set - 1]
+                if math.isfinite(v):
+                    self.servo_cmd_rad = self._servo_from_value(v)
+            self._ack(m, cmd, MAV_RESULT_ACCEPTED)
+        elif cmd == mavlink2.MAV_CMD_DO_SET_SERVO:
+            if self.cfg.px4_version != "1.13":
+                self._ack(m, cmd, MAV_RESULT_UNSUPPORTED)
+            else:
+                if int(round(p[0])) == self.cfg.fold_servo_output and math.isfinite(p[1]):
+                    self.servo_cmd_rad = self._servo_from_pwm(p[1])
+                self._ack(m, cmd, MAV_RESULT_ACCEPTED)
+        elif cmd == mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL:
+            self._ack(m, cmd, self._set_interval(p))
+        else:
+            self._ack(m, cmd, MAV_RESULT_UNSUPPORTED)
+
+    def _do_set_mode(self, p) -> int:
+        base, main, sub = int(p[0]), int(round(p[1])), int(round(p[2]))
+        if not base & 1:                                # MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+            return MAV_RESULT_TEMPORARILY_REJECTED
+        if main == 6:
+            if not self.offboard_signal():
+                self._event("Switching to Offboard is currently not available", mavlink2.MAV_SEVERITY_CRITICAL)
+                return MAV_RESULT_TEMPORARILY_REJECTED
+            self.failsafe = False
+            self._set_nav(NAV_OFFBOARD)
+            return MAV_RESULT_ACCEPTED
+        if main == 4 and sub in (3, 6):
+            self.failsafe = False
+            self._set_nav(NAV_LOITER if sub == 3 else NAV_LAND, "commanded")
+            return MAV_RESULT_ACCEPTED
+        # manual modes need RC, which SITL here has not; other AUTO modes are not emulated
+        return MAV_RESULT_TEMPORARILY_REJECTED
+
+    def _arm_disarm(self, p) -> int:
+        action = int(round(p[0])) if math.isfinite(p[0]) else -1
+        forced = int(round(p[1])) == 21196 if math.isfinite(p[1]) else False
+        if action == 1:
+            if self.armed:
+                return MAV_RESULT_ACCEPTED
+            if self.plant.crashed:
+                return MAV_RESULT_TEMPORARILY_REJECTED
+            if self.nav == NAV_OFFBOARD and not self.offboard_signal() and not forced:
+                self._event("Arming denied: no offboard signal", mavlink2.MAV_SEVERITY_CRITICAL)
+                return MAV_RESULT_TEMPORARILY_REJECTED
+            self.armed, self.armed_t, self.took_off = True, self.t, not self.plant.on_ground
+            self.rate_ctrl.reset()
+            self.pos_ctrl.reset()
+            self._event("Armed")
+            return MAV_RESULT_ACCEPTED
+        if action == 0:
+            if not self.armed:
+                return MAV_RESULT_ACCEPTED
+            if not (self._landed() or forced):
+                self._event("Disarming denied: not landed", mavlink2.MAV_SEVERITY_CRITICAL)
+                return MAV_RESULT_TEMPORARILY_REJECTED
+            self._disarm("commanded")
+            return MAV_RESULT_ACCEPTED
+        return MAV_RESULT_DENIED
+
+    def _set_interval(self, p) -> int:
+        msg_id = int(round(p[0])) if math.isfinite(p[0]) else -1
+        if msg_id not in self._intervals:
+            return MAV_RESULT_FAILED
+        us = p[1]
+        if not math.isfinite(us):
+            return MAV_RESULT_FAILED
+        if us == 0:
+            self._intervals[msg_id] = self._defaults[msg_id]
+        elif us < 0:
+            self._intervals[msg_id] = math.inf
+        else:
+            self._intervals[msg_id] = max(us * 1e-6, self.dt)
+        self._next_due[msg_id] = self.t
+        return MAV_RESULT_ACCEPTED
+
+    def _servo_from_value(self, v: float) -> float:
+        c = self.cfg
+        s = (v - c.fold_value_at_alpha_min) / (c.fold_value_at_alpha_max - c.fold_value_at_alpha_min)
+        return min(1.0, max(0.0, s)) * self._servo_range
+
+    def _servo_from_pwm(self, pwm: float) -> float:
+        c = self.cfg
+        s = (pwm - c.fold_pwm_at_alpha_min_us) / (c.fold_pwm_at_alpha_max_us - c.fold_pwm_at_alpha_min_us)
+        return min(1.0, max(0.0, s)) * self._servo_range
+
+    # --- arming state ---------------------------------------------------------------------------
+    def _landed(self) -> bool:
+        return self.plant.on_ground and self.last_controls[3] < 0.9 * self.hover_throttle
+
+    def _disarm(self, why: str) -> None:
+        self.armed = False
+        self.landed_since = None
+        self._event(f"Disarmed ({why})")
+
+    # --- time ---------------------------------------------------------------------------------------
+    def step(self, n_periods: int = 1) -> None:
+        """Advance ``n_periods`` controller periods (1 / control_rate_hz each)."""
+        for _ in range(int(n_periods)):
+            self._control_step()
+            self._telemetry()
+
+    def step_to(self, t_target: float, max_periods: int = 1000) -> int:
+        """Advance whole periods until the simulated time reaches ``t_target``; returns how many."""
+        n = 0
+        while self.t + 0.5 * self.dt <= t_target and n < max_periods:
+            self.step(1)
+            n += 1
+        return n
+
+    def _control_step(self) -> None:
+        dt = self.dt
+        pl = self.plant
+        imu = self.imu.sample(self.t, pl.R_fc, pl.omega_fc, pl.specific_force_fc())
+        self.last_imu = imu
+        # failsafe: OFFBOARD without signal
+        if self.nav == NAV_OFFBOARD and not self.offboard_signal():
+            action = NAV_LAND if self.cfg.offboard_loss_action == "land" else NAV_LOITER
+            self.failsafe = True
+            self._event(f"Failsafe: no offboard signal, {_NAV_NAMES[action]}", mavlink2.MAV_SEVERITY_WARNING)
+            self._set_nav(action, "offboard signal lost")
+        controls = np.zeros(4)
+        if self.armed:
+            controls = self._controls(imu, dt)
+        self.last_controls = controls
+        cmd = self.mixer.mix(controls) if self.armed else np.zeros(4)
+        servo = self.servo_cmd_rad
+        self.servo_cmd_rad = None
+        pl.step(cmd, None, dt, servo_cmd_rad=servo)
+        self.t = round(self.t + dt, 9)
+        self._battery(dt)
+        self._land_detector()
+
+    def _controls(self, imu, dt: float) -> np.ndarray:
+        landed = self._landed()
+        sat = self.mixer.last_saturated
+        if self.nav == NAV_OFFBOARD and self.setpoint is not None:
+            sp = self.setpoint
+            if sp.kind == "actuator":
+                return np.asarray(sp.values, dtype=float)
+            if sp.kind == "attitude":
+                R_sp, thrust = sp.values
+                rate_sp = self.att_ctrl.update(imu.R_fc, R_sp)
+            else:
+                rate_sp, thrust = sp.values
+            thrust = self.last_controls[3] if thrust is None else thrust
+            torque = self.rate_ctrl.update(rate_sp, imu.gyro_frd, dt, landed, sat)
+            return np.array([*torque, min(1.0, max(0.0, thrust))])
+        # AUTO.LOITER / AUTO.LAND: position hold on the true state
+        s = self.plant.state
+        if self.hold_pos is None:
+            self.hold_pos, self.hold_yaw = s.pos_ned.copy(), _yaw(self.plant.R_fc)
+        if self.nav == NAV_LOITER and not self.took_off:
+            return np.zeros(4)                                     # armed on the ground: idle
+        if self.nav == NAV_LAND and self.plant.on_ground:
+            return np.zeros(4)
+        vz = self.cfg.land_speed_mps if self.nav == NAV_LAND else None
+        R_sp, thrust_n = self.pos_ctrl.update(dt, s.pos_ned, s.vel_ned, self.hold_pos, self.hold_yaw, vz)
+        rate_sp = self.att_ctrl.update(imu.R_fc, R_sp)
+        torque = self.rate_ctrl.update(rate_sp, imu.gyro_frd, dt, landed, sat)
+        thr = float(self.mixer.normalize(thrust_n, np.zeros(3))[3])
+        return np.array([*torque, thr])
+
+    def _land_detector(self) -> None:
+        if not self.armed:
+            return
+        if not self.plant.on_ground:
+            self.took_off = True
+            self.landed_since = None
+            return
+        if not self._landed():
+            self.landed_since = None
+            return
+        if self.landed_since is None:
+            self.landed_since = self.t
+        if self.took_off and self.t - self.landed_since >= self.cfg.disarm_land_s:
+            self._disarm("landed")
+        elif not self.took_off and self.t - self.armed_t >= self.cfg.disarm_preflight_s:
+            self._disarm("no takeoff")
+
+    def _battery(self, dt: float) -> None:
+        current = self.battery_current_a()
+        self.consumed_mah += current * dt / 3.6
+
+    def battery_current_a(self) -> float:
+        """Simple power model: 0.5 A avionics + 1.1 A per newton of rotor thrust when armed."""
+        return 0.5 + (1.1 * float(np.sum(self.plant.thrusts)) if self.armed else 0.0)
+
+    # --- telemetry ------------------------------------------------------------------------------------
+    def _telemetry(self) -> None:
+        for msg_id, interval in self._intervals.items():
+            if not math.isfinite(interval) or self.t + 1e-9 < self._next_due[msg_id]:
+                continue
+            self._next_due[msg_id] = max(self._next_due[msg_id] + interval, self.t)
+            self.out.append(self._telemetry_message(msg_id))
+
+    def heartbeat(self):
+        base = 1 | 4 | 8 | 16 | (128 if self.armed else 0)   # custom, auto, guided, stabilize, armed
+        main, sub = self.nav
+        status = (mavlink2.MAV_STATE_CRITICAL if self.failsafe and self.armed else
+                  mavlink2.MAV_STATE_ACTIVE if self.armed else mavlink2.MAV_STATE_STANDBY)
+        return self.enc.heartbeat_encode(mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_PX4, base,
+                                         (main << 16) | (sub << 24), status)
+
+    def _telemetry_message(self, msg_id: int):
+        imu = self.last_imu
+        ms = int(round(self.t * 1e3))
+        if msg_id == mavlink2.MAVLINK_MSG_ID_HEARTBEAT:
+            return self.heartbeat()
+        if msg_id == mavlink2.MAVLINK_MSG_ID_ATTITUDE_QUATERNION:
+            x, y, z, w = R_to_quat_xyzw(imu.R_fc)
+            g = imu.gyro_frd
+            return self.enc.attitude_quaternion_encode(ms, w, x, y, z, g[0], g[1], g[2], [0.0] * 4)
+        if msg_id == mavlink2.MAVLINK_MSG_ID_HIGHRES_IMU:
+            a, g = imu.accel_frd, imu.gyro_frd
+            alt = -float(self.plant.state.pos_ned[2])
+            pressure = 1013.25 * (1.0 - 2.25577e-5 * alt) ** 5.25588
+            return self.enc.highres_imu_encode(int(round(self.t * 1e6)), a[0], a[1], a[2], g[0], g[1], g[2],
+                                               0.21, 0.0, 0.43, pressure, 0.0, alt, 25.0,
+                                               0b1101111111111, 0)
+        soc = max(0.0, 1.0 - self.consumed_mah / self.cfg.battery_capacity_mah)
+        current = self.battery_current_a()
+        cell_v = 3.5 + 0.7 * soc - 0.004 * current
+        cells = [int(round(cell_v * 1000))] * self.cfg.battery_cells
+        cells += [0xFFFF] * (10 - len(cells))
+        return self.enc.battery_status_encode(0, mavlink2.MAV_BATTERY_FUNCTION_ALL,
+                                              mavlink2.MAV_BATTERY_TYPE_LIPO, 0x7FFF, cells,
+                                              int(round(current * 100)), int(round(self.consumed_mah)), -1,
+                                              int(round(100 * soc)), 0, 0, [0, 0, 0, 0], 0, 0)
+
+    def drain(self) -> list:
+        """Messages produced since the last call (ACKs, telemetry, STATUSTEXT), oldest first."""
+        out = list(self.out)
+        self.out.clear()
+        return out
+
+
+def _yaw(R: np.ndarray) -> float:
+    return math.atan2(R[1, 0], R[0, 0])

@@ -1,0 +1,30 @@
+"""The take-off segment put in front of a mission by the trajectory node."""
+import numpy as np
+import pytest
+
+from morpho_model.vehicle import load_vehicle
+from morpho_trajectory.mission import mission_from_dict
+from morpho_trajectory.takeoff import with_takeoff
+from morpho_trajectory.trajectory import solve_mission
+
+V = load_vehicle()
+
+
+def test_takeoff_shifts_given_times_and_starts_at_the_vehicle():
+    m = mission_from_dict({"order": "snap", "alpha": 0.5, "waypoints": [
+        {"t": 0.0, "pos": [1.0, 0.0, -1.2], "yaw": 0.3}, {"t": 6.0, "pos": [2.0, 0.0, -1.2]}]})
+    m2 = with_takeoff(m, [1.0, 0.0, 0.0], takeoff_speed_mps=0.5, min_time_s=3.0)
+    assert [w.t for w in m2.waypoints] == pytest.approx([0.0, 3.6, 9.6])   # 1.5 * 1.2 m / 0.5 m/s
+    assert m2.waypoints[0].pos_ned == (1.0, 0.0, 0.0)
+    assert m2.waypoints[0].yaw_rad == pytest.approx(0.3) and m2.waypoints[0].alpha_rad == pytest.approx(0.5)
+    traj = solve_mission(m2, V)
+    s0, s1 = traj.sample(0.0), traj.sample(3.6)
+    assert s0.pos_ned == pytest.approx([1.0, 0.0, 0.0]) and s1.pos_ned == pytest.approx([1.0, 0.0, -1.2])
+    assert np.allclose(s0.vel_ned, 0.0) and s1.alpha_rad == pytest.approx(0.5)
+
+
+def test_short_hop_uses_the_minimum_time():
+    m = mission_from_dict({"order": "jerk", "waypoints": [{"pos": [0, 0, -1.2]}, {"pos": [1, 0, -1.2]}]})
+    m2 = with_takeoff(m, [0.0, 0.0, -1.15], takeoff_speed_mps=0.5, min_time_s=3.0)
+    assert m2.waypoints[1].t == pytest.approx(3.0)
+    assert m2.waypoints[2].t is None

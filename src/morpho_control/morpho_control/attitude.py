@@ -49,7 +49,7 @@ from scipy.optimize import lsq_linear
 from morpho_model.geometry import (adaptation_factors, effectiveness_matrix,
                                    inertia_tensor_frd)
 
-from .frames import R_body_from_imu, cross3, omega_body_from_imu
+from .frames import cross3, fc_to_body_rotation
 
 __all__ = ["CONTROLLERS", "AttitudeGains", "AttitudeOutput", "AttitudeController",
            "attitude_error", "collective_thrust", "allocate_thrusts"]
@@ -98,8 +98,8 @@ def attitude_error(R: np.ndarray, R_des: np.ndarray) -> np.ndarray:
     Positive along an axis when R is rotated positively about it past R_des, so the
     restoring torque is -kp e_R.
     """
-    E = R_des.T @ R
-    return 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
+    E = (R_des.T @ R).tolist()
+    return 0.5 * np.array([E[2][1] - E[1][2], E[0][2] - E[2][0], E[1][0] - E[0][1]])
 
 
 def collective_thrust(f_des_ned: np.ndarray, R: np.ndarray) -> float:
@@ -158,6 +158,7 @@ class AttitudeController:
         if self._alpha_cache is not None and abs(alpha - self._alpha_cache) < 1e-9:
             return
         self._alpha_cache = alpha
+        self._Rz = fc_to_body_rotation(alpha)
         if self.mode == "adaptive":
             kr, kp = adaptation_factors(alpha, self.vehicle, pitch=self.pitch)
             self._factors = (float(kr), float(kp))
@@ -190,19 +191,20 @@ class AttitudeController:
         Rd = _finite("R_des", R_des, (3, 3))
         f_des = _finite("f_des_ned", f_des_ned, (3,))
 
-        R = R_body_from_imu(R_fc, alpha)                 # eq. (18), corrected
-        omega = omega_body_from_imu(w_fc, alpha)         # eq. (22)
+        self._update_alpha(alpha)
+        Rz = self._Rz                                    # R_body_fc = Rz(alpha/2)
+        R = R_fc @ Rz.T                                  # eq. (18), corrected (R_body_from_imu)
+        omega = Rz @ w_fc                                # eq. (22) (omega_body_from_imu)
         e_R = attitude_error(R, Rd)                      # eq. (19), corrected
         T = collective_thrust(f_des, R)                  # eq. (24), FRD sign
 
         g = self.gains
         if T > 0.3 * self.vehicle.weight_n:              # integrate only when flying
             lim = g.integral_limit_rad_s
-            self.e_int = np.array([min(lim, max(-lim, x)) for x in (self.e_int + e_R * dt)])
+            self.e_int = np.minimum(np.maximum(self.e_int + e_R * dt, -lim), lim)
             # eq. (20) with anti-windup
         tau_p = -g.kp * e_R - g.kd * omega - g.ki * self.e_int   # eq. (23), e_W = -omega (21)
 
-        self._update_alpha(alpha)
         thrusts = None
         saturated = False
         if self.mode == "adaptive":

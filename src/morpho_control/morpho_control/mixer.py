@@ -119,6 +119,12 @@ class Px4Mixer:
         thrust = min(1.0, max(0.0, c[3]))
         rs, ps, ys, ts = self._scales
         out = [roll * a + pitch * b + thrust * t for a, b, t in zip(rs, ps, ts)]
+        full = [o + yaw * y for o, y in zip(out, ys)]
+        if 0.0 <= min(out) and max(out) <= 1.0 and 0.0 <= min(full) and max(full) <= 1.0:
+            # nothing saturates: every desaturation step below would be a no-op
+            self.last_saturated = False
+            self.last_outputs = np.array(full)
+            return self.last_outputs
         sat = _minimize_saturation(ts, out, reduce_only=True)
         sat |= _minimize_saturation(rs, out)
         sat |= _minimize_saturation(ps, out)
@@ -143,13 +149,15 @@ class Px4Mixer:
         the ranges PX4 accepts ([-1, 1] for torques, [0, 1] for throttle). Non-finite input
         raises ValueError.
         """
-        w = np.array([float(thrust_n), *np.asarray(torque_frd, dtype=float).reshape(-1)])
-        if w.shape != (4,) or not np.all(np.isfinite(w)):
-            raise ValueError(f"thrust_n and torque_frd must be finite (1 + 3 values), "
-                             f"got {thrust_n!r}, {torque_frd!r}")
-        c = self._N @ (w - self._w_idle)
-        return np.array([min(1.0, max(-1.0, c[0])), min(1.0, max(-1.0, c[1])),
-                         min(1.0, max(-1.0, c[2])), min(1.0, max(0.0, c[3]))])
+        tq = np.asarray(torque_frd, dtype=float).reshape(-1)
+        if tq.shape != (3,):
+            raise ValueError(f"torque_frd must have 3 entries, got {torque_frd!r}")
+        w = np.array([float(thrust_n), tq[0], tq[1], tq[2]])
+        if not np.isfinite(w.sum()):
+            raise ValueError(f"thrust_n and torque_frd must be finite, got {thrust_n!r}, {torque_frd!r}")
+        r, p, y, t = (self._N @ (w - self._w_idle)).tolist()
+        return np.array([min(1.0, max(-1.0, r)), min(1.0, max(-1.0, p)),
+                         min(1.0, max(-1.0, y)), min(1.0, max(0.0, t))])
 
     def wrench_at_alpha0(self, controls) -> np.ndarray:
         """[T, tau_x, tau_y, tau_z] the mixed controls would produce at alpha = 0 (for tests)."""

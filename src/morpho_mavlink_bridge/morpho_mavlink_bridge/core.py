@@ -75,6 +75,7 @@ class BridgeConfig:
     rates_kp_yaw: float = 2.8
     rates_max_roll_pitch_rad_s: float = math.radians(220.0)
     rates_max_yaw_rad_s: float = math.radians(200.0)
+    invert_yaw_control: bool = False          # PX4 runs the stock quad_x mixer (default spins)
 
     def __post_init__(self):
         if self.setpoint_mode not in SETPOINT_MODES:
@@ -278,6 +279,8 @@ class BridgeCore:
             c, sat = self.scaling.controls(thrust, torque)
             self.counts["saturated"] += int(sat)
             controls = [float(v) for v in c] + [0.0, 0.0, 0.0, 0.0]
+            if cfg.invert_yaw_control:
+                controls[2] = -controls[2]
             self.last_controls = controls
             return self.enc.set_actuator_control_target_encode(self._usec(t), 0, cfg.target_system,
                                                                cfg.target_component, controls)
@@ -330,6 +333,8 @@ class BridgeCore:
         self._fold_t = t
         out = []
         if self.fold_target is not None:
+            if self.fold_limiter.value is None:          # start from where the arm is believed to be
+                self.fold_limiter.reset(self.fold.alpha_rad, t)
             alpha_cmd = self.fold_limiter.update(self.fold_target, t)
             self.fold.command_alpha(alpha_cmd)
             servo = self.fold.servo_target_rad

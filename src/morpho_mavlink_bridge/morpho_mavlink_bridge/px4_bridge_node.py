@@ -7,18 +7,18 @@ loss, scaling) are all in the pure modules; see docs/px4_bridge.md.
 
 Services (std_srvs/Trigger; they answer with PX4's COMMAND_ACK, or why nothing was sent):
 ``/morpho/px4/arm``, ``/morpho/px4/disarm``, ``/morpho/px4/offboard``, ``/morpho/px4/land``.
-They run on a second node spun in its own thread so that waiting for an ACK never stalls
-the setpoint stream (an async rclpy service would busy-poll the executor).
+The response is deferred until PX4 has answered, without blocking the setpoint stream
+(see :meth:`Px4BridgeNode._start_services`).
 """
 from __future__ import annotations
 
+import socket
 import sys
-import threading
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import BatteryState, Imu, JointState
 from std_srvs.srv import Trigger
@@ -125,6 +125,9 @@ def declare_config(node: Node) -> tuple[BridgeConfig, str, str, dict]:
                                            "attitude_rates mode: roll/pitch rate limit [rad/s]", lo=0.1, hi=20.0),
         rates_max_yaw_rad_s=declare(node, "rates_max_yaw_rad_s", d.rates_max_yaw_rad_s,
                                     "attitude_rates mode: yaw rate limit [rad/s]", lo=0.1, hi=20.0),
+        invert_yaw_control=declare(node, "invert_yaw_control", d.invert_yaw_control,
+                                   "actuator_control: negate the yaw control, for PX4's stock quad_x "
+                                   "mixer (motors 1, 2 CCW) on the MorphoCopter's reversed spins"),
     )
     extra = dict(
         url=url,
@@ -156,9 +159,10 @@ class Px4BridgeNode(Node):
             vehicle = load_vehicle(vehicle_file or None)
         except ConfigError as exc:
             raise ParameterError(self.get_name(), "vehicle_file", vehicle_file, str(exc)) from None
-        self.lock = threading.Lock()
         self.core = BridgeCore(cfg, vehicle, self.now_s())
         url = extra["url"]
+        if url.kind == "udpin":
+            _check_udp_port_free(self, url)
         try:
             self.conn = mavutil.mavlink_connection(url.pymavlink_device, baud=url.baud or 115200,
                                                    source_system=cfg.system_id,
@@ -216,38 +220,61 @@ class Px4BridgeNode(Node):
             self.get_logger().info(text)
         self.core.offboard.events.clear()
 
-    # --- services (own node + thread) --------------------------------------------------------
+    # --- services: answered when PX4 has answered ------------------------------------------
     def _start_services(self) -> None:
+        """std_srvs/Trigger services whose response is sent once the COMMAND_ACK is in.
+
+        The services live on a helper node that no executor spins: a 20 Hz timer takes the
+        requests (``service_take_request``, what the executor itself would do) and the
+        response goes out from the protocol's completion callback via ``send_response``.
+        So a pending arm/offboard request never blocks the setpoint stream, without threads
+        (an ``async`` rclpy callback would make the executor busy-poll instead).
+        """
         self._srv_node = Node("px4_bridge_services", context=self.context)
-        for kind in SERVICES:
-            self._srv_node.create_service(Trigger, f"/morpho/px4/{kind}",
-                                          lambda req, resp, kind=kind: self._serve(kind, resp))
-        self._srv_exec = SingleThreadedExecutor(context=self.context)
-        self._srv_exec.add_node(self._srv_node)
-        self._srv_thread = threading.Thread(target=self._spin_services, name="px4_bridge_services",
-                                            daemon=True)
-        self._srv_thread.start()
+        self._px4_services = {kind: self._srv_node.create_service(Trigger, f"/morpho/px4/{kind}",
+                                                              lambda req, resp: resp)
+                          for kind in SERVICES}
+        self._open_requests: list = []
+        self.create_timer(0.05, self._poll_services)
 
-    def _spin_services(self) -> None:
+    def _poll_services(self) -> None:
+        now = self.now_s()
+        for kind, srv in self._px4_services.items():
+            while True:
+                try:
+                    with srv.handle:
+                        taken = srv.handle.service_take_request(srv.srv_type.Request)
+                except Exception as exc:  # noqa: BLE001 - destroyed at shutdown
+                    self.get_logger().warn(f"service {kind}: {exc!r}", throttle_duration_sec=5.0)
+                    break
+                if taken is None or taken[0] is None:
+                    break
+                header = taken[1]
+                entry = {"srv": srv, "header": header, "kind": kind, "t": time.monotonic(), "sent": False}
+                entry["req"] = self.core.request(kind, now, on_done=lambda r, e=entry: self._answer(e, r))
+                self._open_requests.append(entry)
+        for entry in list(self._open_requests):
+            if not entry["sent"] and time.monotonic() - entry["t"] > self._service_wait_s:
+                self._reply(entry, False, f"{entry['kind']}: no answer within {self._service_wait_s:.1f} s")
+        self._open_requests = [e for e in self._open_requests if not e["sent"]]
+
+    def _answer(self, entry: dict, req) -> None:
+        self._reply(entry, req.success, req.message)
+
+    def _reply(self, entry: dict, success: bool, message: str) -> None:
+        if entry["sent"]:
+            return
+        entry["sent"] = True
+        resp = Trigger.Response(success=bool(success), message=message)
         try:
-            self._srv_exec.spin()
-        except Exception:  # noqa: BLE001 - shutting down
-            pass
-
-    def _serve(self, kind: str, response):
-        done = threading.Event()
-        with self.lock:
-            req = self.core.request(kind, self.now_s(), on_done=lambda r: done.set())
-        if not done.wait(self._service_wait_s):
-            response.success, response.message = False, f"{kind}: no answer within {self._service_wait_s:.1f} s"
-        else:
-            response.success, response.message = req.success, req.message
-        self.get_logger().info(f"service {kind}: {'ok' if response.success else 'FAILED'}: {response.message}")
-        return response
+            entry["srv"].send_response(resp, entry["header"])
+        except Exception as exc:  # noqa: BLE001 - client gone
+            self.get_logger().warn(f"service {entry['kind']}: reply failed: {exc!r}")
+        log = self.get_logger().info if success else self.get_logger().warn
+        log(f"service {entry['kind']}: {'ok' if success else 'FAILED'}: {message}")
 
     def on_shutdown(self) -> None:
         try:
-            self._srv_exec.shutdown(timeout_sec=1.0)
             self._srv_node.destroy_node()
         finally:
             self.conn.close()
@@ -260,9 +287,8 @@ class Px4BridgeNode(Node):
             self.core.counts["rejected_setpoints"] += 1
             self.get_logger().warn(f"wrench setpoint rejected: {exc}", throttle_duration_sec=1.0)
             return
-        with self.lock:
-            if not self.core.on_wrench(self.now_s(), stamp, thrust, torque):
-                self.get_logger().warn("stale wrench setpoint dropped", throttle_duration_sec=1.0)
+        if not self.core.on_wrench(self.now_s(), stamp, thrust, torque):
+            self.get_logger().warn("stale wrench setpoint dropped", throttle_duration_sec=1.0)
 
     def on_attitude(self, msg: MultiDOFJointTrajectory) -> None:
         try:
@@ -271,9 +297,8 @@ class Px4BridgeNode(Node):
             self.core.counts["rejected_setpoints"] += 1
             self.get_logger().warn(f"attitude setpoint rejected: {exc}", throttle_duration_sec=1.0)
             return
-        with self.lock:
-            if not self.core.on_attitude_setpoint(self.now_s(), sp.t, sp.R_des, sp.f_des_over_m_ned):
-                self.get_logger().warn("stale attitude setpoint dropped", throttle_duration_sec=1.0)
+        if not self.core.on_attitude_setpoint(self.now_s(), sp.t, sp.R_des, sp.f_des_over_m_ned):
+            self.get_logger().warn("stale attitude setpoint dropped", throttle_duration_sec=1.0)
 
     def on_fold(self, msg: JointState) -> None:
         try:
@@ -281,8 +306,7 @@ class Px4BridgeNode(Node):
         except convert.NonFiniteMessage as exc:
             self.get_logger().warn(f"fold setpoint rejected: {exc}", throttle_duration_sec=1.0)
             return
-        with self.lock:
-            self.core.on_fold_setpoint(self.now_s(), alpha)
+        self.core.on_fold_setpoint(self.now_s(), alpha)
 
     def on_odometry(self, msg: Odometry) -> None:
         try:
@@ -290,30 +314,28 @@ class Px4BridgeNode(Node):
         except convert.NonFiniteMessage as exc:
             self.get_logger().warn(f"odometry rejected: {exc}", throttle_duration_sec=1.0)
             return
-        with self.lock:
-            self.core.on_odometry(self.now_s(), od.t, od.pos_ned, od.quat_xyzw, od.vel_ned, od.omega_frd,
-                                  list(msg.pose.covariance), list(msg.twist.covariance))
+        self.core.on_odometry(self.now_s(), od.t, od.pos_ned, od.quat_xyzw, od.vel_ned, od.omega_frd,
+                              list(msg.pose.covariance), list(msg.twist.covariance))
 
     # --- timers ----------------------------------------------------------------------------------
     def on_receive(self) -> None:
         events = []
-        with self.lock:
-            t = self.now_s()
-            for _ in range(400):
-                try:
-                    m = self.conn.recv_msg()
-                except Exception as exc:  # noqa: BLE001 - a broken frame must never kill the node
-                    self.core.counts["bad_mavlink"] += 1
-                    self.get_logger().warn(f"MAVLink receive error: {exc!r}", throttle_duration_sec=2.0)
-                    continue
-                if m is None:
-                    break
-                try:
-                    events.extend(self.core.on_mavlink(t, m))
-                except Exception as exc:  # noqa: BLE001
-                    self.core.counts["bad_mavlink"] += 1
-                    self.get_logger().warn(f"MAVLink message {m.get_type()} not handled: {exc!r}",
-                                           throttle_duration_sec=2.0)
+        t = self.now_s()
+        for _ in range(400):
+            try:
+                m = self.conn.recv_msg()
+            except Exception as exc:  # noqa: BLE001 - a broken frame must never kill the node
+                self.core.counts["bad_mavlink"] += 1
+                self.get_logger().warn(f"MAVLink receive error: {exc!r}", throttle_duration_sec=2.0)
+                break
+            if m is None:
+                break
+            try:
+                events.extend(self.core.on_mavlink(t, m))
+            except Exception as exc:  # noqa: BLE001
+                self.core.counts["bad_mavlink"] += 1
+                self.get_logger().warn(f"MAVLink message {m.get_type()} not handled: {exc!r}",
+                                       throttle_duration_sec=2.0)
         for kind, payload in events:
             if kind == "imu":
                 q, w, a = payload
@@ -322,31 +344,41 @@ class Px4BridgeNode(Node):
                 self.battery_pub.publish(battery_msg(t, payload))
 
     def on_tick(self) -> None:
-        with self.lock:
-            msgs = self.core.tick(self.now_s())
+        msgs = self.core.tick(self.now_s())
         self._send(msgs)
 
     def on_heartbeat(self) -> None:
         self._send([self.core.heartbeat()])
 
     def on_fold_tick(self) -> None:
-        with self.lock:
-            t = self.now_s()
-            msgs, alpha, rate = self.core.fold_tick(t)
+        t = self.now_s()
+        msgs, alpha, rate = self.core.fold_tick(t)
         self._send(msgs)
         self.fold_pub.publish(convert.fold_to_msg(t, alpha, rate))
 
     def on_odometry_tick(self) -> None:
-        with self.lock:
-            msgs = self.core.odometry_tick(self.now_s())
+        msgs = self.core.odometry_tick(self.now_s())
         self._send(msgs)
 
     def on_status(self) -> None:
-        with self.lock:
-            t = self.now_s()
-            level, text, values = self.core.status(t)
-            self._flush_log()
+        t = self.now_s()
+        level, text, values = self.core.status(t)
+        self._flush_log()
         self.status_pub.publish(status_msg(t, "px4_bridge", level, text, values))
+
+
+def _check_udp_port_free(node: Node, url) -> None:
+    """pymavlink binds udpin ports with SO_REUSEADDR, so a second bridge (or a stale one) on the
+    same port would silently share it and receive nothing; probe without it first."""
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        probe.bind((url.host, url.port))
+    except OSError as exc:
+        raise ParameterError(node.get_name(), "fcu_url", url.pymavlink_device,
+                             f"cannot listen on UDP {url.host}:{url.port}: {exc.strerror} "
+                             "(another px4_bridge or MAVLink program is using it?)") from None
+    finally:
+        probe.close()
 
 
 def battery_msg(t: float, f: dict) -> BatteryState:

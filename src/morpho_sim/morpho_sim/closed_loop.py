@@ -3,7 +3,7 @@
 Pure numpy. One function, :func:`run_closed_loop`, flies a reference with the stack's own
 controllers at PX4-like rates, on the fixed-step plant:
 
-    physics (plant, RK4)             ``physics_hz``  (default 1000 Hz)
+    physics (plant, RK4)             ``physics_hz``  (default 500 Hz, see below)
     mocap -> MocapEstimator           the mocap's own rate (default 120 Hz) + latency
     position controller (eqs. 11-16)  ``position_hz`` (default 100 Hz), also the fold command
     attitude controller (eqs. 17-25)  ``attitude_hz`` (default 250 Hz), IMU sampled here
@@ -13,6 +13,11 @@ controllers at PX4-like rates, on the fixed-step plant:
 The controller's fold angle is *estimated* from the fold command with the same servo and
 linkage model the plant runs (the servo has no encoder); give the plant another servo
 speed (``plant_kwargs={'servo_rate_scale': 0.8}``) to fly with a model mismatch.
+
+Physics rate: 500 Hz by default. The motor lag is integrated exactly inside each RK4
+step and the slowest-to-fastest dynamics left are the attitude modes (<= ~20 rad/s), so
+RK4 at 2 ms is converged: flown noise-free, the positions at 500 Hz and 2 kHz differ by
+< 1 mm over a 10 s shape-8 or perturbation run (tested). 1 kHz costs ~30 % more wall time.
 
 The reference is a callable ``t -> Reference`` (or anything with ``pos_ned``, ``vel_ned``,
 ``acc_ned``, ``yaw_rad``, ``alpha_rad``), or a morpho_trajectory ``Trajectory`` (its
@@ -182,7 +187,7 @@ def _rate_divisor(physics_hz: float, rate_hz: float, name: str) -> int:
 
 
 def run_closed_loop(vehicle, reference, duration_s: float | None = None, *,
-                    controller: str = "adaptive", seed: int = 0, physics_hz: float = 1000.0,
+                    controller: str = "adaptive", seed: int = 0, physics_hz: float = 500.0,
                     attitude_hz: float = 250.0, position_hz: float = 100.0,
                     log_hz: float = 100.0, noise: bool = True, imu: Imu | None = None,
                     mocap: Mocap | None = None, disturbances=(), drag: Drag | None = Drag(),

@@ -44,8 +44,8 @@ Physics
   (``geometry.footprint_diameter_m``) with a box of the world. A crashed plant stops.
 
 The wrench and inertia depend on alpha only; they are tabulated over the fold range at
-construction (257 points over [alpha_min, alpha_max], linear interpolation: relative
-error ~1e-5, checked by the tests against the model) so that the physics step stays cheap;
+construction (1025 points over [alpha_min, alpha_max], linear interpolation: relative
+error ~1e-6, checked by the tests against the model) so that the physics step stays cheap;
 tables are cached per vehicle and options.
 """
 from __future__ import annotations
@@ -63,7 +63,7 @@ from .disturbances import Drag, total_force_torque, total_wind
 
 __all__ = ["Plant", "PlantState", "overlap_fraction", "world_boxes"]
 
-_TABLE_N = 257
+_TABLE_N = 1025
 #: tables already built, keyed by the vehicle's repr and the options that shape them
 _TABLE_CACHE: dict = {}
 
@@ -344,6 +344,18 @@ class Plant:
         if self.on_ground:      # resting on the ground: the contact force holds the weight
             return R.T @ np.array([0.0, 0.0, -self.g])
         return (f_body + R.T @ F_ext) / self.mass
+
+    def imu_sample(self, imu=None):
+        """One sample of the flight controller's IMU (attitude estimate, gyro, accel in the
+        FC frame, with noise and bias); ``imu`` defaults to a :class:`morpho_sim.sensors.Imu`
+        seeded from this plant's seed."""
+        if imu is None:
+            if getattr(self, "imu", None) is None:
+                from .sensors import Imu
+
+                self.imu = Imu(seed=self.seed)
+            imu = self.imu
+        return imu.sample(self.t, self.R_fc, self.omega_fc, self.specific_force_fc())
 
     def specific_force_fc(self) -> np.ndarray:
         a = 0.5 * self.fold.alpha_rad

@@ -455,8 +455,8 @@ class Px4Sitl:
         return MAV_RESULT_TEMPORARILY_REJECTED
 
     def _arm_disarm(self, p) -> int:
-        action = int(round(p[0])) if math.isfinite(p[0]) else -1
-        forced = int(round(p[1])) == 21196 if math.isfinite(p[1]) else False
+        action = _lround(p[0])              # PX4: lroundf(param1), 0.5 -> 1
+        forced = _lround(p[1]) == 21196
         if action == 1:
             if self.armed:
                 return MAV_RESULT_ACCEPTED
@@ -655,6 +655,13 @@ class Px4Sitl:
         out = list(self.out)
         self.out.clear()
         return out
+
+
+def _lround(x: float) -> int | None:
+    """C's lroundf: nearest integer, halves away from zero (None for NaN/inf)."""
+    if not math.isfinite(x):
+        return None
+    return int(math.copysign(math.floor(abs(x) + 0.5), x))
 
 
 def _yaw(R: np.ndarray) -> float:

@@ -28,7 +28,7 @@ from morpho_model.paths import config_path
 from .closed_loop import ClosedLoopResult, run_closed_loop
 from .disturbances import ImpulsePush, OscillatingFan
 
-__all__ = ["Scenario", "SCENARIOS", "ScenarioRun", "run_scenario", "load_trajectory",
+__all__ = ["Scenario", "SCENARIOS", "ScenarioRun", "run_scenario", "run_mission", "load_trajectory",
            "perturbation_disturbances", "ScenarioError"]
 
 
@@ -44,6 +44,8 @@ class Scenario:
     alphas: tuple = ()                # default fold angles; () = the mission's own schedule
     world: str | None = None          # file under config/worlds
     disturbances: bool = False        # perturbation: fan + pushes
+    fallback: str | None = None       # config/scenarios file (world + mission) used while the
+                                      # mission/world files above are not in this build
 
 
 SCENARIOS = {
@@ -59,7 +61,7 @@ SCENARIOS = {
     "morph": Scenario("morph", "fold 0 -> pi/2 -> 0 while hovering and while moving",
                       "fold_unfold.yaml"),
     "gap": Scenario("gap", "the narrow-gap course flown with the planned mission, paper IV-E",
-                    "gap_course.yaml", world="gap_course.yaml"),
+                    "gap_course.yaml", world="gap_course.yaml", fallback="gap.yaml"),
 }
 
 
@@ -97,14 +99,78 @@ def load_trajectory(mission_path, vehicle, alpha_rad: float | None = None):
     return solve_mission(mission, vehicle)
 
 
+@dataclass(frozen=True)
+class Box:
+    name: str
+    min_ned: tuple
+    max_ned: tuple
+
+
+@dataclass(frozen=True)
+class ScenarioWorld:
+    """Walls of a scenario file: axis-aligned boxes in map_ned."""
+
+    boxes: tuple
+    source: str = "<memory>"
+
+
+def load_scenario_file(path):
+    """A scenario file (config/scenarios/*.yaml): ``world.boxes`` and an inline ``mission``.
+
+    Returns (ScenarioWorld, Mission). Every problem is a ConfigError naming the field.
+    """
+    from morpho_model.config import Fields, load_yaml_mapping
+    from morpho_trajectory.mission import mission_from_dict
+
+    data = load_yaml_mapping(path)
+    f = Fields(data, path)
+    f.string("description", "")
+    world = _parse_boxes(f.sub("world"), path, "world.")
+    mission = mission_from_dict(f.raw("mission"), path)
+    f.finish()
+    return world, mission
+
+
 def load_world(path):
-    """Load a world file with the trajectory package's loader (ScenarioError if missing)."""
+    """Load a world file: with the trajectory package's loader when it is in this build
+    (``morpho_trajectory.world.load_world``), otherwise as this package's box list -- a
+    YAML mapping with ``boxes:`` (or ``world: boxes:``) in the scenario-file schema."""
     try:
         from morpho_trajectory.world import load_world as _load
-    except ImportError as exc:        # the planner's world module is not in this build
-        raise ScenarioError(f"cannot load world {path}: morpho_trajectory.world is not "
-                            f"available ({exc})") from None
-    return _load(path)
+    except ImportError:
+        _load = None
+    if _load is not None:
+        return _load(path)
+    from morpho_model.config import ConfigError, Fields, load_yaml_mapping
+
+    data = load_yaml_mapping(path)
+    if "world" in data:
+        data = data["world"]
+    f = Fields(data, path)
+    f.raw("boxes")
+    return _parse_boxes(f, path)
+
+
+def _parse_boxes(wf, path, prefix: str = ""):
+    from morpho_model.config import ConfigError, Fields
+
+    raw = wf.raw("boxes")
+    name_of = f"{prefix}boxes"
+    if not isinstance(raw, list) or not raw:
+        raise ConfigError(path, name_of, raw, "must be a non-empty list of boxes")
+    boxes = []
+    for i, b in enumerate(raw):
+        bf = Fields(b, path, f"{name_of}[{i}]")
+        name = bf.string("name", f"box{i}")
+        lo = bf.vector("min_ned", 3, lo=-1000.0, hi=1000.0)
+        hi = bf.vector("max_ned", 3, lo=-1000.0, hi=1000.0)
+        bf.finish()
+        if not all(a < c for a, c in zip(lo, hi)):
+            raise ConfigError(path, f"{name_of}[{i}].max_ned", list(hi),
+                              f"must exceed min_ned {list(lo)} on every axis")
+        boxes.append(Box(name, lo, hi))
+    wf.finish()
+    return ScenarioWorld(tuple(boxes), str(path))
 
 
 def perturbation_disturbances(seed: int, duration_s: float, *, fan: bool = True,
@@ -146,7 +212,7 @@ def run_scenario(name: str, alpha_rad: float | None = None, controller: str = "a
     if sc.alphas:
         alpha = sc.alphas[0] if alpha_rad is None else float(alpha_rad)
         f = vehicle.fold
-        if not (f.alpha_min_rad - 1e-9 <= alpha <= f.alpha_max_rad + 1e-9):
+        if not (f.alpha_min_rad - 1e-4 <= alpha <= f.alpha_max_rad + 1e-4):   # 1.5708 is pi/2
             raise ScenarioError(f"alpha {alpha} rad is outside the vehicle's fold range "
                                 f"[{f.alpha_min_rad:.4f}, {f.alpha_max_rad:.4f}] rad")
         alpha = min(max(alpha, f.alpha_min_rad), f.alpha_max_rad)
@@ -156,16 +222,54 @@ def run_scenario(name: str, alpha_rad: float | None = None, controller: str = "a
                                 "does not apply")
         alpha = None
     mpath = mission_path if mission_path is not None else config_path(f"missions/{sc.mission}")
-    world = None
     wfile = world_path if world_path is not None else (
         config_path(f"worlds/{sc.world}") if sc.world else None)
-    if wfile is not None:
-        world = load_world(wfile)
-    traj = load_trajectory(mpath, vehicle, alpha)
+    world = None
+    extra = {}
+    use_fallback = (sc.fallback is not None and mission_path is None and world_path is None
+                    and not (mpath.is_file() and wfile is not None and wfile.is_file()
+                             and _world_module_available()))
+    if use_fallback:
+        from morpho_trajectory.trajectory import solve_mission
+
+        world, mission = load_scenario_file(config_path(f"scenarios/{sc.fallback}"))
+        traj = solve_mission(mission, vehicle)
+        extra["mission_source"] = f"config/scenarios/{sc.fallback} (hand-written)"
+    else:
+        if wfile is not None:
+            world = load_world(wfile)
+        traj = load_trajectory(mpath, vehicle, alpha)
+        extra["mission_source"] = str(mpath)
     duration = traj.duration_s if duration_s is None else float(duration_s)
     dist = list(closed_loop_kwargs.pop("disturbances", ()))
     if sc.disturbances:
         dist += perturbation_disturbances(seed, duration)
     res = run_closed_loop(vehicle, traj, duration, controller=controller, seed=seed,
                           noise=noise, disturbances=dist, world=world, **closed_loop_kwargs)
-    return ScenarioRun(name, alpha, controller, seed, res, traj, world)
+    return ScenarioRun(name, alpha, controller, seed, res, traj, world, extra)
+
+
+def _world_module_available() -> bool:
+    import importlib.util
+
+    try:
+        return importlib.util.find_spec("morpho_trajectory.world") is not None
+    except ModuleNotFoundError:
+        return False
+
+
+def run_mission(mission_path, world_path=None, alpha_rad: float | None = None,
+                controller: str = "adaptive", seed: int = 0, duration_s: float | None = None, *,
+                vehicle=None, noise: bool = True, **closed_loop_kwargs) -> ScenarioRun:
+    """Fly any mission file (optionally with a world for collisions and clearance)."""
+    from pathlib import Path
+
+    from morpho_model.vehicle import load_vehicle
+
+    vehicle = vehicle if vehicle is not None else load_vehicle()
+    world = load_world(world_path) if world_path is not None else None
+    traj = load_trajectory(mission_path, vehicle, alpha_rad)
+    duration = traj.duration_s if duration_s is None else float(duration_s)
+    res = run_closed_loop(vehicle, traj, duration, controller=controller, seed=seed,
+                          noise=noise, world=world, **closed_loop_kwargs)
+    return ScenarioRun(Path(mission_path).stem, alpha_rad, controller, seed, res, traj, world)

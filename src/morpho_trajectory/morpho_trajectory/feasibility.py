@@ -28,6 +28,8 @@ from morpho_model.vehicle import Vehicle
 from .flatness import specific_thrust_ned, tilt_angle_rad
 
 DEFAULT_DT_S = 0.01
+#: Upper bound on the number of samples of one check (memory bound for hour-long missions).
+MAX_SAMPLES = 400_000
 
 
 @dataclass(frozen=True)
@@ -96,7 +98,11 @@ def rotor_share_table(vehicle: Vehicle, n: int = 91) -> tuple[np.ndarray, np.nda
 
 
 def sample_times(traj, dt_s: float = DEFAULT_DT_S) -> np.ndarray:
-    """Uniform times every dt_s plus every knot (sorted, unique)."""
+    """Uniform times every dt_s plus every knot (sorted, unique).
+
+    For very long trajectories the step grows so that at most MAX_SAMPLES are taken.
+    """
+    dt_s = max(dt_s, traj.duration_s / MAX_SAMPLES)
     ts = np.arange(0.0, traj.duration_s, dt_s)
     return np.unique(np.concatenate([ts, np.asarray(traj.times_s, dtype=float), [traj.duration_s]]))
 

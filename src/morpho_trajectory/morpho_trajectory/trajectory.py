@@ -46,7 +46,7 @@ NOMINAL_YAW_RATE_RAD_S = 1.0
 #: The allocator's first guess uses this fraction of the speed limit (the polynomial's
 #: velocity peaks above the trapezoid's cruise speed).
 FIRST_GUESS_SPEED_FRACTION = 0.6
-MAX_STRETCH_ITERATIONS = 40
+MAX_STRETCH_ITERATIONS = 25
 
 
 @dataclass(frozen=True)
@@ -251,20 +251,22 @@ def solve_mission(mission: Mission, vehicle: Vehicle, *, rate_fraction: float = 
         return Trajectory(poly, sched, mission.order, yaw, alpha, allocated, vehicle, src, mission)
 
     traj = build(times)
-    # Stretch allocated segments after the last given time until every limit holds.
+    # Stretch the allocated tail (segments after the last given time) uniformly until every
+    # limit holds. Uniform scaling by k is exact for a fully allocated mission (speed / k,
+    # acceleration / k^2, same path); stretching single segments is not monotone for
+    # minimum-snap polynomials (a longer segment bulges further and can get faster).
     given_idx = [i for i, w in enumerate(mission.waypoints) if w.t is not None] or [0]
     free_from = max(given_idx)              # segments >= free_from end at an allocated time
     if free_from < len(times) - 1:
         table = rotor_share_table(vehicle)
         for _ in range(MAX_STRETCH_ITERATIONS):
-            ratios = segment_limit_ratios(traj, vehicle, speed, table=table)
-            ratios[:free_from] = 0.0
-            bad = ratios > 1.0
-            if not np.any(bad):
+            ratios = segment_limit_ratios(traj, vehicle, speed, table=table)[free_from:]
+            worst = float(np.max(ratios))
+            if worst <= 1.0:
                 break
+            k = min(max(worst, 1.0 + 1e-3) * 1.01, 10.0)
             durations = np.diff(times)
-            factor = np.where(bad, np.clip(np.sqrt(np.minimum(ratios, 1e6)), 1.05, 2.0) * 1.02, 1.0)
-            durations = durations * factor
+            durations[free_from:] *= k
             times = np.concatenate([[times[0]], times[0] + np.cumsum(durations)])
             traj = build(times)
     return traj

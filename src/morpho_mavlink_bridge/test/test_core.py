@@ -1,0 +1,389 @@
+"""The bridge core against a scripted flight controller, byte level, with a fake clock.
+
+Everything the core sends is packed to bytes and parsed back with an independent pymavlink
+parser, as PX4 would see it.
+"""
+import math
+import os
+import random
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+os.environ["MAVLINK20"] = "1"
+from pymavlink.dialects.v20 import common as mav  # noqa: E402
+
+from morpho_model import linkage as lk  # noqa: E402
+from morpho_model.vehicle import load_vehicle  # noqa: E402
+from morpho_mavlink_bridge import protocol as P  # noqa: E402
+from morpho_mavlink_bridge.core import BridgeConfig, BridgeCore  # noqa: E402
+from morpho_mavlink_bridge.scaling import ActuatorScaling  # noqa: E402
+
+DT = 0.01
+
+
+class FakePx4:
+    """Encodes what PX4 would send and decodes what the bridge sends."""
+
+    def __init__(self, core):
+        self.core = core
+        self.enc = mav.MAVLink(None, srcSystem=1, srcComponent=1)
+        self.dec = mav.MAVLink(None)
+        self.dec.robust_parsing = True
+        self.rx = []                      # (t, message) decoded from the bridge's bytes
+        self.t = 0.0
+        self.main, self.sub, self.armed = 4, 3, False
+
+    def feed(self, msg, t=None):
+        """Deliver a message from PX4 to the core, through bytes."""
+        out = []
+        for m in self.dec_from(msg.pack(self.enc)):
+            out += self.core.on_mavlink(self.t if t is None else t, m)
+        return out
+
+    def feed_bytes(self, data: bytes):
+        p = mav.MAVLink(None)
+        p.robust_parsing = True
+        out = []
+        for m in p.parse_buffer(data) or []:
+            out += self.core.on_mavlink(self.t, m)
+        return out
+
+    @staticmethod
+    def dec_from(data: bytes):
+        p = mav.MAVLink(None)
+        p.robust_parsing = True
+        return p.parse_buffer(data) or []
+
+    def heartbeat(self):
+        base = 1 | (128 if self.armed else 0)
+        return self.feed(self.enc.heartbeat_encode(2, 12, base, P.encode_custom_mode(self.main, self.sub), 3))
+
+    def ack(self, command, result=0):
+        return self.feed(self.enc.command_ack_encode(command, result, 0, 0, 1, 191))
+
+    def receive(self, msgs):
+        for m in msgs:
+            data = m.pack(self.core.enc)
+            for d in self.dec.parse_buffer(data) or []:
+                self.rx.append((self.t, d))
+
+    def run(self, seconds, heartbeat=True, each=None, ack=True):
+        n = int(round(seconds / DT))
+        for k in range(n):
+            self.t = round(self.t + DT, 9)
+            if heartbeat and k % 50 == 0:
+                self.heartbeat()
+            if each is not None:
+                each(self.t)
+            start = len(self.rx)
+            self.receive(self.core.tick(self.t))
+            if ack:
+                for _, m in self.rx[start:]:
+                    if m.get_type() == "COMMAND_LONG":
+                        self.ack(m.command, 0)
+
+    def of_type(self, name, since=0.0):
+        return [(t, m) for t, m in self.rx if m.get_type() == name and t >= since]
+
+
+@pytest.fixture(scope="module")
+def vehicle():
+    return load_vehicle()
+
+
+def make(vehicle, **cfg):
+    core = BridgeCore(BridgeConfig(**cfg), vehicle, 0.0)
+    return core, FakePx4(core)
+
+
+def test_nothing_is_sent_before_the_vehicle_is_heard(vehicle):
+    core, px4 = make(vehicle)
+    core.on_wrench(0.0, 0.0, vehicle.weight_n, [0, 0, 0])
+    px4.run(0.05, heartbeat=False)
+    assert px4.rx == []
+    assert core.heartbeat().type == P.MAV_TYPE_ONBOARD_CONTROLLER
+    assert core.heartbeat().autopilot == P.MAV_AUTOPILOT_INVALID
+
+
+def test_link_up_requests_telemetry_rates_one_at_a_time(vehicle):
+    core, px4 = make(vehicle)
+    px4.run(0.05, ack=False)
+    cmds = px4.of_type("COMMAND_LONG")
+    assert [m.command for _, m in cmds] == [P.MAV_CMD_SET_MESSAGE_INTERVAL]   # same id: queued
+    assert (cmds[0][1].param1, cmds[0][1].param2) == (31.0, 4000.0)          # ATTITUDE_QUATERNION 250 Hz
+    px4.rx.clear()
+    px4.run(1.0)                                                             # ACK as they come
+    cmds = px4.of_type("COMMAND_LONG")
+    assert [(m.param1, m.param2) for _, m in cmds] == [(31.0, 4000.0), (105.0, 4000.0), (147.0, 1e6)]
+    assert [m.confirmation for _, m in cmds] == [1, 0, 0]     # the unanswered one was resent
+
+
+def test_setpoints_only_from_fresh_finite_wrenches(vehicle):
+    core, px4 = make(vehicle)
+    px4.run(0.2)
+    assert px4.of_type("SET_ACTUATOR_CONTROL_TARGET") == []
+    assert not core.on_wrench(0.2, 0.2, float("nan"), [0, 0, 0])             # non-finite
+    assert not core.on_wrench(0.2, 0.0, vehicle.weight_n, [0, 0, 0])         # stamp 0.2 s old
+    assert core.counts["rejected_setpoints"] == 1 and core.counts["stale_setpoints"] == 1
+    px4.run(0.1)
+    assert px4.of_type("SET_ACTUATOR_CONTROL_TARGET") == []
+    torque = [0.2, -0.3, 0.05]
+    core.on_wrench(px4.t, px4.t, 0.8 * vehicle.weight_n, torque)
+    px4.run(0.3)
+    sp = px4.of_type("SET_ACTUATOR_CONTROL_TARGET")
+    # streamed at every tick while fresh (max age 0.1 s), then it stops: never a stale one
+    assert 9 <= len(sp) <= 11
+    expected, _ = ActuatorScaling(vehicle).controls(0.8 * vehicle.weight_n, torque)
+    for _, m in sp:
+        assert m.group_mlx == 0 and (m.target_system, m.target_component) == (1, 1)
+        np.testing.assert_allclose(m.controls[:4], expected, atol=1e-6)       # float32 on the wire
+        assert list(m.controls[4:]) == [0.0] * 4
+    assert 0.08 - 1e-9 <= sp[-1][0] - sp[0][0] <= 0.1 + 1e-9
+
+
+def test_offboard_sequence_bytes(vehicle):
+    core, px4 = make(vehicle)
+    px4.run(0.5)
+    answers = []
+    core.request("offboard", px4.t, on_done=answers.append)
+    t_stream = px4.t
+    px4.run(2.0, each=lambda t: core.on_wrench(t, t, vehicle.weight_n, [0, 0, 0]))
+    modes = [(t, m) for t, m in px4.of_type("COMMAND_LONG") if m.command == P.MAV_CMD_DO_SET_MODE]
+    assert len(modes) == 1
+    t_mode, m = modes[0]
+    assert t_mode - t_stream >= 1.0 - 1e-9                       # >= 1 s of setpoints first
+    assert (m.param1, m.param2, m.param3) == (1.0, 6.0, 0.0)
+    assert (m.target_system, m.target_component, m.confirmation) == (1, 1, 0)
+    sp_before = [t for t, _ in px4.of_type("SET_ACTUATOR_CONTROL_TARGET") if t < t_mode]
+    assert sp_before and min(sp_before) <= t_stream + DT + 1e-9
+    gaps = np.diff([t for t, _ in px4.of_type("SET_ACTUATOR_CONTROL_TARGET")])
+    assert gaps.max() <= DT + 1e-9                               # steady 100 Hz, no gap
+    assert answers and answers[0].success and "ACCEPTED" in answers[0].message
+
+
+def test_nacked_commands_bounded_retry_and_final_denial(vehicle):
+    core, px4 = make(vehicle, command_retries=2, ack_timeout_s=0.2)
+    px4.run(1.0)
+    arm = []
+    core.request("arm", px4.t, on_done=arm.append)
+    start = px4.t
+    for _ in range(100):                                          # PX4 keeps refusing temporarily
+        px4.t = round(px4.t + DT, 9)
+        n = len(px4.rx)
+        px4.receive(core.tick(px4.t))
+        for _, m in px4.rx[n:]:
+            if m.get_type() == "COMMAND_LONG":
+                px4.ack(m.command, P.MAV_RESULT_TEMPORARILY_REJECTED)
+    sent = [m for t, m in px4.of_type("COMMAND_LONG", start) if m.command == P.MAV_CMD_COMPONENT_ARM_DISARM]
+    assert len(sent) == 3 and all(m.param1 == 1.0 for m in sent)   # 1 + 2 retries
+    assert arm and not arm[0].success and "rejected" in arm[0].message
+    # DENIED is final: one transmission
+    land = []
+    core.request("land", px4.t, on_done=land.append)
+    start = px4.t
+    for _ in range(100):
+        px4.t = round(px4.t + DT, 9)
+        n = len(px4.rx)
+        px4.receive(core.tick(px4.t))
+        for _, m in px4.rx[n:]:
+            if m.get_type() == "COMMAND_LONG":
+                px4.ack(m.command, P.MAV_RESULT_DENIED)
+    sent = [m for t, m in px4.of_type("COMMAND_LONG", start) if m.command == P.MAV_CMD_NAV_LAND]
+    assert len(sent) == 1 and land and not land[0].success and "DENIED" in land[0].message
+    # unanswered: resent with increasing confirmation, then given up
+    dis = []
+    core.request("disarm", px4.t, on_done=dis.append)
+    start = px4.t
+    px4.run(2.0, ack=False)
+    sent = [m for t, m in px4.of_type("COMMAND_LONG", start) if m.command == P.MAV_CMD_COMPONENT_ARM_DISARM]
+    assert [m.confirmation for m in sent] == [0, 1, 2] and not dis[0].success
+    assert "timeout" in dis[0].message
+
+
+def test_setpoint_loss_in_offboard_lands(vehicle):
+    core, px4 = make(vehicle)
+    px4.main, px4.sub, px4.armed = 6, 0, True
+    px4.run(1.0, each=lambda t: core.on_wrench(t, t, vehicle.weight_n, [0, 0, 0]))
+    assert not [m for _, m in px4.of_type("COMMAND_LONG") if m.command == P.MAV_CMD_NAV_LAND]
+    t_stop = px4.t
+    px4.run(1.0)
+    lands = [(t, m) for t, m in px4.of_type("COMMAND_LONG") if m.command == P.MAV_CMD_NAV_LAND]
+    assert len(lands) == 1 and 0.5 <= lands[0][0] - t_stop <= 0.52
+    last_sp = max(t for t, _ in px4.of_type("SET_ACTUATOR_CONTROL_TARGET"))
+    assert last_sp - t_stop <= 0.1 + 1e-9                         # nothing stale after the stop
+
+
+def test_link_loss_and_return(vehicle):
+    core, px4 = make(vehicle, link_timeout_s=1.5)
+    px4.main, px4.sub, px4.armed = 6, 0, True
+    wrench = lambda t: core.on_wrench(t, t, vehicle.weight_n, [0.0, 0.0, 0.0])  # noqa: E731
+    px4.run(1.0, each=wrench)
+    t_silent = px4.t
+    last_hb = core.link.last_heartbeat_t
+    # PX4 goes silent; the controller keeps publishing for 2 s, then stops (no more IMU)
+    px4.run(3.0, heartbeat=False, each=lambda t: wrench(t) if t < t_silent + 2.0 else None)
+    t_lost = [t for t, m in px4.of_type("SET_ACTUATOR_CONTROL_TARGET", t_silent)][-1]
+    assert 1.5 - 1e-9 <= t_lost - last_hb <= 1.5 + DT + 1e-9      # link_timeout_s, then silence
+    assert core.link.state == P.LINK_LOST
+    status = core.status(px4.t)
+    assert status[0] == "error" and status[2]["link"] == "lost"
+    # heard again: telemetry rates re-requested, stream resumes with the *fresh* setpoints only,
+    # no DO_SET_MODE / arming by itself (PX4 has left OFFBOARD meanwhile)
+    px4.main, px4.sub = 4, 6
+    t_back = px4.t
+    px4.run(0.05)
+    assert px4.of_type("SET_ACTUATOR_CONTROL_TARGET", t_back) == []          # last wrench is stale
+    px4.run(3.0, each=wrench)
+    cmds = [m.command for _, m in px4.of_type("COMMAND_LONG", t_back)]
+    assert P.MAV_CMD_SET_MESSAGE_INTERVAL in cmds
+    assert P.MAV_CMD_DO_SET_MODE not in cmds and P.MAV_CMD_COMPONENT_ARM_DISARM not in cmds
+    assert len(px4.of_type("SET_ACTUATOR_CONTROL_TARGET", t_back)) > 250
+
+
+def test_garbage_unknown_and_malformed_messages_do_not_break_the_core(vehicle):
+    core, px4 = make(vehicle)
+    px4.run(0.2)
+    rng = random.Random(5)
+    for _ in range(200):
+        px4.feed_bytes(bytes(rng.randrange(256) for _ in range(rng.randrange(1, 300))))
+    # a valid MAVLink 2 frame with an unknown message id
+    unknown = bytes([0xFD, 4, 0, 0, 7, 1, 1, 0x50, 0xC3, 0x00, 1, 2, 3, 4, 0x12, 0x34])
+    px4.feed_bytes(unknown * 3)
+    # a well-formed message with nonsense content
+    px4.feed(px4.enc.attitude_quaternion_encode(10, float("nan"), 0, 0, 0, 0, 0, 0, [0] * 4))
+    px4.feed(px4.enc.command_ack_encode(65000, 200, 0, 0, 1, 191))
+    assert core.counts["bad_mavlink"] > 0 and core.counts["unknown_mavlink"] >= 1
+    assert core.att_fc is None                                   # the NaN attitude was not taken
+    px4.rx.clear()
+    core.on_wrench(px4.t, px4.t, vehicle.weight_n, [0, 0, 0])
+    px4.run(0.05)
+    assert px4.of_type("SET_ACTUATOR_CONTROL_TARGET") and core.link.up
+
+
+def test_telemetry_becomes_imu_and_battery_events(vehicle):
+    core, px4 = make(vehicle)
+    px4.run(0.1)
+    q = Rotation.from_euler("ZYX", [0.4, 0.1, -0.05]).as_quat()
+    assert px4.feed(px4.enc.highres_imu_encode(1, 0, 0, -9.8, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)) == []
+    px4.feed(px4.enc.attitude_quaternion_encode(1, q[3], q[0], q[1], q[2], 0.1, 0.2, 0.3, [0] * 4))
+    (kind, (q_out, gyro, acc)), = px4.feed(px4.enc.highres_imu_encode(2, 0.1, 0.2, -9.8, 0.01, 0.02, 0.03,
+                                                                     0, 0, 0, 0, 0, 0, 0, 0, 0))
+    assert kind == "imu"
+    assert abs(abs(np.dot(q_out, q)) - 1.0) < 1e-6
+    np.testing.assert_allclose(gyro, [0.01, 0.02, 0.03], atol=1e-6)
+    np.testing.assert_allclose(acc, [0.1, 0.2, -9.8], atol=1e-5)
+    cells = [4000, 4010, 3990, 4000] + [0xFFFF] * 6
+    (kind, b), = px4.feed(px4.enc.battery_status_encode(0, 0, 1, 2500, cells, 1500, 800, -1, 76, 0, 0,
+                                                        [0] * 4, 0, 0))
+    assert kind == "battery" and b["voltage"] == pytest.approx(16.0) and b["current"] == pytest.approx(-15.0)
+    assert b["percentage"] == pytest.approx(0.76) and b["temperature"] == pytest.approx(25.0)
+    assert b["cell_voltage"] == pytest.approx([4.0, 4.01, 3.99, 4.0])
+    # from another system: ignored
+    other = mav.MAVLink(None, srcSystem=2, srcComponent=1)
+    m = FakePx4.dec_from(other.battery_status_encode(0, 0, 1, 0, cells, 0, 0, -1, 50, 0, 0, [0] * 4, 0, 0).pack(other))
+    assert core.on_mavlink(px4.t, m[0]) == []
+
+
+@pytest.mark.parametrize("output", ["actuator_set", "servo_pwm"])
+def test_fold_commands_over_the_fold_range(vehicle, output):
+    core, px4 = make(vehicle, fold_output=output, fold_actuator_set=3)
+    link = vehicle.linkage.mechanism()
+    px4.run(0.1)
+    core.on_fold_setpoint(px4.t, math.pi / 2)
+    est = []
+    for _ in range(150):                                           # 3 s at 50 Hz
+        px4.t = round(px4.t + 0.02, 9)
+        px4.heartbeat()
+        msgs, alpha, rate = core.fold_tick(px4.t)
+        px4.receive(msgs)
+        est.append(alpha)
+    cmds = [m for _, m in px4.of_type("COMMAND_LONG")
+            if m.command in (P.MAV_CMD_DO_SET_ACTUATOR, P.MAV_CMD_DO_SET_SERVO)]
+    assert len(cmds) > 40
+    if output == "actuator_set":
+        vals = [m.param3 for m in cmds]
+        assert all(math.isnan(getattr(m, f"param{i}")) for m in cmds for i in (1, 2, 4, 5, 6))
+        assert all(m.param7 == 0.0 for m in cmds)
+        lo, hi = -1.0, 1.0
+    else:
+        vals = [m.param2 for m in cmds]
+        assert all(m.param1 == 9.0 for m in cmds)
+        lo, hi = 1000.0, 2000.0
+    assert np.all(np.diff(vals) >= 0) and vals[-1] == pytest.approx(hi, abs=(hi - lo) * 3e-3)
+    # the commanded alpha is rate-limited: each command's alpha rises at most the fold rate
+    frac = (np.array(vals) - lo) / (hi - lo)
+    alpha_cmd = np.asarray(lk.forward(link, frac * link.input_range_rad))
+    assert np.max(np.diff(alpha_cmd)) <= vehicle.fold.max_rate_rad_s * 0.02 + 1e-6
+    # estimate follows, published without an encoder, and reaches the target
+    assert est[0] < 0.1 and est[-1] == pytest.approx(math.pi / 2, abs=2e-3)
+    assert np.all(np.diff(est) >= -1e-12)
+    # an unchanged command is refreshed once a second, not streamed
+    n = len(cmds)
+    for _ in range(100):
+        px4.t = round(px4.t + 0.02, 9)
+        px4.heartbeat()
+        px4.receive(core.fold_tick(px4.t)[0])
+    cmds = [m for _, m in px4.of_type("COMMAND_LONG")
+            if m.command in (P.MAV_CMD_DO_SET_ACTUATOR, P.MAV_CMD_DO_SET_SERVO)]
+    assert 1 <= len(cmds) - n <= 3
+
+
+def test_odometry_frame_type_and_rate(vehicle):
+    core, px4 = make(vehicle, odometry_rate_hz=50.0)
+    core.fold.reset(math.pi / 2)
+    px4.run(0.1)
+    q_body = Rotation.from_euler("z", 0.3).as_quat()
+    core.on_odometry(px4.t, px4.t, [1.0, 2.0, -1.5], q_body, [0.5, 0.0, 0.0], [0, 0, 0.1])
+    px4.receive(core.odometry_tick(px4.t))
+    px4.receive(core.odometry_tick(px4.t + 0.02))                 # same sample: not sent twice
+    (_, m), = px4.of_type("ODOMETRY")
+    assert m.frame_id == mav.MAV_FRAME_LOCAL_NED and m.child_frame_id == mav.MAV_FRAME_BODY_FRD
+    assert m.estimator_type == mav.MAV_ESTIMATOR_TYPE_VISION
+    assert (m.x, m.y, m.z) == pytest.approx((1.0, 2.0, -1.5))
+    yaw = Rotation.from_quat([m.q[1], m.q[2], m.q[3], m.q[0]]).as_euler("ZYX")[0]
+    assert yaw == pytest.approx(0.3 + math.pi / 4, abs=1e-6)       # the FC's heading
+    assert math.hypot(m.vx, m.vy) == pytest.approx(0.5, abs=1e-6)
+    assert m.vx == pytest.approx(0.5 * math.cos(0.3 + math.pi / 4), abs=1e-6)
+    assert m.pose_covariance[0] == pytest.approx(0.0) or math.isnan(m.pose_covariance[0])
+    # a stale sample is not sent
+    core.on_odometry(px4.t, px4.t - 0.5, [1.0, 2.0, -1.5], q_body, [0, 0, 0], [0, 0, 0])
+    assert core.odometry_tick(px4.t + 0.04) == []
+
+
+@pytest.mark.parametrize("mode,mask", [("attitude", 7), ("attitude_rates", 128)])
+def test_attitude_modes_send_set_attitude_target(vehicle, mode, mask):
+    core, px4 = make(vehicle, setpoint_mode=mode)
+    core.fold.reset(math.pi / 2)
+    px4.run(0.1)
+    yaw = 0.5
+    R_des = Rotation.from_euler("z", yaw).as_matrix()
+    core.on_attitude_setpoint(px4.t, px4.t, R_des, [0.0, 0.0, -vehicle.gravity_mps2])
+    px4.run(0.05)
+    assert px4.of_type("SET_ATTITUDE_TARGET") == []                # no FC attitude yet
+    q_fc = Rotation.from_euler("z", yaw + math.pi / 4 + 0.1).as_quat()     # 0.1 rad yaw error
+    for k in range(5):
+        px4.feed(px4.enc.attitude_quaternion_encode(k, q_fc[3], q_fc[0], q_fc[1], q_fc[2], 0, 0, 0, [0] * 4))
+        core.on_attitude_setpoint(px4.t, px4.t, R_des, [0.0, 0.0, -vehicle.gravity_mps2])
+        px4.run(0.01)
+    sp = px4.of_type("SET_ATTITUDE_TARGET")
+    assert sp and all(m.type_mask == mask for _, m in sp)
+    m = sp[-1][1]
+    assert m.thrust == pytest.approx(ActuatorScaling(vehicle).hover_throttle, abs=1e-6)
+    if mode == "attitude":
+        q = [m.q[1], m.q[2], m.q[3], m.q[0]]
+        assert Rotation.from_quat(q).as_euler("ZYX")[0] == pytest.approx(yaw + math.pi / 4, abs=1e-6)
+    else:
+        assert m.body_yaw_rate == pytest.approx(-2.8 * math.sin(0.1), abs=1e-5)   # P law, kp_yaw
+        assert abs(m.body_roll_rate) < 1e-6 and abs(m.body_pitch_rate) < 1e-6
+
+
+def test_invert_yaw_control_for_the_stock_quad_x_mixer(vehicle):
+    core, px4 = make(vehicle, invert_yaw_control=True)
+    px4.run(0.1)
+    core.on_wrench(px4.t, px4.t, vehicle.weight_n, [0.1, 0.0, 0.05])
+    px4.run(0.02)
+    expected, _ = ActuatorScaling(vehicle).controls(vehicle.weight_n, [0.1, 0.0, 0.05])
+    (_, m), = px4.of_type("SET_ACTUATOR_CONTROL_TARGET")[-1:]
+    np.testing.assert_allclose(m.controls[:4], [expected[0], expected[1], -expected[2], expected[3]], atol=1e-6)

@@ -1,0 +1,87 @@
+"""MAVLink 2 over UDP the way PX4 SITL's offboard link does it: listen on one port, send to another.
+
+PX4 SITL (``mavlink start -u 14580 ... -o 14540``) receives on UDP 14580 and sends to 14540
+on localhost, so a companion that binds 14540 (``udpin:127.0.0.1:14540``) hears it and its
+replies come back to 14580. No rclpy; the parser is pymavlink's with robust parsing, so
+garbage on the wire becomes BAD_DATA messages (counted), never an exception.
+"""
+from __future__ import annotations
+
+import errno
+import os
+import socket
+
+os.environ["MAVLINK20"] = "1"
+from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
+
+__all__ = ["UdpMavlinkLink", "free_udp_port"]
+
+_MAX_DATAGRAM = 65535
+
+
+def free_udp_port(host: str = "127.0.0.1") -> int:
+    """A UDP port that was free a moment ago (for tests running side by side)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
+class UdpMavlinkLink:
+    """A bound UDP socket speaking MAVLink 2 to one fixed remote address."""
+
+    def __init__(self, listen=("127.0.0.1", 14580), remote=("127.0.0.1", 14540),
+                 system_id: int = 1, component_id: int = 1):
+        self.remote = (str(remote[0]), int(remote[1]))
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        # no SO_REUSEADDR: a second simulator on the same port must fail loudly, not share it
+        self.sock.bind((str(listen[0]), int(listen[1])))
+        self.sock.setblocking(False)
+        self.mav = mavlink2.MAVLink(None, srcSystem=int(system_id), srcComponent=int(component_id))
+        self.mav.robust_parsing = True
+        self.parse_errors = 0
+        self.bytes_in = 0
+        self.last_peer = None
+
+    @property
+    def port(self) -> int:
+        return self.sock.getsockname()[1]
+
+    def receive(self, max_datagrams: int = 2000) -> list:
+        """Every message that has arrived (BAD_DATA included), oldest first; never raises."""
+        out = []
+        for _ in range(max_datagrams):
+            try:
+                data, peer = self.sock.recvfrom(_MAX_DATAGRAM)
+            except BlockingIOError:
+                break
+            except OSError as exc:
+                if exc.errno in (errno.ECONNREFUSED, errno.EAGAIN):
+                    continue
+                raise
+            self.bytes_in += len(data)
+            self.last_peer = peer
+            try:
+                msgs = self.mav.parse_buffer(data) or []
+            except Exception:  # noqa: BLE001 - a corrupt frame must not stop the link
+                self.parse_errors += 1
+                self.mav.buf = bytearray()
+                self.mav.buf_index = 0
+                continue
+            out.extend(msgs)
+        return out
+
+    def send(self, msg) -> None:
+        """Pack with this link's system/component id and sequence number and send."""
+        buf = msg.pack(self.mav)
+        self.mav.seq = (self.mav.seq + 1) % 256
+        self.send_bytes(buf)
+
+    def send_bytes(self, buf: bytes) -> None:
+        try:
+            self.sock.sendto(buf, self.remote)
+        except OSError as exc:   # nobody listening yet (ICMP port unreachable): like PX4, keep going
+            if exc.errno not in (errno.ECONNREFUSED, errno.ENETUNREACH, errno.EAGAIN):
+                raise
+
+    def close(self) -> None:
+        self.sock.close()

@@ -1,0 +1,41 @@
+"""config/params/sim.yaml lists every parameter of the sim node, at its default, and loads."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from morpho_sim.mavlink_link import free_udp_port
+
+pytestmark = pytest.mark.ros
+REPO = Path(__file__).resolve().parents[3]
+
+SCRIPT = r"""
+import json, sys, rclpy
+rclpy.init(args=sys.argv)
+from morpho_sim.sim_node import SimNode
+node = SimNode()
+names = [n for n in node._parameters if n not in ("use_sim_time", "start_type_description_service")]
+print("PARAMS " + json.dumps({n: node.get_parameter(n).value for n in names}), flush=True)
+node.on_shutdown(); node.destroy_node(); rclpy.shutdown()
+"""
+
+
+def test_params_file_matches_the_node():
+    path = REPO / "config" / "params" / "sim.yaml"
+    file_params = yaml.safe_load(path.read_text())["/**"]["ros__parameters"]
+    out = subprocess.run([sys.executable, "-c", SCRIPT, "--ros-args", "--params-file", str(path),
+                          "-p", f"listen_port:={free_udp_port()}"], capture_output=True, text=True, timeout=60)
+    line = [ln for ln in out.stdout.splitlines() if ln.startswith("PARAMS ")]
+    assert line, out.stdout + out.stderr
+    declared = json.loads(line[0][len("PARAMS "):])
+    assert set(file_params) == set(declared)
+    for name, value in file_params.items():
+        if name == "listen_port":
+            continue
+        if isinstance(value, float):
+            assert declared[name] == pytest.approx(value, rel=1e-4), name
+        else:
+            assert declared[name] == value, name

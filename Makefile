@@ -34,7 +34,7 @@ $(STAMP): requirements.lock $(PKGS)
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/morpho design
+	$(BIN)/morpho run
 
 test: $(STAMP)
 	$(BIN)/python -m pytest

@@ -9,7 +9,7 @@
     target_system: 1                      # PX4 (MAV_SYS_ID)
     target_component: 1                   # MAV_COMP_ID_AUTOPILOT1
     link_timeout_s: 3.0                   # no vehicle HEARTBEAT (1 Hz) this long = link lost
-    receive_rate_hz: 500.0                # MAVLink receive poll
+    receive_rate_hz: 400.0                # MAVLink receive poll (setpoint, fold, odometry tasks run on it)
     vehicle_file: ""                      # '' = config/vehicles/morphocopter_4_2.yaml
     # setpoints and the offboard sequence
     setpoint_mode: "actuator_control"     # actuator_control (PX4 <= 1.13) | attitude_rates | attitude

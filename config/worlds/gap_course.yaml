@@ -4,9 +4,9 @@
 # entrance and would have 10.5 mm per side in the narrow space.
 #
 #   x (north)
-#   ^   goal (6.0, 1.0)
+#   ^   goal (6.5, 1.0)
 #   |
-#   |  ######## corridor_west ###|   |#### corridor_east ##########   x 3.2 .. 4.7
+#   |  ######## corridor_west ###|   |#### corridor_east ##########   x 3.6 .. 5.1
 #   |                          468 mm narrow space at y = -1.0
 #   |      (antechamber: turn west, then north)
 #   |  ############### entrance_west ##############|   |## east ##   x 1.5 .. 1.7
@@ -20,10 +20,10 @@
 description: "Narrow-gap course after the paper's simulation environment: 330 mm entrance, 468 mm narrow space"
 start: [0.0, 0.0, -1.2]
 start_yaw: 0.0
-goal: [6.0, 1.0, -1.2]
-bounds: {min: [-1.0, -2.5, -3.0], max: [7.0, 2.5, 0.0]}
+goal: [6.5, 1.0, -1.2]
+bounds: {min: [-1.0, -2.5, -3.0], max: [7.5, 2.5, 0.0]}
 obstacles:
   - {name: entrance_west, min: [1.5, -2.5, -3.0], max: [1.7, 1.035, 0.0]}
   - {name: entrance_east, min: [1.5, 1.365, -3.0], max: [1.7, 2.5, 0.0]}
-  - {name: corridor_west, min: [3.2, -2.5, -3.0], max: [4.7, -1.234, 0.0]}
-  - {name: corridor_east, min: [3.2, -0.766, -3.0], max: [4.7, 2.5, 0.0]}
+  - {name: corridor_west, min: [3.6, -2.5, -3.0], max: [5.1, -1.234, 0.0]}
+  - {name: corridor_east, min: [3.6, -0.766, -3.0], max: [5.1, 2.5, 0.0]}

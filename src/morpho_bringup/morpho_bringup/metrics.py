@@ -92,7 +92,8 @@ def tracking_errors(flight: FlightData, t_start: float | None = None, t_end: flo
             "frac_within_0_1m": float(np.mean(exy < 0.1))}
 
 
-def min_clearance(flight: FlightData, world, vehicle, t_start: float | None = None) -> dict:
+def min_clearance(flight: FlightData, world, vehicle, t_start: float | None = None,
+                  t_end: float | None = None) -> dict:
     """Smallest clearance of the real footprint to the world's boxes along the flight."""
     from morpho_trajectory.clearance import min_clearance_m
 
@@ -105,7 +106,7 @@ def min_clearance(flight: FlightData, world, vehicle, t_start: float | None = No
     alpha = (np.interp(o.t, fs.t, fs.values["alpha_rad"]) if len(fs) else np.zeros(len(o)))
     best, best_t = math.inf, None
     for k in range(len(o)):
-        if t_start is not None and o.t[k] < t_start:
+        if (t_start is not None and o.t[k] < t_start) or (t_end is not None and o.t[k] > t_end):
             continue
         c = float(min_clearance_m(world, o.values["pos_ned"][k], yaw[k], alpha[k], vehicle))
         if c < best:
@@ -113,11 +114,34 @@ def min_clearance(flight: FlightData, world, vehicle, t_start: float | None = No
     return {"min_clearance_m": best if math.isfinite(best) else None, "t": best_t}
 
 
+def mission_window(flight: FlightData) -> tuple[float | None, float | None]:
+    """(start, end) of the mission from /morpho/trajectory/status: running -> complete.
+
+    (None, None) when the bag has no trajectory status (e.g. a bag of other topics).
+    """
+    start = end = None
+    for t, topic, values in flight.status:
+        if topic != "/morpho/trajectory/status":
+            continue
+        state = values.get("state")
+        if state == "running" and start is None:
+            start = t - float(values.get("t_s", 0.0))
+        if state == "complete" and end is None:
+            end = t - (float(values.get("t_s", 0.0)) - float(values.get("duration_s", 0.0)))
+    return start, end
+
+
 def compute_metrics(flight: FlightData, vehicle=None, world=None) -> dict:
-    """All metrics of a flight as a JSON-ready dict."""
-    out = {"duration_s": flight.duration_s, "tracking": tracking_errors(flight)}
+    """All metrics of a flight as a JSON-ready dict.
+
+    Tracking and clearance cover the mission (take-off included, landing excluded) when
+    the bag has the trajectory generator's status, else every streamed setpoint.
+    """
+    t_start, t_end = mission_window(flight)
+    out = {"duration_s": flight.duration_s, "mission_window_s": [t_start, t_end],
+           "tracking": tracking_errors(flight, t_start, t_end)}
     if world is not None and vehicle is not None:
-        out["clearance"] = min_clearance(flight, world, vehicle)
+        out["clearance"] = min_clearance(flight, world, vehicle, t_start, t_end)
     fsp = flight.fold_setpoint if len(flight.fold_setpoint) else flight.fold_state
     out["fold_events"] = fold_events(fsp.t, fsp.values["alpha_rad"])
     out["loop_rates"] = {t: loop_rate(flight.receive_times(t)) for t in RATE_TOPICS if t in flight.topics}

@@ -20,6 +20,11 @@ def _plt():
     return plt
 
 
+def _legend(ax) -> None:
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="best")
+
+
 def plot_timeseries(flight: FlightData, path: Path) -> Path:
     plt = _plt()
     o, s = flight.odometry, flight.trajectory
@@ -33,16 +38,19 @@ def plot_timeseries(flight: FlightData, path: Path) -> Path:
             ax.plot(o.t - t0, o.values["pos_ned"][:, k], label="actual")
         ax.set_ylabel(f"{name} [m]")
         ax.grid(alpha=0.3)
-    axes[0].legend(loc="best")
+    _legend(axes[0])
     fsp, fs = flight.fold_setpoint, flight.fold_state
     if len(fsp):
         axes[3].plot(fsp.t - t0, fsp.values["alpha_rad"], "--", label="commanded")
     if len(fs):
         axes[3].plot(fs.t - t0, fs.values["alpha_rad"], label="estimated")
     axes[3].set_ylabel("alpha [rad]")
+    lo, hi = axes[3].get_ylim()
+    if hi - lo < 0.1:
+        axes[3].set_ylim(lo - 0.05, hi + 0.05)
     axes[3].set_xlabel("time [s]")
     axes[3].grid(alpha=0.3)
-    axes[3].legend(loc="best")
+    _legend(axes[3])
     src = fsp if len(fsp) else fs
     for ev in fold_events(src.t, src.values["alpha_rad"]):
         for ax in axes:
@@ -59,8 +67,10 @@ def plot_xy(flight: FlightData, path: Path, world=None) -> Path:
     fig, ax = plt.subplots(figsize=(7, 6))
     if world is not None:
         for b in world.obstacles:
-            ax.add_patch(plt.Rectangle((b.min[1], b.min[0]), b.max[1] - b.min[1], b.max[0] - b.min[0],
-                                       color="tab:red", alpha=0.6))
+            lo, hi = b.min_ned, b.max_ned
+            ax.add_patch(plt.Rectangle((lo[1], lo[0]), hi[1] - lo[1], hi[0] - lo[0], color="tab:red", alpha=0.6))
+        lo, hi = world.bounds_min_ned, world.bounds_max_ned
+        ax.add_patch(plt.Rectangle((lo[1], lo[0]), hi[1] - lo[1], hi[0] - lo[0], fill=False, color="tab:red"))
     s, o = flight.trajectory, flight.odometry
     if len(s):
         ax.plot(s.values["pos_ned"][:, 1], s.values["pos_ned"][:, 0], "--", label="desired")
@@ -70,7 +80,7 @@ def plot_xy(flight: FlightData, path: Path, world=None) -> Path:
     ax.set_ylabel("north [m]")
     ax.set_aspect("equal")
     ax.grid(alpha=0.3)
-    ax.legend(loc="best")
+    _legend(ax)
     ax.set_title("X-Y path")
     fig.tight_layout()
     fig.savefig(path, dpi=100)

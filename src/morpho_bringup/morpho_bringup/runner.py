@@ -59,7 +59,8 @@ class Process:
     def __init__(self, spec: NodeSpec, run_dir: Path, env: dict, use_sim_time: bool):
         self.spec = spec
         self.log_path = run_dir / "logs" / f"{spec.name}.log"
-        args = [sys.executable, "-m", spec.module, "--ros-args", "-r", f"__node:={spec.name}"]
+        # No __node remap: it would rename every node of the process (the bridge has two).
+        args = [sys.executable, "-m", spec.module, "--ros-args"]
         if spec.params_file:
             args += ["--params-file", spec.params_file]
         overrides = dict(spec.overrides)
@@ -104,16 +105,14 @@ def build_specs(args, run_dir: Path, cfg: Path, mission_path: Path, ports: dict)
     specs = []
     if not args.bench:
         specs.append(NodeSpec("sim", "morpho_sim.sim_node", p("sim"), dict(
-            vehicle, mavlink_listen_port=ports["px4"], mavlink_send_port=ports["onboard"],
-            speed=args.speed, world_file=str(args.world) if args.world else "",
-            start_position_ned=list(args.start_ned)),
+            vehicle, listen_port=ports["px4"], remote_port=ports["onboard"], speed=args.speed,
+            seed=args.seed, initial_pos_ned=list(args.start_ned), use_sim_time=False),
             ready_topic="/clock", watch_topic="/mocap/pose", sim_only=True))
     bridge = dict(vehicle, setpoint_mode=args.setpoint_mode)
     if args.bench:
         bridge.update(fcu_url=args.fcu_url, auto_arm=False)
     else:
-        bridge.update(fcu_url=f"udpin:127.0.0.1:{ports['onboard']}", target_port=ports["px4"],
-                      auto_arm=True, simulation=True)
+        bridge.update(fcu_url=f"udpin:127.0.0.1:{ports['onboard']}", auto_arm=True)
     specs += [
         NodeSpec("px4_bridge", "morpho_mavlink_bridge.px4_bridge_node", p("px4_bridge"), bridge,
                  ready_topic="/morpho/px4/status", watch_topic="/morpho/imu"),
@@ -151,6 +150,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--setpoint-mode", default="actuator_control",
                     choices=("actuator_control", "attitude_rates", "attitude"))
     ap.add_argument("--speed", type=float, default=1.0, help="simulated time per wall second (sim only)")
+    ap.add_argument("--seed", type=int, default=0, help="simulator noise seed")
     ap.add_argument("--margin", type=float, default=0.03, help="planner clearance margin [m]")
     ap.add_argument("--timeout", type=float, default=None, help="wall-clock limit [s] (default from the mission)")
     ap.add_argument("--no-plots", action="store_true", help="skip the PNG plots")

@@ -20,7 +20,7 @@ from morpho_model.config import ConfigError
 from morpho_model.vehicle import load_vehicle
 from morpho_msgs_py import convert
 from morpho_msgs_py.diagnostics import status_values
-from morpho_msgs_py.node_params import ParameterError, declare, on_set, run_node
+from morpho_msgs_py.node_params import clock_ready, ParameterError, declare, on_set, run_node
 from morpho_msgs_py.qos import qos_for
 
 from .loops import PositionLoop, PositionTargets
@@ -97,6 +97,8 @@ class PositionControllerNode(Node):
             self.loop.on_armed(armed == "true")
 
     def on_timer(self) -> None:
+        if not clock_ready(self):   # use_sim_time before the first /clock
+            return
         now = self.now_s()
         try:
             cmd = self.loop.tick(now)

@@ -18,7 +18,7 @@ from sensor_msgs.msg import JointState
 
 from morpho_msgs_py import convert, frames
 from morpho_msgs_py.diagnostics import status_msg
-from morpho_msgs_py.node_params import declare, run_node
+from morpho_msgs_py.node_params import clock_ready, declare, run_node
 from morpho_msgs_py.qos import qos_for
 
 from .estimator import (STATUS_OK, STATUS_PREDICTING, EstimatorParams, MocapEstimator)
@@ -47,7 +47,7 @@ class StateEstimatorNode(Node):
         try:
             self.est = MocapEstimator(params)
         except ValueError as exc:
-            from morpho_msgs_py.node_params import ParameterError
+            from morpho_msgs_py.node_params import clock_ready, ParameterError
 
             raise ParameterError(self.get_name(), "stale_s/predict_s", None, str(exc)) from None
         watchdog_hz = declare(self, "watchdog_rate_hz", 100.0, "rate of dropout prediction and staleness checks [Hz]", lo=5.0, hi=1000.0)
@@ -93,6 +93,8 @@ class StateEstimatorNode(Node):
             e.t, e.pos_ned, e.quat_xyzw, e.vel_ned, e.omega_frd, e.pos_var_m2, e.vel_var)))
 
     def on_watchdog(self) -> None:
+        if not clock_ready(self):   # use_sim_time before the first /clock
+            return
         e = self.est.estimate(self.now_s())
         if e.status != self.last_status:
             text = f"mocap status: {e.status} (age {e.age_s:.3f} s)"
@@ -105,6 +107,8 @@ class StateEstimatorNode(Node):
             self.publish(e)
 
     def on_status(self) -> None:
+        if not clock_ready(self):   # use_sim_time before the first /clock
+            return
         e = self.est.estimate(self.now_s())
         level = "ok" if e.status == STATUS_OK else ("warn" if e.status == STATUS_PREDICTING else "error")
         self.status_pub.publish(status_msg(self.now_s(), "state_estimator", level, e.status,

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from morpho_control.fold import FoldServo
-from morpho_control.frames import quat_xyzw_to_R
+from morpho_control.frames import R_to_quat_xyzw, quat_xyzw_to_R
 
 from . import protocol as P
 from .mav import encoder, mavlink2
@@ -222,14 +222,16 @@ class BridgeCore:
                 w = np.array([msg.rollspeed, msg.pitchspeed, msg.yawspeed], dtype=float)
                 if np.all(np.isfinite(q)) and np.all(np.isfinite(w)) and 0.5 < np.linalg.norm(q) < 1.5:
                     self.att_fc = (t, quat_xyzw_to_R(q), w)
+                else:
+                    self.counts["bad_mavlink"] += 1
             elif mtype == "HIGHRES_IMU":
                 if self.att_fc is None or t - self.att_fc[0] > self.cfg.attitude_max_age_s:
                     return []
                 gyro = np.array([msg.xgyro, msg.ygyro, msg.zgyro], dtype=float)
                 acc = np.array([msg.xacc, msg.yacc, msg.zacc], dtype=float)
                 if not (np.all(np.isfinite(gyro)) and np.all(np.isfinite(acc))):
+                    self.counts["bad_mavlink"] += 1
                     return []
-                from morpho_control.frames import R_to_quat_xyzw
                 return [("imu", (R_to_quat_xyzw(self.att_fc[1]), gyro, acc))]
             elif mtype == "BATTERY_STATUS":
                 return [("battery", battery_fields(msg))]

@@ -26,7 +26,7 @@ import ipaddress
 import math
 import re
 from collections import OrderedDict, deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable
 
 # --- MAVLink constants (common.xml) ------------------------------------------------------------

@@ -41,6 +41,15 @@ SERVICES = ("arm", "disarm", "offboard", "land")
 def declare_config(node: Node) -> tuple[BridgeConfig, str, str, dict]:
     """Declare every parameter; returns (config, fcu_url, vehicle_file, node-only settings)."""
     d = BridgeConfig()
+    try:
+        return _declare_config(node, d)
+    except ParameterError:
+        raise
+    except ValueError as exc:                         # a combination BridgeConfig refuses
+        raise ParameterError(node.get_name(), "(bridge parameters)", None, str(exc)) from None
+
+
+def _declare_config(node: Node, d: BridgeConfig):
     fcu_url = declare(node, "fcu_url", "udpin:127.0.0.1:14540",
                       "link to PX4: udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT or "
                       "serial:/dev/DEVICE:BAUD (PX4 SITL's offboard link sends to 14540)")
@@ -131,10 +140,15 @@ def declare_config(node: Node) -> tuple[BridgeConfig, str, str, dict]:
     )
     extra = dict(
         url=url,
-        receive_rate_hz=declare(node, "receive_rate_hz", 500.0, "MAVLink receive poll rate [Hz]", lo=50.0, hi=2000.0),
+        receive_rate_hz=declare(node, "receive_rate_hz", 400.0, "MAVLink receive poll rate [Hz]; the "
+                                "setpoint, fold and odometry tasks run on this timer", lo=100.0, hi=2000.0),
         fold_rate_hz=declare(node, "fold_rate_hz", 50.0, "fold command / fold state rate [Hz]", lo=5.0, hi=200.0),
         status_rate_hz=declare(node, "status_rate_hz", 2.0, "/morpho/px4/status rate [Hz]", lo=0.2, hi=20.0),
     )
+    fastest = max(c.setpoint_rate_hz, c.odometry_rate_hz, extra["fold_rate_hz"])
+    if extra["receive_rate_hz"] < fastest:
+        raise ParameterError(node.get_name(), "receive_rate_hz", extra["receive_rate_hz"],
+                             f"must be >= the fastest periodic task ({fastest:g} Hz): they run on its timer")
     if c.auto_arm and not url.is_loopback:
         raise ParameterError(node.get_name(), "auto_arm", True,
                              f"automatic arming is for simulation only; fcu_url {fcu_url!r} is not a "
@@ -159,7 +173,10 @@ class Px4BridgeNode(Node):
             vehicle = load_vehicle(vehicle_file or None)
         except ConfigError as exc:
             raise ParameterError(self.get_name(), "vehicle_file", vehicle_file, str(exc)) from None
-        self.core = BridgeCore(cfg, vehicle, self.now_s())
+        try:
+            self.core = BridgeCore(cfg, vehicle, self.now_s())
+        except ValueError as exc:                     # a combination the core refuses
+            raise ParameterError(self.get_name(), "(bridge parameters)", None, str(exc)) from None
         url = extra["url"]
         if url.kind == "udpin":
             _check_udp_port_free(self, url)
@@ -187,11 +204,13 @@ class Px4BridgeNode(Node):
         self.create_subscription(JointState, "/morpho/fold/setpoint", self.on_fold, qos_for("/morpho/fold/setpoint"))
         self.create_subscription(Odometry, "/morpho/odometry", self.on_odometry, qos_for("/morpho/odometry"))
 
-        self.create_timer(1.0 / extra["receive_rate_hz"], self.on_receive)
-        self.create_timer(1.0 / cfg.setpoint_rate_hz, self.on_tick)
+        # One fast timer receives and runs the periodic tasks when due: every rclpy timer
+        # wake-up rebuilds the wait set (~0.5 ms here), so fewer timers cost less CPU.
+        self._periodic = [[1.0 / cfg.setpoint_rate_hz, 0.0, self.on_tick],
+                          [1.0 / extra["fold_rate_hz"], 0.0, self.on_fold_tick],
+                          [1.0 / cfg.odometry_rate_hz, 0.0, self.on_odometry_tick]]
+        self.create_timer(1.0 / extra["receive_rate_hz"], self.on_fast)
         self.create_timer(1.0, self.on_heartbeat)
-        self.create_timer(1.0 / extra["fold_rate_hz"], self.on_fold_tick)
-        self.create_timer(1.0 / cfg.odometry_rate_hz, self.on_odometry_tick)
         self.create_timer(1.0 / extra["status_rate_hz"], self.on_status)
         self._service_wait_s = (cfg.offboard_request_timeout_s
                                 + (cfg.command_retries + 1) * cfg.ack_timeout_s + 2.0)
@@ -231,9 +250,9 @@ class Px4BridgeNode(Node):
         (an ``async`` rclpy callback would make the executor busy-poll instead).
         """
         self._srv_node = Node("px4_bridge_services", context=self.context)
-        self._px4_services = {kind: self._srv_node.create_service(Trigger, f"/morpho/px4/{kind}",
-                                                              lambda req, resp: resp)
-                          for kind in SERVICES}
+        self._px4_services = {
+            kind: self._srv_node.create_service(Trigger, f"/morpho/px4/{kind}", lambda req, resp: resp)
+            for kind in SERVICES}
         self._open_requests: list = []
         self.create_timer(0.05, self._poll_services)
 
@@ -318,6 +337,17 @@ class Px4BridgeNode(Node):
                               list(msg.pose.covariance), list(msg.twist.covariance))
 
     # --- timers ----------------------------------------------------------------------------------
+    def on_fast(self) -> None:
+        """Receive, then each periodic task whose time has come (average rate exact, jitter
+        below one fast period)."""
+        self.on_receive()
+        t = self.now_s()
+        for task in self._periodic:
+            period, due, fn = task
+            if t >= due:
+                task[1] = t + period if t - due > period else due + period
+                fn()
+
     def on_receive(self) -> None:
         events = []
         t = self.now_s()

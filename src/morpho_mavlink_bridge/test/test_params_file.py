@@ -40,3 +40,11 @@ def test_params_file_matches_the_node():
         if name == "fcu_url":
             continue
         assert declared[name] == pytest.approx(value, rel=1e-6) if isinstance(value, float) else declared[name] == value, name
+
+
+def test_every_parameter_is_documented():
+    doc = (REPO / "docs" / "px4_bridge.md").read_text()
+    section = doc[doc.index("## `px4_bridge` parameters"):doc.index("## `sim` parameters")]
+    data = yaml.safe_load((REPO / "config" / "params" / "px4_bridge.yaml").read_text())
+    missing = [n for n in data["/**"]["ros__parameters"] if f"`{n}`" not in section]
+    assert missing == []

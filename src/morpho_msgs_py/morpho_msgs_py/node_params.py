@@ -92,6 +92,11 @@ def on_set(node: Node, handlers: dict[str, Callable[[Any], None]], specs: dict[s
     node.add_on_set_parameters_callback(callback)
 
 
+def clock_ready(node: Node) -> bool:
+    """False while a use_sim_time node has not received /clock yet (its time is still 0)."""
+    return node.get_clock().now().nanoseconds > 0
+
+
 def run_node(factory: Callable[[], Node], args=None) -> int:
     """Create a node with ``factory`` and spin it; clean exit on Ctrl-C or SIGTERM.
 

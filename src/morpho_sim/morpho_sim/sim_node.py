@@ -10,9 +10,9 @@ Thin shell over :class:`morpho_sim.px4_sitl.Px4Sitl` (simulated PX4 flying the p
   dropouts, in the convention a mocap driver would use (``mocap_convention``: ENU z-up by
   default, NED, Y-up); the rigid body is on the lower arm with the flight controller;
 * ``/clock``: the simulated time. The simulation runs in lockstep on its own clock,
-  ``speed`` = simulated seconds per wall second (nodes that should follow it set
-  ``use_sim_time``). If the machine cannot keep up, simulated time slows down; it never
-  skips physics.
+  ``speed`` = simulated seconds per wall second. ``/mocap/pose`` is stamped in simulated
+  time, so every other node runs with ``use_sim_time:=true``. If the machine cannot keep
+  up, simulated time slows down; it never skips physics.
 """
 from __future__ import annotations
 
@@ -38,6 +38,9 @@ from .sensors import Mocap
 class SimNode(Node):
     def __init__(self):
         super().__init__("sim")
+        if self.get_parameter("use_sim_time").value:
+            raise ParameterError(self.get_name(), "use_sim_time", True,
+                                 "the simulator is the clock source (/clock); it runs on the wall clock")
         d = SitlConfig()
         vehicle_file = declare(self, "vehicle_file", "", "vehicle YAML ('' = the shipped MorphoCopter 4-2)")
         try:
@@ -92,7 +95,9 @@ class SimNode(Node):
                 initial_alpha_rad=declare(self, "initial_alpha_rad", d.initial_alpha_rad,
                                           "start fold angle [rad]", lo=0.0, hi=math.pi / 2),
             )
-        except ValueError as exc:
+        except ParameterError:
+            raise
+        except ValueError as exc:                     # a combination SitlConfig refuses
             raise ParameterError(self.get_name(), "(sim parameters)", None, str(exc)) from None
         if len(cfg.initial_pos_ned) != 3 or cfg.initial_pos_ned[2] > 0.0:
             raise ParameterError(self.get_name(), "initial_pos_ned", list(cfg.initial_pos_ned),

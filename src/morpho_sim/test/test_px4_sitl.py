@@ -1,5 +1,4 @@
 """The simulated PX4's semantics, driven message by message (no sockets, no ROS)."""
-import math
 import os
 import random
 
@@ -107,20 +106,17 @@ def test_set_message_interval(vehicle):
 def test_offboard_needs_a_fresh_setpoint(vehicle):
     s, g = sitl(vehicle)
     assert g.command(mav.MAV_CMD_DO_SET_MODE, 1, 6) == TEMP_REJECTED
-    assert any(b"Offboard" in bytes(m.text, "ascii") if isinstance(m.text, str) else b"Offboard" in m.text
-               for m in g.of_type("STATUSTEXT"))
+    assert any("Offboard" in m.text for m in g.of_type("STATUSTEXT"))
     g.attitude(thrust=0.0)
     assert g.command(mav.MAV_CMD_DO_SET_MODE, 0, 6) == TEMP_REJECTED     # custom-mode flag missing
     assert g.command(mav.MAV_CMD_DO_SET_MODE, 1, 6) == ACCEPTED
     assert s.nav == NAV_OFFBOARD
-    hb = []
     g.run(1.5)                                   # no more setpoints: signal lost after COM_OF_LOSS_T
     assert s.nav == NAV_LAND
     assert g.command(mav.MAV_CMD_DO_SET_MODE, 1, 6) == TEMP_REJECTED
     assert g.command(mav.MAV_CMD_DO_SET_MODE, 1, 1) == TEMP_REJECTED     # MANUAL needs RC
     assert g.command(mav.MAV_CMD_DO_SET_MODE, 1, 4, 3) == ACCEPTED       # AUTO.LOITER
     assert s.nav == NAV_LOITER
-    del hb
 
 
 def test_arming_rules(vehicle):

@@ -105,7 +105,7 @@ def test_sim_node_speaks_mavlink_and_publishes_mocap_and_clock(processes, ros):
 def test_sim_node_rejects_bad_parameters(processes):
     p = free_udp_port()
     for bad in (["-p", "px4_version:=2.0"], ["-p", "initial_pos_ned:=[0.0, 0.0, 1.0]"],
-                ["-p", "speed:=0.0"]):
+                ["-p", "speed:=0.0"], ["-p", "use_sim_time:=true"]):
         proc = processes.start([str(BIN / "sim"), "--ros-args", "-p", f"listen_port:={p}", *bad], "bad_sim")
         assert proc.wait(timeout=30) == 2, processes.log_text(proc)
         assert "[FATAL]" in processes.log_text(proc)

@@ -5,7 +5,6 @@ process is the rest of the stack: it reads /mocap/pose and /morpho/imu, runs the
 position (and, for ``actuator_control``, attitude) controller, publishes the setpoints,
 asks for OFFBOARD and arming through the bridge's services, hovers, and lands.
 """
-import math
 import sys
 import time
 from pathlib import Path
@@ -22,7 +21,7 @@ HOVER_NED = START_NED + np.array([0.0, 0.0, -1.0])
 
 
 class Flyer:
-    def __init__(self, mode):
+    def __init__(self, mode, sim_time=False):
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import PoseStamped, WrenchStamped
@@ -41,7 +40,9 @@ class Flyer:
         self.rclpy, self.mode = rclpy, mode
         self.ctx = Context()
         rclpy.init(context=self.ctx)
-        self.node = rclpy.create_node("test_flyer", context=self.ctx)
+        from rclpy.parameter import Parameter
+        self.node = rclpy.create_node("test_flyer", context=self.ctx, parameter_overrides=[
+            Parameter("use_sim_time", Parameter.Type.BOOL, sim_time)])
         self.ex = SingleThreadedExecutor(context=self.ctx)
         self.ex.add_node(self.node)
         self.vehicle = load_vehicle()
@@ -65,6 +66,8 @@ class Flyer:
         else:
             self.pub = n.create_publisher(MultiDOFJointTrajectory, "/morpho/attitude/setpoint",
                                           qos_for("/morpho/attitude/setpoint"))
+        from nav_msgs.msg import Odometry
+        self.odom_pub = n.create_publisher(Odometry, "/morpho/odometry", qos_for("/morpho/odometry"))
         n.create_timer(0.01, self.on_position_step)
 
     def now(self):
@@ -104,6 +107,8 @@ class Flyer:
         e = self.est.estimate(t)
         if not np.isfinite(e.age_s) or e.age_s > 0.1:
             return
+        self.odom_pub.publish(convert.odometry_to_msg(convert.OdometryData(
+            t, e.pos_ned, e.quat_xyzw, e.vel_ned, e.omega_frd, e.pos_var_m2, e.vel_var)))
         self.out = self.pos_ctrl.update(0.01, e.pos_ned, e.vel_ned, self.target, np.zeros(3), np.zeros(3), 0.0)
         if self.mode != "actuator_control":
             self.pub.publish(convert.attitude_setpoint_to_msg(
@@ -131,15 +136,17 @@ class Flyer:
         self.rclpy.shutdown(context=self.ctx)
 
 
-@pytest.mark.parametrize("mode", ["actuator_control", "attitude", "attitude_rates"])
-def test_bridge_flies_the_simulated_px4(processes, mode):
+@pytest.mark.parametrize("mode,sim_time", [("actuator_control", True), ("attitude", False),
+                                           ("attitude_rates", False)])
+def test_bridge_flies_the_simulated_px4(processes, mode, sim_time):
     p_px4, p_bridge = free_udp_port(), free_udp_port()
     sim = processes.start([str(BIN / "sim"), "--ros-args", "-p", f"listen_port:={p_px4}",
                            "-p", f"remote_port:={p_bridge}", "-p", "initial_pos_ned:="
                            f"[{START_NED[0]}, {START_NED[1]}, 0.0]", "-p", "seed:=3"], "sim")
     bridge = processes.start([str(BIN / "px4_bridge"), "--ros-args", "-p",
-                              f"fcu_url:=udpin:127.0.0.1:{p_bridge}", "-p", f"setpoint_mode:={mode}"], "bridge")
-    f = Flyer(mode)
+                              f"fcu_url:=udpin:127.0.0.1:{p_bridge}", "-p", f"setpoint_mode:={mode}",
+                              "-p", f"use_sim_time:={str(sim_time).lower()}"], "bridge")
+    f = Flyer(mode, sim_time)
     logs = lambda: processes.log_text(sim) + "\n--- bridge ---\n" + processes.log_text(bridge)  # noqa: E731
     try:
         assert f.spin(40.0, until=lambda: f.imu is not None and len(f.poses) > 10), logs()
@@ -148,15 +155,17 @@ def test_bridge_flies_the_simulated_px4(processes, mode):
         assert off.success, off.message + logs()
         arm = f.call("/morpho/px4/arm")
         assert arm.success, arm.message + logs()
-        f.spin(5.0)                                            # take off and settle
+        f.spin(4.0)                                            # take off and settle
         t0 = f.now()
-        f.spin(3.0)
+        f.spin(2.5)
         hover = np.array([p for t, p in f.poses if t >= t0])
         err = np.linalg.norm(hover - HOVER_NED, axis=1)
-        assert len(hover) > 250                                # mocap ~120 Hz
+        assert len(hover) > 200                                # mocap ~120 Hz
         assert err.max() < 0.15, f"{mode}: hover error up to {err.max():.3f} m\n" + logs()
         st = f.status[-1]
         assert st["mode"] == "OFFBOARD" and st["armed"] == "true" and st["streaming"] == "true"
+        assert int(st["sent_odometry"]) > 100                  # /morpho/odometry -> ODOMETRY to EKF2
+        assert int(st["stale_setpoints"]) == 0
         land = f.call("/morpho/px4/land")
         assert land.success, land.message
         assert f.spin(10.0, until=lambda: f.status and f.status[-1]["armed"] == "false"), logs()

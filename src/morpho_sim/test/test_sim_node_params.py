@@ -39,3 +39,12 @@ def test_params_file_matches_the_node():
             assert declared[name] == pytest.approx(value, rel=1e-4), name
         else:
             assert declared[name] == value, name
+
+
+def test_every_parameter_is_documented():
+    doc = (REPO / "docs" / "px4_bridge.md").read_text()
+    section = doc[doc.index("## `sim` parameters"):doc.index("## Bench setup")]
+    names = yaml.safe_load((REPO / "config" / "params" / "sim.yaml").read_text())["/**"]["ros__parameters"]
+    missing = [n for n in names if f"`{n}`" not in section
+               and not (n.startswith("fold_") and "`fold_*`" in section)]
+    assert missing == []

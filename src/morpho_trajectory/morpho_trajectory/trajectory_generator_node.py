@@ -26,7 +26,7 @@ from morpho_model.config import ConfigError
 from morpho_model.vehicle import load_vehicle
 from morpho_msgs_py import convert
 from morpho_msgs_py.diagnostics import status_msg, status_values
-from morpho_msgs_py.node_params import ParameterError, declare, run_node
+from morpho_msgs_py.node_params import clock_ready, ParameterError, declare, run_node
 from morpho_msgs_py.qos import qos_for
 
 from .mission import load_mission, resolved_yaw_alpha
@@ -115,6 +115,8 @@ class TrajectoryGeneratorNode(Node):
     def start(self) -> tuple[bool, str]:
         if self.state != WAITING:
             return False, f"already {self.state}"
+        if not clock_ready(self):
+            return False, "no /clock yet"
         if self.odom is None:
             return False, "no odometry yet: cannot plan the take-off"
         mission = with_takeoff(self.mission, self.odom.pos_ned, self.takeoff_speed, self.takeoff_min_s)
@@ -129,6 +131,8 @@ class TrajectoryGeneratorNode(Node):
         return True, msg
 
     def on_timer(self) -> None:
+        if not clock_ready(self):   # use_sim_time before the first /clock
+            return
         now = self.now_s()
         if self.state == WAITING:
             self.fold_pub.publish(convert.fold_to_msg(now, self.alpha0, 0.0))
@@ -146,6 +150,8 @@ class TrajectoryGeneratorNode(Node):
         self.fold_pub.publish(convert.fold_to_msg(now, s.alpha_rad, 0.0 if hold else s.alpha_rate_rad_s))
 
     def publish_status(self) -> None:
+        if not clock_ready(self):
+            return
         now = self.now_s()
         t = 0.0 if self.t_start is None else now - self.t_start
         dur = self.trajectory.duration_s

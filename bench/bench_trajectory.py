@@ -1,0 +1,138 @@
+"""Benchmark: minimum-snap solve time, morpho_trajectory vs RotorPy's MinSnap, same waypoints.
+
+Both solve x, y, z and yaw as piecewise 7th-order polynomials through the same waypoints with
+the same segment times (RotorPy's allocation: distance / v_avg) and rest-to-rest ends.
+RotorPy builds dense matrices and solves four QPs with cvxopt (its midpoint speed
+constraints are made inactive with v_max = 100); morpho_trajectory solves one sparse linear
+system (Richter et al.'s unconstrained form) with four right-hand sides. The "max |dx|"
+column is the largest position difference between the two solutions over 400 samples: the
+same optimum up to the QP's tolerance.
+
+Each RotorPy run happens in a child process that is stopped after RotorPy's time budget
+(60 s): at 1000 waypoints it builds 8000 x 8000 dense matrices and does not finish in time.
+
+Run:  .venv/bin/python bench/bench_trajectory.py
+"""
+from __future__ import annotations
+
+import multiprocessing as mp
+import statistics
+import sys
+import time
+
+import numpy as np
+
+SIZES = (5, 20, 100, 1000)
+ROTORPY_BUDGET_S = 60.0
+V_AVG = 1.0
+
+
+def waypoints(n: int, seed: int = 0) -> np.ndarray:
+    """A 3-D random walk with steps of 0.5 .. 1.5 m (RotorPy drops steps < 0.1 m)."""
+    rng = np.random.default_rng(seed + n)
+    steps = rng.normal(size=(n - 1, 3))
+    steps /= np.linalg.norm(steps, axis=1)[:, None]
+    steps *= rng.uniform(0.5, 1.5, (n - 1, 1))
+    return np.vstack([np.zeros(3), np.cumsum(steps, axis=0)]) + np.array([0.0, 0.0, -1.2])
+
+
+def knot_times(points: np.ndarray) -> np.ndarray:
+    d = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    return np.concatenate([[0.0], np.cumsum(d / V_AVG)])
+
+
+def _rotorpy_child(points, sample_ts, queue):
+    import cvxopt  # noqa: F401  (import time is not part of the measurement)
+    from rotorpy.trajectories.minsnap import MinSnap
+
+    t0 = time.perf_counter()
+    traj = MinSnap(points, yaw_angles=np.zeros(len(points)), v_max=100.0, v_avg=V_AVG, verbose=False)
+    elapsed = time.perf_counter() - t0
+    xs = np.array([traj.update(t)["x"] for t in sample_ts])
+    queue.put((elapsed, xs))
+
+
+def time_rotorpy(points, sample_ts, budget_s):
+    ctx = mp.get_context("fork")
+    queue = ctx.Queue()
+    proc = ctx.Process(target=_rotorpy_child, args=(points, sample_ts, queue), daemon=True)
+    proc.start()
+    try:
+        result = queue.get(timeout=budget_s + 5.0)
+    except Exception:
+        result = None
+    proc.join(timeout=1.0)
+    if proc.is_alive():
+        proc.terminate()        # only this benchmark's own child
+        proc.join(timeout=5.0)
+    return result
+
+
+def time_ours(points, times, repeats):
+    from morpho_trajectory.polynomial import solve_min_derivative
+
+    values = np.column_stack([points, np.zeros(len(points))])
+    runs = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        poly = solve_min_derivative(times, values, 4)
+        runs.append(time.perf_counter() - t0)
+    return statistics.median(runs), poly
+
+
+def time_mission(points, times, vehicle, repeats):
+    from morpho_trajectory.mission import Mission, Waypoint
+    from morpho_trajectory.trajectory import solve_mission
+
+    runs = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        m = Mission("snap", [Waypoint(tuple(p), float(t)) for p, t in zip(points, times)])
+        solve_mission(m, vehicle)
+        runs.append(time.perf_counter() - t0)
+    return statistics.median(runs)
+
+
+def main() -> int:
+    from morpho_model.vehicle import load_vehicle
+
+    vehicle = load_vehicle()
+    rows = []
+    for n in SIZES:
+        pts = waypoints(n)
+        times = knot_times(pts)
+        sample_ts = np.linspace(0.0, times[-1], 400)
+        ours_s, poly = time_ours(pts, times, repeats=15 if n <= 100 else 7)
+        mission_s = time_mission(pts, times, vehicle, repeats=5 if n <= 100 else 3)
+        t0 = time.perf_counter()
+        rp = time_rotorpy(pts, sample_ts, ROTORPY_BUDGET_S)
+        wall = time.perf_counter() - t0
+        if rp is None:
+            rp_text, ratio_text, dx_text = f"> {ROTORPY_BUDGET_S:.0f} s (stopped)", f"> {ROTORPY_BUDGET_S / ours_s:,.0f}x", "-"
+        else:
+            rp_s, xs = rp
+            dx = np.abs(poly.evaluate(sample_ts)[:, :3] - xs).max()
+            rp_text, ratio_text, dx_text = f"{rp_s * 1e3:,.1f} ms", f"{rp_s / ours_s:,.0f}x", f"{dx:.1e} m"
+        rows.append((n, ours_s, mission_s, rp_text, ratio_text, dx_text))
+        print(f"  n = {n:5d}: ours {ours_s * 1e3:.2f} ms, RotorPy {rp_text} (wall {wall:.1f} s)", file=sys.stderr)
+
+    print()
+    print("Minimum-snap solve, x y z yaw, same waypoints and times (median of repeated runs; RotorPy one run)")
+    print()
+    print(f"| waypoints | morpho_trajectory (sparse solve) | per waypoint | solve_mission (full) | RotorPy MinSnap (cvxopt) | speed-up | max |dx| |")
+    print("|---:|---:|---:|---:|---:|---:|---:|")
+    for n, ours_s, mission_s, rp_text, ratio_text, dx_text in rows:
+        print(f"| {n} | {ours_s * 1e3:.2f} ms | {ours_s / n * 1e6:.1f} us | {mission_s * 1e3:.1f} ms | {rp_text} | "
+              f"{ratio_text} | {dx_text} |")
+    print()
+    target20 = [r for r in rows if r[0] == 20][0]
+    target1000 = [r for r in rows if r[0] == 1000][0]
+    print(f"targets: >= 10x faster than RotorPy at 20 waypoints -> {target20[4]}; "
+          f"1000 waypoints under 100 ms -> {target1000[1] * 1e3:.1f} ms")
+    print(f"growth 100 -> 1000 waypoints: x{target1000[1] / [r for r in rows if r[0] == 100][0][1]:.1f} "
+          "(linear would be x10)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

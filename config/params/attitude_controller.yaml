@@ -7,3 +7,5 @@
     setpoint_timeout_s: 0.1
     imu_timeout_s: 0.05
     failsafe_thrust_fraction: 0.9
+    failsafe_descent_mps: 0.5      # safe output: descent speed held from the IMU
+    failsafe_idle_after_s: 10.0    # safe output: idle thrust after this long (on the ground)

@@ -153,6 +153,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--seed", type=int, default=0, help="simulator noise seed")
     ap.add_argument("--margin", type=float, default=0.03, help="planner clearance margin [m]")
     ap.add_argument("--timeout", type=float, default=None, help="wall-clock limit [s] (default from the mission)")
+    ap.add_argument("--max-error", type=float, default=0.25,
+                    help="largest position tracking error [m] a successful run may have")
     ap.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     ap.add_argument("--bench", action="store_true", help="real vehicle: no simulator, no auto-arm")
     ap.add_argument("--fcu-url", default="udpin:0.0.0.0:14540", help="pymavlink URL of the flight controller (bench)")
@@ -172,6 +174,8 @@ def _validate(args) -> tuple:
         raise ConfigError("<command line>", "--speed", args.speed, "must be in [0.1, 20]")
     if not math.isfinite(args.margin) or not 0.0 <= args.margin <= 1.0:
         raise ConfigError("<command line>", "--margin", args.margin, "must be in [0, 1] m")
+    if not math.isfinite(args.max_error) or args.max_error <= 0.0:
+        raise ConfigError("<command line>", "--max-error", args.max_error, "must be a positive number of metres")
     vehicle = load_vehicle(args.vehicle)
     world = None
     if args.mission is None and args.world is None:
@@ -444,6 +448,11 @@ class Runner:
         if code == EXIT_OK and clear is not None and clear <= 0.0:
             code = EXIT_FAIL
             lines.append("COLLISION: the footprint touched a wall")
+        if code == EXIT_OK and (not tr.get("samples") or tr["max_err_m"] > self.args.max_error):
+            code = EXIT_FAIL
+            worst = "no tracking data" if not tr.get("samples") else f"{tr['max_err_m']:.3f} m"
+            lines.append(f"TRACKING: max error {worst} exceeds --max-error {self.args.max_error} m")
+            self.failure = self.failure or f"tracking error {worst} above {self.args.max_error} m"
         lines.append("result: " + ("OK" if code == EXIT_OK else f"FAILED (exit {code})"
                                    + (f": {self.failure.splitlines()[0]}" if self.failure else "")))
         text = "\n".join(lines)

@@ -46,7 +46,9 @@ class AttitudeControllerNode(Node):
         rate = declare(self, "rate_hz", 250.0, "control rate [Hz]", lo=50.0, hi=2000.0)
         self.sp_timeout = declare(self, "setpoint_timeout_s", 0.1, "attitude setpoint older than this: safe output [s]", lo=0.005, hi=5.0)
         self.imu_timeout = declare(self, "imu_timeout_s", 0.05, "IMU older than this: no output [s]", lo=0.002, hi=5.0)
-        self.failsafe_thrust = declare(self, "failsafe_thrust_fraction", 0.9, "safe output thrust as a fraction of hover thrust", lo=0.0, hi=1.0)
+        self.failsafe_thrust = declare(self, "failsafe_thrust_fraction", 0.9, "safe output thrust without accelerometer data, fraction of the weight", lo=0.0, hi=1.0)
+        self.failsafe_descent = declare(self, "failsafe_descent_mps", 0.5, "safe output: descent speed held from the IMU [m/s]", lo=0.1, hi=3.0)
+        self.failsafe_idle = declare(self, "failsafe_idle_after_s", 10.0, "safe output: idle thrust after this long (on the ground) [s]", lo=1.0, hi=120.0)
         g = self.vehicle.gains
         self.gain_specs, self.gains = {}, {}
         for axis, pid in (("roll_pitch", g.attitude_roll_pitch), ("yaw", g.attitude_yaw)):
@@ -57,7 +59,8 @@ class AttitudeControllerNode(Node):
         self.ctrl = AttitudeController(self.vehicle, self.mode, self._gains())
         on_set(self, {k: (lambda v, k=k: self._set_gain(k, v)) for k in self.gain_specs}, self.gain_specs)
         self.loop = AttitudeLoop(self.ctrl, rate, effectiveness_matrix(0.0, self.vehicle), self.sp_timeout,
-                                 self.imu_timeout, self.failsafe_thrust)
+                                 self.imu_timeout, self.failsafe_thrust, self.failsafe_descent,
+                                 failsafe_idle_after_s=self.failsafe_idle)
         self.pub = self.create_publisher(WrenchStamped, "/morpho/wrench/setpoint", qos_for("/morpho/wrench/setpoint"))
         self.create_subscription(MultiDOFJointTrajectory, "/morpho/attitude/setpoint", self.on_sp, qos_for("/morpho/attitude/setpoint"))
         self.create_subscription(Imu, "/morpho/imu", self.on_imu, qos_for("/morpho/imu"))
@@ -93,11 +96,11 @@ class AttitudeControllerNode(Node):
 
     def on_imu(self, msg) -> None:
         try:
-            _, q, w, _ = convert.imu_from_msg(msg)
+            _, q, w, a = convert.imu_from_msg(msg)
         except convert.NonFiniteMessage as exc:
             self.get_logger().warn(f"IMU rejected: {exc}", throttle_duration_sec=1.0)
             return
-        self.loop.on_imu(self.now_s(), q, w)
+        self.loop.on_imu(self.now_s(), q, w, a)
 
     def on_fold(self, msg) -> None:
         try:

@@ -110,29 +110,40 @@ class AttitudeLoop:
 
     * no IMU newer than ``imu_timeout_s``: no output;
     * no attitude setpoint yet: no output; one older than ``setpoint_timeout_s``: the safe
-      output, level at the current body yaw with ``failsafe_thrust_fraction`` of the weight;
+      output, a damped descent: level at the current body yaw, with the thrust that brings
+      the vertical speed to ``failsafe_descent_mps`` (estimated by integrating the IMU's
+      specific force from the moment the setpoints stopped; without accelerometer data,
+      ``failsafe_thrust_fraction`` of the weight), and idle thrust after
+      ``failsafe_idle_after_s`` (on the ground by then; PX4's land detector disarms);
     * ``allocation`` mode outputs B(0) T_alloc, the wrench PX4's fixed alpha = 0 mixer
       turns into the allocated rotor thrusts T_alloc.
     """
 
     def __init__(self, controller: AttitudeController, rate_hz: float, B0: np.ndarray,
                  setpoint_timeout_s: float = 0.1, imu_timeout_s: float = 0.05,
-                 failsafe_thrust_fraction: float = 0.9):
+                 failsafe_thrust_fraction: float = 0.9, failsafe_descent_mps: float = 0.5,
+                 failsafe_gain_1_s: float = 2.0, failsafe_idle_after_s: float = 10.0):
         self.ctrl = controller
         self.dt = 1.0 / rate_hz
         self.B0 = np.asarray(B0, float)
         self.setpoint_timeout_s = setpoint_timeout_s
         self.imu_timeout_s = imu_timeout_s
         self.failsafe_thrust_fraction = failsafe_thrust_fraction
-        self.imu = None         # (rx_t, quat_fc_xyzw, omega_fc_frd)
+        self.failsafe_descent_mps = failsafe_descent_mps
+        self.failsafe_gain_1_s = failsafe_gain_1_s
+        self.failsafe_idle_after_s = failsafe_idle_after_s
+        self.failsafe_since: float | None = None
+        self.vz_est_mps = 0.0   # vertical speed (NED, down +) integrated during the failsafe
+        self.imu = None         # (rx_t, quat_fc_xyzw, omega_fc_frd, accel_fc_frd or None)
         self.setpoint = None    # (rx_t, R_des, f_des_over_m)
         self.alpha_rad = 0.0
         self.armed: bool | None = None
         self.in_failsafe = False
         self.events: list[str] = []
 
-    def on_imu(self, t: float, quat_fc_xyzw, omega_fc_frd) -> None:
-        self.imu = (t, np.asarray(quat_fc_xyzw, float), np.asarray(omega_fc_frd, float))
+    def on_imu(self, t: float, quat_fc_xyzw, omega_fc_frd, accel_fc_frd=None) -> None:
+        accel = None if accel_fc_frd is None else np.asarray(accel_fc_frd, float)
+        self.imu = (t, np.asarray(quat_fc_xyzw, float), np.asarray(omega_fc_frd, float), accel)
 
     def on_setpoint(self, t: float, R_des, f_des_over_m_ned) -> None:
         self.setpoint = (t, np.asarray(R_des, float), np.asarray(f_des_over_m_ned, float))
@@ -144,19 +155,29 @@ class AttitudeLoop:
     def on_armed(self, armed: bool) -> None:
         self.armed = bool(armed)
 
-    def safe_setpoint(self, R_fc: np.ndarray):
-        """Level attitude at the current body yaw, ``failsafe_thrust_fraction`` of the weight."""
+    def safe_setpoint(self, t: float, R_fc: np.ndarray, accel_fc_frd):
+        """The damped-descent safe output (class docstring): R_des level, f_des (NED)."""
         R_body = R_body_from_imu(R_fc, self.alpha_rad)
         yaw = math.atan2(R_body[1, 0], R_body[0, 0])
         c, s = math.cos(yaw), math.sin(yaw)
         R_des = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
         v = self.ctrl.vehicle
-        return R_des, np.array([0.0, 0.0, -self.failsafe_thrust_fraction * v.weight_n])
+        if t - self.failsafe_since > self.failsafe_idle_after_s:
+            return R_des, np.array([0.0, 0.0, -1e-3 * v.weight_n])
+        if accel_fc_frd is None:
+            return R_des, np.array([0.0, 0.0, -self.failsafe_thrust_fraction * v.weight_n])
+        # specific force in the world plus gravity = acceleration (NED, down +)
+        a_down = float((R_fc @ accel_fc_frd)[2]) + v.gravity_mps2
+        self.vz_est_mps += a_down * self.dt
+        a_cmd = self.failsafe_gain_1_s * (self.failsafe_descent_mps - self.vz_est_mps)
+        up = v.mass_kg * (v.gravity_mps2 - a_cmd)
+        up = min(max(up, 0.5 * v.weight_n), 1.3 * v.weight_n)
+        return R_des, np.array([0.0, 0.0, -up])
 
     def tick(self, t: float) -> WrenchCommand | None:
         if self.imu is None or t - self.imu[0] > self.imu_timeout_s or self.setpoint is None:
             return None
-        _, q_fc, w_fc = self.imu
+        _, q_fc, w_fc, accel = self.imu
         R_fc = quat_xyzw_to_R(q_fc)
         if t - self.setpoint[0] <= self.setpoint_timeout_s:
             R_des, f_des = self.setpoint[1], self.setpoint[2] * self.ctrl.vehicle.mass_kg
@@ -165,9 +186,11 @@ class AttitudeLoop:
             self.in_failsafe = False
         else:
             if not self.in_failsafe:
-                self.events.append(f"{t:.3f}: attitude setpoint stale, safe output")
+                self.events.append(f"{t:.3f}: attitude setpoint stale, safe output (damped descent)")
+                self.failsafe_since = t
+                self.vz_est_mps = 0.0
             self.in_failsafe = True
-            R_des, f_des = self.safe_setpoint(R_fc)
+            R_des, f_des = self.safe_setpoint(t, R_fc, accel)
         if self.armed is False:
             self.ctrl.reset()
         out = self.ctrl.update(self.dt, R_fc, w_fc, self.alpha_rad, R_des, f_des)

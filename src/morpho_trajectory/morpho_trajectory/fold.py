@@ -35,12 +35,14 @@ class FoldError(ValueError):
     """A fold transition does not fit the time between its waypoints."""
 
     def __init__(self, waypoint_index: int, alpha_from: float, alpha_to: float,
-                 needed_s: float, available_s: float, max_rate: float, source: str = "<memory>"):
+                 needed_s: float, available_s: float, cruise_rate: float, source: str = "<memory>",
+                 max_rate: float | None = None):
         self.waypoint_index = waypoint_index
         self.needed_s, self.available_s = needed_s, available_s
+        limit = f" of the servo's {max_rate:.3f}" if max_rate is not None else ""
         super().__init__(
             f"{source}: waypoints[{waypoint_index}]: the fold from {alpha_from:.3f} to {alpha_to:.3f} rad "
-            f"needs {needed_s:.2f} s at the servo's rate limit ({max_rate:.3f} rad/s) but the segment "
+            f"needs {needed_s:.2f} s (cruising at {cruise_rate:.3f}{limit} rad/s) but the segment "
             f"from waypoints[{waypoint_index - 1}] lasts only {available_s:.2f} s; allow at least "
             f"{needed_s:.2f} s or leave the time out to have it allocated")
 
@@ -146,7 +148,7 @@ def plan_fold_schedule(times_s, alphas_rad, max_rate_rad_s: float, *,
         needed = 2.0 * tau + cruise
         available = times[i] - times[i - 1]
         if needed > available + 1e-9:
-            raise FoldError(i, alphas[i - 1], alphas[i], needed, available, peak, source)
+            raise FoldError(i, alphas[i - 1], alphas[i], needed, available, peak, source, max_rate_rad_s)
         transitions.append(FoldTransition(i, float(times[i - 1]), float(alphas[i - 1]), float(alphas[i]),
                                           rate, tau, cruise))
     return FoldSchedule(float(alphas[0]), tuple(transitions))

@@ -54,6 +54,11 @@ class World:
     source: str = "<memory>"
 
     @property
+    def boxes(self) -> tuple:
+        """The obstacles (alias used by the simulator's collision model)."""
+        return self.obstacles
+
+    @property
     def name(self) -> str:
         return Path(self.source).stem if self.source != "<memory>" else "world"
 

@@ -59,7 +59,7 @@ def test_full_fold_takes_about_the_servo_time(vehicle):
 
 
 def test_fold_that_cannot_fit_names_the_waypoint(vehicle):
-    with pytest.raises(FoldError, match=r"waypoints\[2\].*needs 2\.\d+ s.*lasts only 1\.00 s") as err:
+    with pytest.raises(FoldError, match=r"waypoints\[2\].*needs 2\.\d+ s \(cruising at 0\.707 of the servo's 0\.785 rad/s\).*lasts only 1\.00 s") as err:
         plan_fold_schedule([0.0, 2.0, 3.0], [0.0, 0.0, math.pi / 2], vehicle.fold.max_rate_rad_s,
                            source="m.yaml")
     assert err.value.waypoint_index == 2

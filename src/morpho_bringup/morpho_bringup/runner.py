@@ -50,8 +50,11 @@ def _free_udp_port() -> int:
 
 
 def _param_arg(value) -> str:
+    """A value for ``-p name:=value`` (parsed as YAML by rcl): strings are quoted."""
     if isinstance(value, bool):
         return "true" if value else "false"
+    if isinstance(value, str):
+        return "'" + value.replace("'", "''") + "'"
     return str(value)
 
 
@@ -125,7 +128,8 @@ def build_specs(args, run_dir: Path, cfg: Path, mission_path: Path, ports: dict)
         NodeSpec("position_controller", "morpho_control.position_controller_node", p("position_controller"),
                  dict(vehicle), ready_topic="/morpho/attitude/setpoint", watch_topic="/morpho/attitude/setpoint"),
         NodeSpec("trajectory_generator", "morpho_trajectory.trajectory_generator_node", p("trajectory_generator"),
-                 dict(vehicle, mission_file=str(mission_path), auto_start=True),
+                 dict(vehicle, mission_file=str(mission_path), auto_start=True,
+                      world_file=str(args.world) if args.world else "", margin_m=0.0),
                  ready_topic="/morpho/trajectory/status", watch_topic="/morpho/fold/setpoint"),
     ]
     return specs

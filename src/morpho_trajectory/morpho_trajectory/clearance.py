@@ -121,14 +121,15 @@ def segment_box_distance_xy(p0, p1, mins, maxs) -> np.ndarray:
                      np.where((p0[:, None, :] >= lo) & (p0[:, None, :] <= hi), np.inf, -np.inf),
                      np.maximum(ta, tb)).min(axis=2)
     crosses = (t_in <= t_out) & (t_out >= 0.0) & (t_in <= 1.0)
-    if np.any(crosses):
-        # depth: the deepest of points sampled along the segment (>= 1e-6)
+    rows = np.flatnonzero(crosses.any(axis=1))
+    if rows.size:
+        # depth: the deepest of points sampled along the crossing segments (>= 1e-6)
         s = np.linspace(0.0, 1.0, 17)
-        pts = p0[:, None, :] + s[None, :, None] * d[:, None, :]                # (M, 17, 2)
+        pts = p0[rows, None, :] + s[None, :, None] * d[rows, None, :]              # (R, 17, 2)
         centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
         q = np.abs(pts[:, :, None, :] - centre[:, None, :, :]) - half[:, None, :, :]
-        depth = -np.minimum(q.max(axis=3), 0.0).min(axis=1)                   # (M, n) >= 0
-        dist = np.where(crosses, -np.maximum(depth, 1e-6), dist)
+        depth = -np.minimum(q.max(axis=3), 0.0).min(axis=1)                       # (R, n) >= 0
+        dist[rows] = np.where(crosses[rows], -np.maximum(depth, 1e-6), dist[rows])
     return dist
 
 

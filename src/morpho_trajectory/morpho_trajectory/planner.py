@@ -72,6 +72,9 @@ class PlannerSettings:
     entry_buffer_m: float = 0.10        # fold complete this far before a passage; unfold starts this far after
     fold_settle_s: float = 0.3          # time after a fold transition before the segment ends
     waypoint_spacing_m: float = 0.35
+    yaw_candidates: int = 24            # headings tried per sample (over a half turn), plus the tangent
+    yaw_change_cost: float = 0.05       # cost per radian of turning, against radians of fold
+    max_yaw_step_rad: float = 0.14      # largest heading change per 2 cm of path
     verify_dt_s: float = 0.005
     max_repairs: int = 12
 
@@ -314,12 +317,13 @@ def _extend(world, p, d, z, length, r_min, step, settings):
 
 
 def _narrow_piece(world, route, c, i0, i1, z, r_min, c_narrow, ext, step, cap, settings):
-    """Polyline through one narrow run of the route, with straight approach and exit.
+    """Core polyline through one narrow run of the route and how to extend its two ends.
 
     A straight run (its throat -- the points within 20 mm of its least clearance -- lies on
-    a line) becomes one straight line along that axis, from where the axis leaves the narrow
-    zone plus ``ext`` on either side. A bent run keeps its shortcut polyline, with its first
-    and last legs extended.
+    a line) becomes one straight line along that axis, centred on the clearance ridge, to be
+    extended from where the axis leaves the narrow zone plus ``ext`` on either side. A bent
+    run keeps its shortcut polyline, its first and last legs to be extended by ``ext``.
+    Returns (core points, [(direction, wanted length) at the start, at the end]).
     """
     sub, csub = route[i0:i1 + 1], c[i0:i1 + 1]
     k = int(np.argmin(csub))
@@ -357,16 +361,16 @@ def _narrow_piece(world, route, c, i0, i1, z, r_min, c_narrow, ext, step, cap, s
             cz = point_clearance_xy(world, p_end[None, :] + dist[:, None] * d[None, :], z)[0]
             out = np.flatnonzero(cz >= c_narrow)
             zone = dist[out[0]] if out.size else dist[-1]
-            ends.append(p_end + _extend(world, p_end, d, z, zone + ext, r_min, step, settings) * d)
-        return np.vstack([ends[0], t0, t1, ends[1]])
+            ends.append((d, zone + ext))
+        return np.vstack([t0, t1]), ends
     q = _shortcut(world, sub, z, cap, 0.01, step)
     if len(q) < 2:
         q = np.vstack([sub[0], sub[-1]])
     ends = []
     for p_end, p_next in ((q[0], q[1]), (q[-1], q[-2])):
         d = (p_end - p_next) / max(np.linalg.norm(p_end - p_next), 1e-9)
-        ends.append(p_end + _extend(world, p_end, d, z, ext, r_min, step, settings) * d)
-    return np.vstack([ends[0], q, ends[1]])
+        ends.append((d, ext))
+    return q, ends
 
 
 def _aligned_polyline(world, graph: _RouteGraph, z, vehicle, margin, r_min, cap, settings):
@@ -407,9 +411,18 @@ def _aligned_polyline(world, graph: _RouteGraph, z, vehicle, margin, r_min, cap,
             joined.append(list(r))
     if not joined:
         return _shortcut(world, route, z, cap, 0.01, step), []
+    cores = [_narrow_piece(world, route, c, i0, i1, z, r_min, c_narrow, ext, step, cap, settings)
+             for i0, i1 in joined]
     pieces = []
-    for i0, i1 in joined:
-        pieces.append(_narrow_piece(world, route, c, i0, i1, z, r_min, c_narrow, ext, step, cap, settings))
+    for n, (q, ((d_in, want_in), (d_out, want_out))) in enumerate(cores):
+        # neighbouring passages share the room between them: neither extension may cross the middle
+        if n > 0:
+            want_in = min(want_in, 0.5 * float(np.linalg.norm(q[0] - cores[n - 1][0][-1])) - 0.05)
+        if n + 1 < len(cores):
+            want_out = min(want_out, 0.5 * float(np.linalg.norm(cores[n + 1][0][0] - q[-1])) - 0.05)
+        p_in = q[0] + _extend(world, q[0], d_in, z, max(want_in, 0.0), r_min, step, settings) * d_in
+        p_out = q[-1] + _extend(world, q[-1], d_out, z, max(want_out, 0.0), r_min, step, settings) * d_out
+        pieces.append(np.vstack([p_in, q, p_out]))
     poly = [start[None, :]]
     prev = start
     protected = []
@@ -547,20 +560,6 @@ def _smooth(world, poly, z, req_of_leg, settings: PlannerSettings, protected=(),
     return _Curve(np.concatenate(s_list), xy, heading, np.concatenate(curv), corners)
 
 
-def _yaw_along(curve: _Curve, start_yaw: float) -> np.ndarray:
-    """Yaw = tangent modulo pi: the half turn nearest the start yaw, the short way at corners."""
-    yaw = curve.heading.copy()
-    offset = math.pi * round((start_yaw - yaw[0]) / math.pi)
-    yaw += offset
-    for sc in curve.corners:
-        k = int(np.searchsorted(curve.s, sc, side="right"))
-        if k >= len(yaw):
-            continue
-        jump = yaw[k] - yaw[k - 1]
-        yaw[k:] += math.remainder(jump, math.pi) - jump
-    return yaw
-
-
 # --------------------------------------------------------------------------- fold stretches
 
 def _fold_clears(world, xy, yaw, z, vehicle, need, alphas):
@@ -571,39 +570,126 @@ def _fold_clears(world, xy, yaw, z, vehicle, need, alphas):
     return c.reshape(K, G) >= need
 
 
-def _passages(world, curve, yaw, z, vehicle, margin, settings) -> list:
-    """Stretches of the curve where the unfolded footprint (heading along the curve) is short
-    of margin + plan buffer, each with the least fold angle that clears all of it."""
+def _turn(a, b):
+    """Smallest rotation between headings modulo pi (the footprint's symmetry)."""
+    return np.abs(np.remainder(b - a + 0.5 * math.pi, math.pi) - 0.5 * math.pi)
+
+
+def _heading_path(cand, allowed, start_yaw, lam, dmax):
+    """Least-turning heading sequence through the allowed candidates (Viterbi), or None.
+
+    ``cand`` (K, C) candidate headings, ``allowed`` (K, C) bool; a step turns at most dmax.
+    """
+    K, C = cand.shape
+    cost = np.where(allowed[0], lam * _turn(start_yaw, cand[0]) if start_yaw is not None else 0.0, np.inf)
+    back = np.zeros((K, C), dtype=np.int64)
+    for k in range(1, K):
+        d = _turn(cand[k - 1][:, None], cand[k][None, :])
+        total = cost[:, None] + np.where(d <= dmax, lam * d, np.inf)
+        back[k] = np.argmin(total, axis=0)
+        cost = np.where(allowed[k], total[back[k], np.arange(C)], np.inf)
+        if not np.isfinite(cost).any():
+            return None, k
+    choice = np.zeros(K, dtype=np.int64)
+    choice[-1] = int(np.argmin(cost))
+    for k in range(K - 1, 0, -1):
+        choice[k - 1] = back[k, choice[k]]
+    return choice, K
+
+
+def _heading_and_passages(world, curve, z, vehicle, margin, start_yaw, settings):
+    """Choose the heading along the curve and the fold each passage needs.
+
+    Candidates at each sample (every 2 cm) are 24 headings (7.5 deg apart, modulo pi: the
+    footprint is symmetric under a half turn) plus the curve's tangent; a step may turn at
+    most ``max_yaw_step_rad``. Where some heading clears the unfolded footprint, alpha_min is
+    enough (the X configuration passes a sideways channel without turning). Where none does,
+    a passage begins: around it (0.4 m each side) the least fold angle is found for which a
+    heading sequence through the whole stretch exists (a long folded vehicle must stay lined
+    up with the slot). A least-turning heading sequence (Viterbi) through the allowed
+    candidates then fixes the heading everywhere.
+
+    Returns (s, xy, yaw, passages); yaw is continuous and starts at ``start_yaw``.
+    """
     fold = vehicle.fold
     step = 0.02
     s = np.arange(0.0, curve.length + 1e-9, step)
+    K = len(s)
     xy = curve.at(s)
-    ys = np.interp(s, curve.s, yaw)
-    alphas = np.linspace(fold.alpha_min_rad, fold.alpha_max_rad, 33)
+    tangent = np.interp(s, curve.s, curve.heading)
+    J = settings.yaw_candidates
+    cand = np.concatenate([np.broadcast_to(np.arange(J) * (math.pi / J), (K, J)),
+                           np.mod(tangent, math.pi)[:, None]], axis=1)
+    C = cand.shape[1]
     need = margin + settings.plan_buffer_m
-    ok = _fold_clears(world, xy, ys, z, vehicle, need, alphas)
-    if not ok.any(axis=1).all():
-        k = int(np.argmin(ok.any(axis=1)))
+    alphas = np.linspace(fold.alpha_min_rad, fold.alpha_max_rad, 17)
+    lam, dmax = settings.yaw_change_cost, settings.max_yaw_step_rad
+
+    def clears(k0, k1, alpha):
+        n = k1 - k0 + 1
+        return _fold_clears(world, np.repeat(xy[k0:k1 + 1], C, axis=0), cand[k0:k1 + 1].ravel(), z, vehicle,
+                            need, np.array([alpha])).reshape(n, C)
+
+    def where_text(k):
         c, _ = point_clearance_xy(world, xy[k:k + 1], z)
-        sides = _nearest_obstacles(world, xy[k], z)
-        raise NoPath(f"{world.source}: at ({xy[k, 0]:.2f}, {xy[k, 1]:.2f}) m the footprint does not clear "
-                     f"{' and '.join(sides)} by {margin * 1000:.0f} mm at any fold angle while heading along "
-                     f"the route (the gap there is {2 * c[0] * 1000:.0f} mm; a bend this tight would need the "
-                     f"vehicle to turn inside it)", xy[k], 2 * float(c[0]),
-                     float(width_m(fold.alpha_max_rad, vehicle)) + 2 * margin)
-    needs_fold = ~ok[:, 0]
-    out = []
-    k = 0
-    while k < len(s):
-        if not needs_fold[k]:
+        return (f"at ({xy[k, 0]:.2f}, {xy[k, 1]:.2f}) m (gap {_gap_width(world, xy[k], z, float(c[0])) * 1000:.0f} mm "
+                f"between {' and '.join(_nearest_obstacles(world, xy[k], z))})"), 2 * float(c[0])
+
+    allowed = clears(0, K - 1, fold.alpha_min_rad)
+    level = np.zeros(K)
+    cores, k = [], 0
+    free0 = allowed.any(axis=1)
+    while k < K:
+        if free0[k]:
             k += 1
             continue
         j = k
-        while j + 1 < len(s) and needs_fold[j + 1]:
+        while j + 1 < K and not free0[j + 1]:
             j += 1
-        out.append([k, j])
+        cores.append((k, j))
         k = j + 1
-    return [_make_passage(world, s, xy, ys, z, vehicle, need, alphas, k, j) for k, j in out]
+    ext = int(round(0.4 / step))
+    for k0, k1 in cores:
+        a, b = max(0, k0 - ext), min(K - 1, k1 + ext)
+        for alpha in alphas[1:]:
+            ok = clears(a, b, alpha)
+            choice, _ = _heading_path(cand[a:b + 1], ok, None, lam, dmax)
+            if choice is not None:
+                break
+        else:
+            text, w = where_text((k0 + k1) // 2)
+            raise NoPath(f"{world.source}: no fold angle and heading keeps the footprint {margin * 1000:.0f} mm "
+                         f"clear {text} along the route (it bends inside the passage or is too narrow)", xy[(k0 + k1) // 2],
+                         w, float(width_m(fold.alpha_max_rad, vehicle)) + 2 * margin)
+        sel = slice(a, b + 1)
+        raise_level = alpha > level[sel]
+        allowed[sel] = np.where(raise_level[:, None], ok, allowed[sel])
+        level[sel] = np.maximum(level[sel], alpha)
+    choice, k_fail = _heading_path(cand, allowed, start_yaw, lam, dmax)
+    if choice is None:
+        text, w = where_text(min(k_fail, K - 1))
+        raise NoPath(f"{world.source}: the vehicle cannot turn fast enough along the route to keep clear {text}",
+                     xy[min(k_fail, K - 1)], w, None)
+    raw = cand[np.arange(K), choice]
+    yaw = np.empty(K)
+    prev = float(start_yaw)
+    for k in range(K):
+        prev = prev + math.remainder(raw[k] - prev, math.pi)
+        yaw[k] = prev
+    # passages: where the chosen heading does not clear unfolded
+    chosen_free0 = clears(0, K - 1, fold.alpha_min_rad)[np.arange(K), choice]
+    runs, k = [], 0
+    while k < K:
+        if chosen_free0[k]:
+            k += 1
+            continue
+        j = k
+        while j + 1 < K and not chosen_free0[j + 1]:
+            j += 1
+        runs.append((k, j))
+        k = j + 1
+    passages = [_make_passage(world, s, xy, yaw, z, vehicle, need, alphas, k, j) for k, j in runs]
+    return s, xy, yaw, passages
 
 
 def _make_passage(world, s, xy, ys, z, vehicle, need, alphas, k, j) -> Passage:
@@ -753,13 +839,16 @@ def _waypoints(curve: _Curve, events, vehicle, settings) -> list:
     return wps
 
 
-def _speed_profile(curve: _Curve, slow_spans, settings) -> np.ndarray:
+def _speed_profile(curve: _Curve, slow_spans, settings, yaw_per_m=None) -> np.ndarray:
+    """Speed along the curve: cruise, slower around passages, on arcs (lateral acceleration)
+    and where the heading turns (yaw rate), accelerating from and to rest."""
     v = np.full(curve.s.shape, settings.cruise_speed_mps)
     for a, b in slow_spans:
         v[(curve.s >= a) & (curve.s <= b)] = min(settings.cruise_speed_mps, settings.passage_speed_mps)
     k = np.maximum(curve.curvature, 1e-9)
     v = np.minimum(v, np.sqrt(settings.lateral_accel_mps2 / k))
-    v = np.minimum(v, settings.yaw_rate_rad_s / k)
+    if yaw_per_m is not None:
+        v = np.minimum(v, settings.yaw_rate_rad_s / np.maximum(yaw_per_m, 1e-9))
     for sc in curve.corners:
         v[np.argmin(np.abs(curve.s - sc))] = 0.0
     v[0] = v[-1] = 0.0
@@ -816,18 +905,20 @@ def plan_with_details(world: World, vehicle: Vehicle, margin_m: float = DEFAULT_
     req = [min(c_poly[i], c_poly[i + 1], _segment_clearance(world, poly[i], poly[i + 1], z, 0.5 * res).min()) - 0.01
            for i in range(len(poly) - 1)]
     curve = _smooth(world, poly, z, req, settings, protected)
-    yaw = _yaw_along(curve, world.start_yaw_rad)
-    raw_passages = _passages(world, curve, yaw, z, vehicle, margin_m, settings)
+    s_yaw, _, yaw, raw_passages = _heading_and_passages(world, curve, z, vehicle, margin_m, world.start_yaw_rad,
+                                                        settings)
     passages, events = _level_plan(raw_passages, curve.length, vehicle, settings)
     # alpha held or changing between passages is not assumed safe: the verification below proves it
     wps = _waypoints(curve, events, vehicle, settings)
     slow = [(e[0] - 0.2, e[1] + 0.2) for e in events] + [(p.s_start_m - 0.3, p.s_end_m + 0.3) for p in passages]
-    v = _speed_profile(curve, slow, settings)
+    turn_rate = np.abs(np.gradient(yaw, s_yaw)) if len(s_yaw) > 1 else np.zeros(1)
+    turn_rate = ndimage.maximum_filter1d(turn_rate, size=9)          # +-8 cm around each turn
+    v = _speed_profile(curve, slow, settings, np.interp(curve.s, s_yaw, turn_rate))
 
     wps[0].yaw = float(world.start_yaw_rad)      # start as the vehicle stands; turn on the way
 
     def yaw_of(w):
-        return float(np.interp(w.s, curve.s, yaw)) if w.yaw is None else w.yaw
+        return float(np.interp(w.s, s_yaw, yaw)) if w.yaw is None else w.yaw
 
     repairs = 0
     time_scale = 1.0

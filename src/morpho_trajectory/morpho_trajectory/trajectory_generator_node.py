@@ -30,6 +30,7 @@ from morpho_msgs_py.node_params import clock_ready, ParameterError, declare, run
 from morpho_msgs_py.qos import qos_for
 
 from .mission import load_mission, resolved_yaw_alpha
+from .safety import check_clearance
 from .takeoff import with_takeoff
 from .trajectory import solve_mission
 
@@ -41,7 +42,8 @@ class TrajectoryGeneratorNode(Node):
         super().__init__("trajectory_generator")
         vehicle_file = declare(self, "vehicle_file", "", "vehicle YAML ('' = the shipped MorphoCopter 4-2)")
         mission_file = declare(self, "mission_file", "", "mission YAML to fly (or set world_file)")
-        world_file = declare(self, "world_file", "", "world YAML to plan a narrow-gap mission through")
+        world_file = declare(self, "world_file", "", "world YAML: plan through it (without mission_file), "
+                             "and refuse any trajectory whose footprint comes closer than margin_m to its walls")
         margin = declare(self, "margin_m", 0.03, "planner safety margin around the real footprint [m]", lo=0.0, hi=1.0)
         alpha = declare(self, "alpha_rad", -1.0, "mission-level fold angle override (-1 = use the file's)", lo=-1.0, hi=math.pi / 2 + 1e-4)
         rate = declare(self, "rate_hz", 100.0, "setpoint rate [Hz]", lo=10.0, hi=1000.0)
@@ -52,18 +54,23 @@ class TrajectoryGeneratorNode(Node):
             self.vehicle = load_vehicle(vehicle_file or None)
         except ConfigError as exc:
             raise ParameterError(self.get_name(), "vehicle_file", vehicle_file, str(exc)) from None
-        if bool(mission_file) == bool(world_file):
+        if not mission_file and not world_file:
             raise ParameterError(self.get_name(), "mission_file", mission_file,
-                                 "set exactly one of mission_file and world_file")
+                                 "set mission_file, world_file, or both (fly the mission, checked against the world)")
+        self.world = None
+        self.margin_m = margin
         try:
+            if world_file:
+                from .world import load_world
+
+                self.world = load_world(world_file)
             if mission_file:
                 self.mission = load_mission(mission_file)
                 source = mission_file
             else:
                 from .planner import plan
-                from .world import load_world
 
-                self.mission = plan(load_world(world_file), self.vehicle, margin_m=margin)
+                self.mission = plan(self.world, self.vehicle, margin_m=margin)
                 source = f"plan of {world_file}"
             if alpha >= 0.0:
                 self.mission = self.mission.with_default_alpha(alpha)
@@ -71,6 +78,11 @@ class TrajectoryGeneratorNode(Node):
         except (ConfigError, ValueError) as exc:
             name = "mission_file" if mission_file else "world_file"
             raise ParameterError(self.get_name(), name, mission_file or world_file, str(exc)) from None
+        if self.world is not None:
+            check = check_clearance(self.trajectory, self.world, self.vehicle, margin)
+            if not check.ok:
+                raise ParameterError(self.get_name(), "mission_file", mission_file,
+                                     f"unsafe in {world_file}: {check.describe(margin)}")
         _, alphas = resolved_yaw_alpha(self.mission, self.mission.alpha_rad or 0.0)
         self.alpha0 = float(alphas[0])
         self.state = WAITING
@@ -121,9 +133,16 @@ class TrajectoryGeneratorNode(Node):
             return False, "no odometry yet: cannot plan the take-off"
         mission = with_takeoff(self.mission, self.odom.pos_ned, self.takeoff_speed, self.takeoff_min_s)
         try:
-            self.trajectory = solve_mission(mission, self.vehicle)
+            trajectory = solve_mission(mission, self.vehicle)
         except (ConfigError, ValueError) as exc:
             return False, f"take-off segment does not fly: {exc}"
+        if self.world is not None:
+            check = check_clearance(trajectory, self.world, self.vehicle, 0.0)
+            if not check.ok:
+                msg = f"refused: the trajectory from the current position is unsafe: {check.describe(0.0)}"
+                self.get_logger().error(msg)
+                return False, msg
+        self.trajectory = trajectory
         self.t_start = self.now_s()
         self.state = RUNNING
         msg = f"started: {self.trajectory.duration_s:.1f} s including take-off"

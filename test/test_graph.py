@@ -1,0 +1,104 @@
+"""Graph tests: the real nodes as processes over DDS and MAVLink on loopback, via `morpho run`.
+
+* a short hover with an in-flight fold and unfold: tracking asserted from the recorded bag;
+* the main job (the planned gap course): completes without touching a wall;
+* a node killed mid-flight: the runner ends cleanly, non-zero, naming the node.
+"""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+REPO = Path(__file__).resolve().parents[1]
+MORPHO = [sys.executable, "-m", "morpho_bringup.cli"]
+
+
+def run_morpho(args, timeout):
+    return subprocess.run(MORPHO + args, cwd=REPO, capture_output=True, text=True, timeout=timeout)
+
+
+def children_of(pid: int) -> list[tuple[int, str]]:
+    out = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            stat = (d / "stat").read_text()
+            ppid = int(stat.rsplit(")", 1)[1].split()[1])
+            if ppid == pid:
+                out.append((int(d.name), (d / "cmdline").read_bytes().replace(b"\0", b" ").decode()))
+        except (OSError, ValueError, IndexError):
+            continue
+    return out
+
+
+def test_hover_with_fold_and_unfold(tmp_path):
+    out = tmp_path / "run"
+    r = run_morpho(["run", "--mission", str(REPO / "test/missions/hover_fold.yaml"), "--out", str(out),
+                    "--quiet", "--no-plots"], timeout=240)
+    assert r.returncode == 0, r.stdout + r.stderr
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["mission"]["completed"]
+    tr = m["tracking"]
+    # measured here: rmse xy 0.005 m, z 0.006 m, max 0.024 m on an idle machine; 0.030 / 0.019 /
+    # 0.21 m with the other core busy (timer jitter). Thresholds sit above the loaded figures.
+    assert tr["samples"] > 500
+    assert tr["rmse_xy_m"] < 0.06 and tr["rmse_z_m"] < 0.06 and tr["max_err_m"] < 0.35
+    folds = m["fold_events"]
+    assert len(folds) == 2
+    assert folds[0]["alpha_to"] == pytest.approx(1.5708, abs=0.02) and folds[1]["alpha_to"] == pytest.approx(0.0, abs=0.02)
+    rec = m["recorder"]
+    assert all(c["received"] == c["written"] for c in rec.values())
+    for topic in ("/mocap/pose", "/morpho/odometry", "/morpho/imu", "/morpho/wrench/setpoint",
+                  "/morpho/attitude/setpoint", "/morpho/trajectory/setpoint", "/morpho/fold/state"):
+        assert rec[topic]["written"] > 100, topic
+    assert (out / "bag" / "metadata.yaml").is_file() and (out / "summary.txt").is_file()
+
+
+def test_main_job_flies_the_gap_course(tmp_path):
+    out = tmp_path / "gap"
+    r = run_morpho(["run", "--out", str(out), "--quiet"], timeout=400)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["mission"]["completed"]
+    assert m["clearance"]["min_clearance_m"] > 0.0
+    assert len(m["fold_events"]) >= 2
+    assert {p.name for p in (out / "plots").iterdir()} >= {"timeseries.png", "xy.png"}
+
+
+def test_killed_node_ends_the_run_cleanly(tmp_path):
+    out = tmp_path / "kill"
+    proc = subprocess.Popen(MORPHO + ["run", "--mission", str(REPO / "test/missions/hover_fold.yaml"),
+                                      "--out", str(out), "--no-plots"],
+                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        lines = []
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            line = proc.stdout.readline()
+            lines.append(line)
+            if "armed" in line:
+                break
+        assert any("armed" in l for l in lines), "".join(lines)
+        victims = [pid for pid, cmd in children_of(proc.pid) if "position_controller_node" in cmd]
+        assert len(victims) == 1
+        os.kill(victims[0], signal.SIGKILL)
+        rest, _ = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    text = "".join(lines) + rest
+    assert proc.returncode == 1, text
+    assert "node 'position_controller' exited" in text
+    assert "position_controller.log" in text          # the tail of its log is shown
+    assert children_of(proc.pid) == []                 # every other node was shut down
+    m = json.loads((out / "metrics.json").read_text())
+    assert "position_controller" in m["failure"]

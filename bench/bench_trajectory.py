@@ -4,7 +4,7 @@ Both solve x, y, z and yaw as piecewise 7th-order polynomials through the same w
 the same segment times (RotorPy's allocation: distance / v_avg) and rest-to-rest ends.
 RotorPy builds dense matrices and solves four QPs with cvxopt (its midpoint speed
 constraints are made inactive with v_max = 100); morpho_trajectory solves one sparse linear
-system (Richter et al.'s unconstrained form) with four right-hand sides. The "max |dx|"
+system (Richter et al.'s unconstrained form) with four right-hand sides. The "max dx"
 column is the largest position difference between the two solutions over 400 samples: the
 same optimum up to the QP's tolerance.
 
@@ -42,7 +42,9 @@ def knot_times(points: np.ndarray) -> np.ndarray:
 
 
 def _rotorpy_child(points, sample_ts, queue):
-    import cvxopt  # noqa: F401  (import time is not part of the measurement)
+    import importlib
+
+    importlib.import_module("cvxopt")      # import time is not part of the measurement
     from rotorpy.trajectories.minsnap import MinSnap
 
     t0 = time.perf_counter()
@@ -119,7 +121,7 @@ def main() -> int:
     print()
     print("Minimum-snap solve, x y z yaw, same waypoints and times (median of repeated runs; RotorPy one run)")
     print()
-    print(f"| waypoints | morpho_trajectory (sparse solve) | per waypoint | solve_mission (full) | RotorPy MinSnap (cvxopt) | speed-up | max |dx| |")
+    print("| waypoints | morpho_trajectory (sparse solve) | per waypoint | solve_mission (full) | RotorPy MinSnap (cvxopt) | speed-up | max dx |")
     print("|---:|---:|---:|---:|---:|---:|---:|")
     for n, ours_s, mission_s, rp_text, ratio_text, dx_text in rows:
         print(f"| {n} | {ours_s * 1e3:.2f} ms | {ours_s / n * 1e6:.1f} us | {mission_s * 1e3:.1f} ms | {rp_text} | "

@@ -1,1 +1,8 @@
-"""Minimum-snap/jerk trajectories with a fold schedule, mission files and a narrow-gap planner for the MorphoCopter."""
+"""Minimum-snap/jerk trajectories with a fold schedule, mission files and a narrow-gap planner for the MorphoCopter.
+
+Pure numpy/scipy modules (no rclpy): ``mission`` (mission files), ``polynomial`` (the sparse
+minimum-derivative solve), ``trajectory`` (solve_mission, sampling), ``fold`` (alpha(t)),
+``flatness`` (attitude and feed-forward body rates), ``feasibility`` (vehicle limits),
+``world`` and ``clearance`` (obstacles, the real footprint), ``planner`` (narrow-gap
+planning), ``plots`` and ``cli`` (``morpho traj`` / ``morpho plan``). See docs/trajectory.md.
+"""

@@ -11,24 +11,31 @@ least ``margin_m`` from every obstacle. The steps:
    (clearance >= w(alpha_max)/2 + margin), with a cost that prefers distance from walls, so
    the route runs down the middle of passages. No route -> :class:`NoPath` naming the
    narrowest passage of the best route and the width the vehicle would need.
-2. **Geometry**: shortcut the grid route without moving closer to walls than it was, then
-   round its corners with arcs that keep the same clearance; the result is a smooth curve
-   with known tangent and curvature.
-3. **Heading and fold**: the heading follows the tangent (the footprint is symmetric under a
-   half turn, so modulo pi, whichever is closer), which aligns the long folded vehicle with
-   every passage. Along the curve the least fold that keeps the footprint clear is computed;
-   the stretches that need alpha > alpha_min are the *passages*. Each passage gets one fold
-   angle: the least alpha that clears its whole length (so the vehicle folds only as much as
-   that passage needs -- :func:`morpho_model.footprint.alpha_for_width` for a straight slot).
-   The fold is finished a buffer before the passage begins and the unfold starts a buffer
-   after it ends; passages too close to unfold in between are joined by a direct change.
+2. **Geometry**: the narrow stretches of the route become straight lines along the passage
+   axis, centred on the clearance ridge and extended so the vehicle is lined up before its
+   front reaches the gap; the rest is shortcut without moving closer to walls than the route
+   was, and corners are rounded with arcs that keep the same clearance. The result is a
+   smooth curve with known tangent and curvature.
+3. **Heading and fold**: headings modulo pi (the footprint is symmetric under a half turn)
+   are chosen along the curve by dynamic programming: where some heading clears the unfolded
+   footprint nothing folds (the X configuration crosses a sideways channel without turning);
+   where none does, a *passage* begins, and the least fold angle is found for which a heading
+   sequence through the whole passage exists, so the long folded vehicle lies along every
+   slot and folds only as much as that passage needs
+   (:func:`morpho_model.footprint.alpha_for_width` for a straight slot). The least-turning
+   sequence fixes the yaw. The fold is finished a buffer before the passage begins and the
+   unfold starts a buffer after it ends; passages too close to unfold in between are joined
+   by a direct change.
 4. **Waypoints and times**: waypoints along the curve (denser on arcs), the fold-in and
    unfold segments, times from a speed profile (slower in and around passages, on curves and
    for yaw), each fold segment long enough for its transition (:mod:`morpho_trajectory.fold`).
-5. **Verification**: the minimum-snap trajectory is sampled every 10 ms and the real
-   footprint's clearance checked against ``margin_m``; where the polynomial strays (between
-   waypoints) a waypoint is inserted and the mission solved again, until it verifies. The
-   vehicle limits are checked too (:func:`morpho_trajectory.feasibility.check_feasibility`).
+5. **Verification**: the minimum-snap trajectory of the mission as written to the file
+   (rounded) is sampled every 5 ms and the real footprint's clearance required to be at
+   least ``margin_m`` plus the most it can dip between two samples (:func:`_verify_samples`),
+   which proves the margin for the continuous trajectory; where the polynomial strays
+   (between waypoints) a waypoint is inserted and the mission solved again, until it
+   verifies. The vehicle limits are checked too
+   (:func:`morpho_trajectory.feasibility.check_feasibility`).
 """
 from __future__ import annotations
 

@@ -136,3 +136,32 @@ def test_wider_margin_folds_more(gap_world, gap_plan, vehicle):
     a_narrow = min(gap_plan.passages, key=lambda p: p.width_m).alpha_rad
     a_wide = min(wide.passages, key=lambda p: p.width_m).alpha_rad
     assert a_wide > a_narrow
+
+
+def channel(width):
+    h = width / 2
+    return world_from_dict({"start": [0, 0, -1.2], "goal": [0, 4, -1.2],
+                            "bounds": {"min": [-1.5, -1, -3], "max": [1.5, 5, 0]},
+                            "obstacles": [{"name": "north", "min": [h, 1, -3], "max": [1.5, 3, 0]},
+                                          {"name": "south", "min": [-1.5, 1, -3], "max": [-h, 3, 0]}]})
+
+
+def test_x_configuration_crosses_a_sideways_channel_without_turning(vehicle):
+    w = channel(0.52)                 # 447 mm vehicle + 2 x 30 mm margin = 507 mm < 520 mm
+    result = plan_with_details(w, vehicle, MARGIN)
+    assert not result.passages and not result.trajectory.fold_events
+    s = dense(result.trajectory, 0.01)
+    assert np.abs(s["yaw_rad"]).max() < 1e-6          # the X is square: no need to face east
+    assert_clears(w, result.trajectory, vehicle, MARGIN)
+
+
+def test_narrower_channel_folds_and_lines_up_with_it(vehicle):
+    w = channel(0.48)
+    result = plan_with_details(w, vehicle, MARGIN)
+    (p,) = result.passages
+    assert alpha_for_width(0.48, vehicle, MARGIN) <= p.alpha_rad < alpha_for_width(0.48, vehicle, MARGIN) + 0.1
+    s = dense(result.trajectory, 0.01)
+    inside = (s["pos_ned"][:, 1] > 1.0) & (s["pos_ned"][:, 1] < 3.0)
+    err = np.abs(np.remainder(s["yaw_rad"][inside] - math.pi / 2 + math.pi / 2, math.pi) - math.pi / 2)
+    assert err.max() < math.radians(2.0)               # lying along the channel (east-west)
+    assert_clears(w, result.trajectory, vehicle, MARGIN)

@@ -120,7 +120,7 @@ def test_matches_dense_kkt_solution_in_coefficients():
     """Independent formulation: coefficients as unknowns, equality constraints, dense KKT."""
     r = 4
     times, values = random_problem(6, axes=1, seed=9)
-    n, m = len(times), len(times) - 1
+    m = len(times) - 1
     N = 2 * r
     _, _, Q1 = unit_matrices(r)
     T = np.diff(times)

@@ -19,6 +19,12 @@ Mocap
     probability ``dropout_prob`` per sample and lasts an exponentially distributed time of
     mean ``dropout_mean_s``). :meth:`Mocap.poll` returns the samples that have *arrived*
     by time t, each with its measurement stamp.
+
+    Injected faults (``faults``: a :class:`morpho_sim.faults.FaultInjector`): a dropout
+    loses the samples; a freeze sends the last sample's pose again, bit-identical, with
+    new stamps (a tracker that lost the body and repeats its last solution); a latency
+    spike adds to the latency. Delivery stays in order, so when a spike ends the newer
+    samples queue behind the late ones.
 """
 from __future__ import annotations
 
@@ -126,7 +132,7 @@ class Mocap:
     def __init__(self, rate_hz: float = 120.0, *, pos_noise_m: float = 0.0005,
                  att_noise_rad: float = math.radians(0.1), latency_s: float = 0.01,
                  dropout_prob: float = 0.005, dropout_mean_s: float = 0.05,
-                 noise: bool = True, seed: int = 0):
+                 noise: bool = True, seed: int = 0, faults=None):
         self.rate_hz = float(rate_hz)
         if not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
             raise ValueError(f"Mocap.rate_hz must be > 0, got {rate_hz!r}")
@@ -144,6 +150,9 @@ class Mocap:
         self._dropout_until = -math.inf
         self.n_sampled = 0
         self.n_dropped = 0
+        self.n_frozen = 0
+        self.faults = faults
+        self._last_sample = None
 
     def reset(self, t0: float = 0.0) -> None:
         self._queue.clear()
@@ -160,6 +169,22 @@ class Mocap:
         if self._next_t <= t:                     # caller skipped samples: resync
             self._next_t = t + 1.0 / self.rate_hz
         self.n_sampled += 1
+        latency = self.latency
+        if self.faults is not None:
+            st = self.faults.state(t)
+            if not st.nominal:
+                if st.mocap_dropout:
+                    self.n_dropped += 1
+                    return
+                latency += st.mocap_extra_latency_s
+                if st.mocap_freeze:
+                    last = self._last_sample
+                    if last is None:
+                        self.n_dropped += 1
+                    else:
+                        self.n_frozen += 1
+                        self._queue.append(MocapSample(t, t + latency, last.pos_ned, last.quat_xyzw))
+                    return
         if t < self._dropout_until:
             self.n_dropped += 1
             return
@@ -173,7 +198,9 @@ class Mocap:
             n = self._rng.normal(0.0, 1.0, 6)
             pos = pos + self.pos_noise * n[:3]
             R = small_rotation(self.att_noise * n[3:]) @ R
-        self._queue.append(MocapSample(t, t + self.latency, pos, R_to_quat_xyzw(R)))
+        sample = MocapSample(t, t + latency, pos, R_to_quat_xyzw(R))
+        self._last_sample = sample
+        self._queue.append(sample)
 
     def poll(self, t: float) -> list:
         """Samples that have arrived by ``t`` (oldest first)."""

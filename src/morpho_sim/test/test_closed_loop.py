@@ -118,9 +118,13 @@ def test_gap_course_is_flown_through_both_gaps():
     m = run.metrics()
     check(m, "gap")
     assert m["min_clearance_m"] >= GAP_MIN_CLEARANCE_M
+    from morpho_model.paths import config_path
+    from morpho_trajectory.world import load_world
+
+    goal = load_world(config_path("worlds/gap_course.yaml")).goal_ned
     p = run.result.pos_ned
-    assert p[-1] == pytest.approx([3.5, 3.5, -1.2], abs=0.05)   # beyond both walls
-    assert m["alpha_max_flown_rad"] > 1.5
+    assert p[-1] == pytest.approx(goal, abs=0.05)               # beyond both walls
+    assert m["alpha_max_flown_rad"] > 0.9                        # the 330 mm entrance needs >= 0.86 rad
 
 
 def test_the_unfolded_vehicle_hits_the_first_gap():

@@ -73,6 +73,37 @@ def test_main_job_flies_the_gap_course(tmp_path):
     assert {p.name for p in (out / "plots").iterdir()} >= {"timeseries.png", "xy.png"}
 
 
+def start_until_armed(out):
+    proc = subprocess.Popen(MORPHO + ["run", "--mission", str(REPO / "test/missions/hover_fold.yaml"),
+                                      "--out", str(out), "--no-plots"],
+                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines = []
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        lines.append(line)
+        if "armed" in line or proc.poll() is not None:
+            break
+    return proc, lines
+
+
+def test_ctrl_c_lands_then_stops_every_node(tmp_path):
+    proc, lines = start_until_armed(tmp_path / "int")
+    try:
+        assert any("armed" in l for l in lines), "".join(lines)
+        time.sleep(4.0)                     # airborne
+        proc.send_signal(signal.SIGINT)
+        rest, _ = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    text = "".join(lines) + rest
+    assert proc.returncode == 130, text
+    assert text.index("interrupted") < text.index("landing") < text.index("disarmed")
+    assert children_of(proc.pid) == []
+
+
 def test_killed_node_ends_the_run_cleanly(tmp_path):
     out = tmp_path / "kill"
     proc = subprocess.Popen(MORPHO + ["run", "--mission", str(REPO / "test/missions/hover_fold.yaml"),

@@ -17,13 +17,13 @@ Two drivers share one comparison (:func:`compare_output`, per-topic and per-fiel
 
 **Matching outputs to inputs.** A recorded output is stamped with the node's clock at its
 timer tick; the inputs it was computed from are not recorded as such. The inputs reach the
-recorder and the node at slightly different instants, so for each recorded output at ``t``
-the harness considers, per input topic, the newest few messages published by ``t`` (message
-stamps, plus ``lead_s`` for clock skew between processes; never fewer than already consumed)
-and keeps the combination whose output matches best (ties: the one consuming fewest
-messages, because a message not needed yet can still be consumed at the next tick). A
-behaviour change (a gain, a law, a limit) changes the output for every combination, so it
-still diverges; what the search absorbs is only *which* message the node had seen.
+recorder and the node at slightly different instants (and a loaded node reads its queue
+late), so for each recorded output at ``t`` the harness starts from the newest message of
+each input topic published by ``t`` (the message stamps) and, unless that reproduces the
+output exactly, searches the newest ``k`` published by ``t + lead_s`` (clock skew between
+processes) for the one the node had seen. A behaviour change (a gain, a law, a limit)
+changes the output for every candidate, so it still diverges; what the search absorbs is
+only *which* recorded message the node had seen.
 
 **Unknown initial state.** A bag that starts mid-flight does not show the integrators'
 values. With ``warm_start`` (default) the harness infers the integral state of the position
@@ -360,7 +360,8 @@ def _node_defaults(node: str, vehicle) -> dict:
         return d
     if node == "attitude_controller":
         d = {"vehicle_file": "", "controller": "adaptive", "rate_hz": 250.0, "setpoint_timeout_s": 0.1,
-             "imu_timeout_s": 0.05, "failsafe_thrust_fraction": 0.9}
+             "imu_timeout_s": 0.05, "failsafe_thrust_fraction": 0.9, "failsafe_descent_mps": 0.5,
+             "failsafe_idle_after_s": 10.0}
         for axis, pid in (("roll_pitch", g.attitude_roll_pitch), ("yaw", g.attitude_yaw)):
             d.update({f"gains.{axis}.kp": float(pid.kp), f"gains.{axis}.ki": float(pid.ki),
                       f"gains.{axis}.kd": float(pid.kd)})
@@ -409,7 +410,10 @@ def node_parameters(node: str, params_file: str | Path | None = None, overrides:
             if k == "use_sim_time":
                 continue
             if k not in params:
-                raise ConfigError(src, k, v, f"not a parameter of {node} (known: {sorted(params)})")
+                if src == "<overrides>":
+                    raise ConfigError(src, k, v, f"not a parameter of {node} (known: {sorted(params)})")
+                params.setdefault("_unmodelled", {})[k] = v   # passed to a DDS replay's node only
+                continue
             default = params[k]
             if isinstance(default, bool):
                 ok = isinstance(v, bool)
@@ -596,15 +600,16 @@ class AttitudeModel(TimerModel):
                               integral_limit_rad_s=self.vehicle.gains.integral_limit_attitude_rad_s)
         ctrl = AttitudeController(self.vehicle, P["controller"], gains)
         return AttitudeLoop(ctrl, P["rate_hz"], effectiveness_matrix(0.0, self.vehicle),
-                            P["setpoint_timeout_s"], P["imu_timeout_s"], P["failsafe_thrust_fraction"])
+                            P["setpoint_timeout_s"], P["imu_timeout_s"], P["failsafe_thrust_fraction"],
+                            P["failsafe_descent_mps"], failsafe_idle_after_s=P["failsafe_idle_after_s"])
 
     def decode_input(self, topic, msg):
         from morpho_msgs_py import convert
 
         try:
             if topic == IMU:
-                _, q, w, _ = convert.imu_from_msg(msg)
-                return (q, w)
+                _, q, w, a = convert.imu_from_msg(msg)
+                return (q, w, a)
             if topic == ATT_SP:
                 sp = convert.attitude_setpoint_from_msg(msg)
                 return (sp.R_des, sp.f_des_over_m_ned)
@@ -669,75 +674,103 @@ def _stream(model: TimerModel, topic: str, recs: list[Recorded]) -> _Stream:
 
 @dataclass
 class TimerReplay:
-    """Result of a timer-node replay: the checks and, per output, how many of each input were consumed."""
+    """Result of a timer-node replay: the checks and, per output, the index of the newest
+    message of each input topic the matched computation used (-1: none yet)."""
 
-    checks: list                 # list[list[Check]] per output (empty when skipped)
-    consumed: list               # per output: tuple of consumed counts per input topic
+    checks: list                 # list[list[Check]] per output
+    used: list                   # per output: tuple of message indices per input topic
     off_default: int
     integral0: np.ndarray | None
 
 
-def _candidates(s: _Stream, ptr: int, t: float, lead_s: float, k: int) -> list[int]:
-    hi = int(np.searchsorted(s.pub_lo, t + lead_s, side="right"))
-    hi = max(hi, ptr)
-    return list(range(max(ptr, hi - k + 1), hi + 1))          # oldest first
+def _published(s: _Stream, t: float) -> int:
+    """How many messages of the stream were (at the earliest) published by ``t``."""
+    return int(np.searchsorted(s.pub_lo, t, side="right"))
 
 
-def _feed_upto(model: TimerModel, core, streams, ptrs, combo, prev_t: float, t: float) -> None:
-    """Feed each stream's messages ptrs[j]..combo[j]-1, received at their stamp clamped to (prev_t, t]."""
-    for s, p, n in zip(streams, ptrs, combo):
-        for i in range(p, n):
-            model.feed(core, s.topic, min(max(s.stamps[i], prev_t), t), s.items[i])
+def _choose(model: TimerModel, core, streams, cur, default, cands, prev_t, t, expected, tolerances):
+    """Evaluate one alignment: a clone of ``core`` given the chosen newest messages, ticked."""
+    c = model.clone(core)
+    for s, held, i in zip(streams, cur, default if cands is None else cands):
+        if i != held and i >= 0:
+            model.feed(c, s.topic, min(max(s.stamps[i], prev_t), t), s.items[i])
+    got = model.tick(c, t)
+    chk = compare_output(model.output_topic, t, expected, got, tolerances)
+    return _score(chk), c, chk
 
 
 def _run_timer(model: TimerModel, streams: list[_Stream], outputs: list[tuple[float, dict]],
                tolerances: dict, *, lead_s: float, k: int, integral0=None) -> TimerReplay:
-    """Replay ``outputs`` in order, searching the input alignment of each (module docstring)."""
+    """Replay ``outputs`` in order, searching the input alignment of each (module docstring).
+
+    Per input topic the candidates are the message held so far and the newest ``k``
+    published by ``t + lead_s``; the default is the newest published by ``t``. The loops keep
+    only the newest message of each topic, so the search is a coordinate descent over the
+    topics (two sweeps), starting at the default; an exact match ends it at once.
+    """
     core = model.make()
     if integral0 is not None:
         model.set_integral(core, integral0)
-    ptrs = [0] * len(streams)
+    cur = [-1] * len(streams)
     prev_t = -math.inf
-    checks_all, consumed, off_default = [], [], 0
+    checks_all, used, off_default = [], [], 0
     for t, expected in outputs:
-        cands = [_candidates(s, p, t, lead_s, k) for s, p in zip(streams, ptrs)]
-        newest = tuple(c[-1] for c in cands)
-        best = None
-        for combo in itertools.product(*cands):
-            c = model.clone(core)
-            _feed_upto(model, c, streams, ptrs, combo, prev_t, t)
-            chk = compare_output(model.output_topic, t, expected, model.tick(c, t), tolerances)
-            sc, advance = _score(chk), sum(combo)
-            if best is None or sc < best[0] - 1e-9 or (abs(sc - best[0]) <= 1e-9 and advance < best[1]):
-                best = (sc, advance, combo, c, chk)
-        _, _, combo, core, chk = best          # the chosen candidate has ticked: the node's state after t
-        off_default += int(combo != newest)
-        ptrs = list(combo)
-        checks_all.append(chk)
-        consumed.append(tuple(combo))
+        default = [max(_published(s, t) - 1, h) if _published(s, t) - 1 >= 0 else h
+                   for s, h in zip(streams, cur)]
+        best_sc, best_c, best_chk = _choose(model, core, streams, cur, default, None, prev_t, t,
+                                            expected, tolerances)
+        best = list(default)
+        if best_sc > 1e-6:
+            options = []
+            for s, h in zip(streams, cur):
+                hi = _published(s, t + lead_s)
+                opts = sorted(set(range(max(0, hi - k), hi)) | {h})
+                options.append(opts)
+            for _ in range(2):
+                improved = False
+                for j, opts in enumerate(options):
+                    for i in sorted(opts, key=lambda i: abs(i - default[j])):
+                        if i == best[j]:
+                            continue
+                        trial = list(best)
+                        trial[j] = i
+                        sc, c, chk = _choose(model, core, streams, cur, None, trial, prev_t, t,
+                                             expected, tolerances)
+                        if sc < best_sc - 1e-9:
+                            best_sc, best_c, best_chk, best = sc, c, chk, trial
+                            improved = True
+                if not improved or best_sc <= 1e-6:
+                    break
+        off_default += int(best != default)
+        core, cur = best_c, best   # the chosen candidate has ticked: the node's state after t
+        checks_all.append(best_chk)
+        used.append(tuple(best))
         prev_t = t
-    return TimerReplay(checks_all, consumed, off_default, integral0)
+    return TimerReplay(checks_all, used, off_default, integral0)
 
 
-def _estimate_integral(model: TimerModel, streams: list[_Stream], outputs, *, lead_s: float, n: int):
+def _estimate_integral(model: TimerModel, streams: list[_Stream], outputs, *, n: int):
     """Integral state at the first output, one estimate per output of the first ``n``.
 
-    Replays from a zero integral with the default alignment (newest inputs); at each tick the
-    integral that would reproduce the recorded output, minus what the replay itself has
-    integrated since the first tick, estimates the initial integral.
+    Replays from a zero integral with the default alignment (newest inputs published by
+    the tick); at each tick the integral that would reproduce the recorded output, minus
+    what the replay itself has integrated since the first tick, estimates the initial one.
     """
     core = model.make()
-    ptrs = [0] * len(streams)
+    cur = [-1] * len(streams)
     prev_t = -math.inf
     implied = []
     for t, expected in outputs:
-        newest = [_candidates(s, p, t, lead_s, 1)[-1] for s, p in zip(streams, ptrs)]
-        _feed_upto(model, core, streams, ptrs, newest, prev_t, t)
+        for j, s in enumerate(streams):
+            i = _published(s, t) - 1
+            if i > cur[j]:
+                model.feed(core, s.topic, min(max(s.stamps[i], prev_t), t), s.items[i])
+                cur[j] = i
         est = _implied_integral(model, core, t, expected)
         if est is not None:
             implied.append(est - model.get_integral(core))
         model.tick(core, t)
-        ptrs, prev_t = newest, t
+        prev_t = t
         if len(implied) >= n:
             break
     return implied
@@ -775,7 +808,7 @@ def _implied_integral(model: TimerModel, core, t: float, expected: dict):
 
 
 def replay_timer_node(model: TimerModel, messages: dict[str, list[Recorded]], tolerances: dict,
-                      *, t_range=None, lead_s: float = 0.004, k: int = 3, warm_start: bool = True,
+                      *, t_range=None, lead_s: float = 0.004, k: int = 6, warm_start: bool = True,
                       warm_start_ticks: int = 20, report: ReplayReport) -> TimerReplay:
     """Replay a position or attitude controller; fills ``report``; returns the alignment."""
     streams = [_stream(model, t, messages.get(t, [])) for t in model.input_topics]
@@ -791,7 +824,7 @@ def replay_timer_node(model: TimerModel, messages: dict[str, list[Recorded]], to
                                           "skipped": skipped, "missing": 0}
     integral0 = None
     if warm_start and outputs:
-        implied = _estimate_integral(model, streams, outputs, lead_s=lead_s, n=warm_start_ticks)
+        implied = _estimate_integral(model, streams, outputs, n=warm_start_ticks)
         if implied:
             integral0 = np.median(np.array(implied), axis=0)
             report.notes.append("warm start: integral state at the first output inferred as "
@@ -1168,6 +1201,9 @@ def replay_bag(bag: str | Path, node: str, *, params_file=None, overrides: dict 
     tol = dict(DEFAULT_TOLERANCES)
     tol.update(tolerances or {})
     report = ReplayReport(node, str(bag), "core")
+    if params.get("_unmodelled"):
+        report.notes.append(f"parameters not modelled by the core replay (the node may use them): "
+                            f"{params['_unmodelled']}")
     inputs, outputs = NODE_TOPICS[node]
     topics = set(inputs) | set(outputs)
     if node == "state_estimator":
@@ -1306,13 +1342,11 @@ def replay_dds(bag: str | Path, node: str, *, params_file=None, overrides: dict 
         spin(0.2)
         streams = {t: messages.get(t, []) for t in model.input_topics}
         ptrs = {t: 0 for t in model.input_topics}
-        # first the messages published before the first output (the node's state at start)
         for n, rec in enumerate(outs):
-            combo = alignment.consumed[n]
-            for t, upto in zip(model.input_topics, combo):
-                for i in range(ptrs[t], upto):
+            for t, newest in zip(model.input_topics, alignment.used[n]):
+                for i in range(ptrs[t], newest + 1):     # in order, up to the one the node had seen
                     pubs[t].publish(streams[t][i].raw)
-                ptrs[t] = upto
+                ptrs[t] = max(ptrs[t], newest + 1)
             spin(0.002)
             before = len(got)
             clock_pub.publish(Clock(clock=sec_to_stamp(rec.stamp)))

@@ -215,6 +215,7 @@ class Runner:
         self.flying = False
         self.failure: str | None = None
         self.interrupted = False
+        self.interrupt_requested = False
 
     def log(self, msg: str) -> None:
         line = f"[morpho run] {msg}"
@@ -244,7 +245,11 @@ class Runner:
         from .recorder import BagRecorder
         from .watch import GraphWatch
 
-        rclpy.init()
+        from rclpy.signals import SignalHandlerOptions
+
+        # The runner handles Ctrl-C itself (land, then stop the nodes in order): rclpy's own
+        # handler would invalidate the context first.
+        rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
         self.rclpy = rclpy
         self.node = rclpy.create_node("morpho_runner", parameter_overrides=[
             Parameter("use_sim_time", value=not self.args.bench)])
@@ -257,6 +262,9 @@ class Runner:
         deadline = time.monotonic() + seconds
         while time.monotonic() < deadline:
             self.executor.spin_once(timeout_sec=min(0.02, max(0.0, deadline - time.monotonic())))
+            if self.interrupt_requested and not self.interrupted:
+                self.interrupted = True
+                raise KeyboardInterrupt
 
     # --- processes -----------------------------------------------------------------------
 
@@ -376,7 +384,8 @@ class Runner:
         counts = self.recorder.close()
         self.executor.shutdown()
         self.node.destroy_node()
-        self.rclpy.shutdown()
+        if self.rclpy.ok():
+            self.rclpy.shutdown()
         flight = load_flight(self.run_dir / "bag")
         metrics = compute_metrics(flight, self.vehicle, self.world)
         metrics["recorder"] = {t: {"received": c.received, "written": c.written} for t, c in sorted(counts.items())}
@@ -428,7 +437,8 @@ class Runner:
             self.log(f"land during failure handling did not complete: {exc}")
 
     def _on_sigint(self, signum, frame):
-        raise KeyboardInterrupt
+        # Only a flag: raising here could land inside an rclpy executor task.
+        self.interrupt_requested = True
 
     def summarize(self, m: dict, code: int) -> int:
         tr = m.get("tracking", {})

@@ -1,5 +1,7 @@
 """`morpho sim`: fly the paper's evaluation scenarios (or any mission) in the ROS-free simulator.
 
+Faults (``--fault SPEC``, ``--fault-file FILE``; :mod:`morpho_sim.faults`) are injected
+into the mocap and the plant, at fault times counted from the start of the trajectory.
 Exit codes: 0 success, 1 the vehicle crashed, 2 bad input (flag, file or field).
 """
 from __future__ import annotations
@@ -26,6 +28,9 @@ examples:
   morpho sim figure8 --controller fixed --plots out/
   morpho sim --mission config/missions/fold_unfold.yaml --log run.csv
   morpho sim --mission my_gap.yaml --world config/worlds/gap_course.yaml --json
+  morpho sim hover --alpha 0 --duration 10 --fault mocap_dropout@3:1.0
+  morpho sim hover --alpha 0 --fault motor_loss@2,motor=0,loss=0.3 --fault wind_gust@5:2,speed_mps=5
+  morpho sim morph --fault-file config/faults/fold_stuck.yaml --json
 """
 
 
@@ -38,7 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="morpho sim", formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Fly the paper's evaluation scenarios with the stack's controllers on a "
                     "6-DoF simulation of the morphing vehicle (no ROS).",
-        epilog=EPILOG)
+        epilog=EPILOG + "\n" + _fault_epilog())
     p.add_argument("scenario", nargs="?", choices=list(SCENARIOS),
                    help="scenario to fly (or use --mission)")
     p.add_argument("--mission", metavar="FILE", help="fly this mission file instead of a scenario")
@@ -55,10 +60,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-noise", action="store_true", help="ideal sensors (no noise, no dropouts)")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON")
     p.add_argument("--plots", metavar="DIR", help="write the scenario's figure (sim_<name>.png) into DIR")
+    p.add_argument("--fault", action="append", default=[], metavar="SPEC",
+                   help="inject a fault (repeatable): KIND@START[:DURATION][,KEY=VALUE]..., "
+                        "seconds from the start of the trajectory (kinds below)")
+    p.add_argument("--fault-file", action="append", default=[], metavar="FILE",
+                   help="inject the faults of a fault file (config/faults/*.yaml; repeatable)")
     p.add_argument("--log", metavar="OUT.csv",
                    help="write the time series as CSV (one file per alpha: OUT_a<alpha>.csv "
                         "when several alphas run)")
     return p
+
+
+def _fault_epilog() -> str:
+    from .faults import fault_help
+
+    return fault_help() + "\n  (MAVLink faults and node kills need the node graph: morpho run --fault / --kill)\n"
 
 
 def _fail(msg: str) -> int:
@@ -73,6 +89,9 @@ def _fmt(m: dict) -> str:
         s += f"  min_clearance_m={m['min_clearance_m']:.4f}"
     a = m.get("alpha_rad")
     head = f"{m['scenario']:<12} alpha={'schedule' if a is None else f'{a:.4f}':<9} {m['controller']:<10}"
+    if m.get("faults"):
+        s += (f"  faults={len(m['faults'])} safe_output_frac={m.get('safe_output_frac', 0.0):.3f}"
+              f" ground_impact_mps={m['ground_impact_speed_mps']:.2f}")
     return head + s + ("  CRASHED: " + str(m["crash_reason"]) if m["crashed"] else "")
 
 
@@ -96,12 +115,20 @@ def main(argv: list[str] | None = None) -> int:
     for name, f in (("--mission", args.mission), ("--world", args.world)):
         if f is not None and not Path(f).is_file():
             return _fail(f"{name} {f}: file does not exist")
+    from .faults import schedule_from_cli
+
+    try:
+        faults = schedule_from_cli(args.fault, args.fault_file)
+        faults.check_supported("sim")
+    except ConfigError as exc:
+        return _fail(str(exc))
     noise = not args.no_noise
     runs = []
+    fkw = {"faults": faults} if faults else {}
     try:
         if args.mission is not None:
             runs.append(run_mission(args.mission, args.world, args.alpha, args.controller,
-                                    args.seed, args.duration, noise=noise))
+                                    args.seed, args.duration, noise=noise, **fkw))
             name = runs[0].scenario
         else:
             name = args.scenario
@@ -110,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
             alphas = [args.alpha] if (args.alpha is not None or not sc.alphas) else list(sc.alphas)
             for a in alphas:
                 runs.append(run_scenario(name, a, args.controller, args.seed, args.duration,
-                                         noise=noise, **kw))
+                                         noise=noise, **kw, **fkw))
     except (ConfigError, ScenarioError) as exc:
         return _fail(str(exc))
     except Exception as exc:             # e.g. a fold that does not fit (FoldError)

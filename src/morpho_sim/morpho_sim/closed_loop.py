@@ -14,6 +14,16 @@ The controller's fold angle is *estimated* from the fold command with the same s
 linkage model the plant runs (the servo has no encoder); give the plant another servo
 speed (``plant_kwargs={'servo_rate_scale': 0.8}``) to fly with a model mismatch.
 
+The nodes' decision logic flies here too: :class:`morpho_control.loops.PositionLoop` and
+:class:`morpho_control.loops.AttitudeLoop` (what the position and attitude controller
+nodes run), fed like the nodes are -- odometry only while the estimator's status is
+``ok`` or ``predicting`` (the state estimator node stops publishing when the mocap is
+stale or frozen), the IMU and fold estimate at the attitude rate. So the failsafes of
+those nodes (no attitude setpoint without fresh odometry; the attitude controller's safe
+output when its setpoint is stale) are what the simulated vehicle does when the mocap
+goes away. ``faults`` (a :class:`morpho_sim.faults.FaultSchedule`, fault time 0 = the
+start of the reference) are injected into the mocap and the plant.
+
 Physics rate: 500 Hz by default. The motor lag is integrated exactly inside each RK4
 step and the slowest-to-fastest dynamics left are the attitude modes (<= ~20 rad/s), so
 RK4 at 2 ms is converged: flown noise-free, the positions at 500 Hz and 2 kHz differ by
@@ -35,9 +45,11 @@ from morpho_control.attitude import CONTROLLERS, AttitudeController
 from morpho_control.estimator import (STATUS_OK, STATUS_PREDICTING, EstimatorParams,
                                       MocapEstimator)
 from morpho_control.fold import FoldServo
-from morpho_control.frames import euler_frd_from_R
+from morpho_control.frames import R_to_quat_xyzw, euler_frd_from_R
+from morpho_control.loops import AttitudeLoop, PositionLoop, PositionTargets
 from morpho_control.mixer import Px4Mixer
 from morpho_control.position import PositionController
+from morpho_model.geometry import effectiveness_matrix
 
 from .disturbances import Drag
 from .plant import Plant
@@ -129,6 +141,10 @@ class ClosedLoopResult:
     n_attitude_updates: int
     mocap_dropped_frac: float
     world: bool = False
+    safe_output: np.ndarray | None = None    # the attitude loop's safe output was flown
+    odometry_ok: np.ndarray | None = None    # the estimator would publish odometry
+    ground_impact_speed_mps: float = 0.0     # fastest touchdown (0: never touched down)
+    faults: tuple = ()                       # specs of the injected faults
 
     def errors_m(self) -> np.ndarray:
         return self.pos_ned - self.pos_des_ned
@@ -155,7 +171,12 @@ class ClosedLoopResult:
             "max_tilt_deg": float(np.degrees(np.max(np.arccos(np.clip(
                 np.cos(self.euler_rad[:, 0]) * np.cos(self.euler_rad[:, 1]), -1, 1))))),
             "mocap_dropped_frac": float(self.mocap_dropped_frac),
+            "ground_impact_speed_mps": float(self.ground_impact_speed_mps),
         }
+        if self.safe_output is not None:
+            out["safe_output_frac"] = float(np.mean(self.safe_output))
+        if self.faults:
+            out["faults"] = list(self.faults)
         if self.world:
             out["min_clearance_m"] = float(np.min(self.clearance_m))
         return out
@@ -195,11 +216,16 @@ def run_closed_loop(vehicle, reference, duration_s: float | None = None, *,
                     estimator_params: EstimatorParams | None = None,
                     position_gains=None, attitude_gains=None, attitude_pitch: str = "consistent",
                     initial_pos_ned=None, initial_alpha_rad=None,
-                    stop_on_crash: bool = True) -> ClosedLoopResult:
+                    stop_on_crash: bool = True, faults=None,
+                    position_loop_kwargs: dict | None = None,
+                    attitude_loop_kwargs: dict | None = None) -> ClosedLoopResult:
     """Fly ``reference`` for ``duration_s`` (default: the reference's duration).
 
     Sensors default to :class:`Imu` / :class:`Mocap` with noise (``noise=False`` for ideal
-    ones), seeded from ``seed``. Returns a :class:`ClosedLoopResult`.
+    ones), seeded from ``seed``. ``faults``: a FaultSchedule (or FaultInjector) injected
+    into the mocap and the plant. ``position_loop_kwargs`` / ``attitude_loop_kwargs``: the
+    nodes' timeouts (PositionLoop / AttitudeLoop keyword arguments; default: the nodes'
+    defaults). Returns a :class:`ClosedLoopResult`.
     """
     if controller not in CONTROLLERS:
         raise ValueError(f"controller must be one of {CONTROLLERS}, got {controller!r}")
@@ -214,9 +240,19 @@ def run_closed_loop(vehicle, reference, duration_s: float | None = None, *,
     s_imu, s_mocap = (int(x.generate_state(1)[0]) for x in ss.spawn(2))
     imu = imu if imu is not None else Imu(attitude_hz, noise=noise, seed=s_imu)
     mocap = mocap if mocap is not None else Mocap(noise=noise, seed=s_mocap)
+    injector = None
+    if faults is not None:
+        from .faults import FaultInjector, FaultSchedule
 
-    plant = Plant(vehicle, physics_hz, seed, drag=drag, disturbances=disturbances, world=world,
-                  **(plant_kwargs or {}))
+        if isinstance(faults, FaultSchedule):
+            faults.check_supported("sim", field_name="faults")
+            injector = FaultInjector(faults, seed=seed, epoch_s=0.0)
+        else:
+            injector = faults
+        mocap.faults = injector
+
+    plant = Plant(vehicle, physics_hz, seed, drag=drag, disturbances=list(disturbances), world=world,
+                  faults=injector, **(plant_kwargs or {}))
     n_steps = int(round(duration * physics_hz))
     refs = ref_table(np.arange(n_steps // n_pos + 1) * (n_pos / physics_hz))
     r0 = refs[0]
@@ -230,10 +266,12 @@ def run_closed_loop(vehicle, reference, duration_s: float | None = None, *,
     pc = PositionController(vehicle, position_gains)
     ac = AttitudeController(vehicle, controller, attitude_gains, pitch=attitude_pitch)
     mixer = Px4Mixer(vehicle)
+    B0 = effectiveness_matrix(0.0, vehicle)
+    pos_loop = PositionLoop(pc, position_hz, **(position_loop_kwargs or {}))
+    att_loop = AttitudeLoop(ac, attitude_hz, B0, **(attitude_loop_kwargs or {}))
+    t_lo, t_hi = float(vehicle.rotors.thrust_min_n), float(vehicle.rotors.thrust_max_n)
 
     h = 1.0 / physics_hz
-    dt_att = 1.0 / attitude_hz
-    dt_pos = 1.0 / position_hz
     n_rows = n_steps // n_log + 1
     L = {k: np.zeros((n_rows, w)) for k, w in (
         ("pos", 3), ("pos_des", 3), ("vel", 3), ("vel_des", 3), ("quat", 4), ("euler", 3),
@@ -244,12 +282,15 @@ def run_closed_loop(vehicle, reference, duration_s: float | None = None, *,
     L_alpha_est = np.zeros(n_rows)
     L_sat = np.zeros(n_rows, dtype=bool)
     L_clear = np.full(n_rows, math.inf)
+    L_safe = np.zeros(n_rows, dtype=bool)
+    L_odo = np.zeros(n_rows, dtype=bool)
 
     rotor_cmd = plant.hover_thrusts()
     alpha_cmd = a0
-    pos_out = None
     ref = r0
     sat = False
+    safe = False
+    odo_ok = False
     n_sat = 0
     n_att_updates = 0
     row = 0
@@ -266,29 +307,34 @@ def run_closed_loop(vehicle, reference, duration_s: float | None = None, *,
         if k % n_pos == 0:
             ref = refs[k // n_pos]
             e = est.estimate(t)
-            if e.status in (STATUS_OK, STATUS_PREDICTING):
-                p_est, v_est = e.pos_ned, e.vel_ned
-            else:       # no mocap yet / lost: fly on the reference (open loop hover)
-                p_est, v_est = ref.pos_ned, ref.vel_ned
-            pos_out = pc.update(dt_pos, p_est, v_est, ref.pos_ned, ref.vel_ned, ref.acc_ned,
-                                ref.yaw_rad)
+            odo_ok = e.status in (STATUS_OK, STATUS_PREDICTING)
+            if odo_ok:      # the state estimator node publishes odometry only then
+                pos_loop.on_odometry(t, e.pos_ned, e.vel_ned, e.quat_xyzw)
+            pos_loop.on_setpoint(t, PositionTargets(ref.pos_ned, ref.vel_ned, ref.acc_ned, ref.yaw_rad))
+            att_sp = pos_loop.tick(t)
+            if att_sp is not None:
+                att_loop.on_setpoint(t, att_sp.R_des, att_sp.f_des_over_m_ned)
             alpha_cmd = ref.alpha_rad
             fold_est.command_alpha(alpha_cmd)
             plant.fold.command_alpha(alpha_cmd)
         # -- attitude controller + mixer --------------------------------------------------
         if k % n_att == 0:
             sample = imu.sample(t, plant.R_fc, plant.omega_fc)
-            out = ac.update(dt_att, sample.R_fc, sample.gyro_frd, fold_est.alpha_rad,
-                            pos_out.R_des, pos_out.f_des_ned)
-            if out.rotor_thrusts_n is not None:
-                rotor_cmd = out.rotor_thrusts_n
-                sat = out.saturated
-            else:
-                rotor_cmd = mixer.mix(mixer.normalize(out.thrust_n, out.torque_frd))
-                sat = mixer.last_saturated
-            plant.set_command(rotor_cmd)
-            n_sat += bool(sat)
-            n_att_updates += 1
+            att_loop.on_imu(t, R_to_quat_xyzw(sample.R_fc), sample.gyro_frd)
+            att_loop.on_fold(fold_est.alpha_rad)
+            out = att_loop.tick(t)
+            if out is not None:
+                safe = out.failsafe
+                if controller == "allocation":
+                    # the loop sends B(0) T_alloc (what PX4's fixed mixer turns into T_alloc)
+                    rotor_cmd = np.linalg.solve(B0, np.concatenate([[out.thrust_n], out.torque_frd]))
+                    sat = bool(np.any(rotor_cmd <= t_lo + 1e-9) or np.any(rotor_cmd >= t_hi - 1e-9))
+                else:
+                    rotor_cmd = mixer.mix(mixer.normalize(out.thrust_n, out.torque_frd))
+                    sat = mixer.last_saturated
+                plant.set_command(rotor_cmd)
+                n_sat += bool(sat)
+                n_att_updates += 1
         # -- log ---------------------------------------------------------------------------
         if k % n_log == 0:
             y = plant.y
@@ -305,6 +351,8 @@ def run_closed_loop(vehicle, reference, duration_s: float | None = None, *,
             L_alpha_des[row] = alpha_cmd
             L_alpha_est[row] = fold_est.alpha_rad
             L_sat[row] = sat
+            L_safe[row] = safe
+            L_odo[row] = odo_ok
             if len(plant.boxes):
                 L_clear[row] = plant.clearance_m()
             row += 1
@@ -322,4 +370,7 @@ def run_closed_loop(vehicle, reference, duration_s: float | None = None, *,
         L["quat"][sl], L["euler"][sl], L_alpha[sl], L_alpha_des[sl], L_alpha_est[sl],
         L["thr"][sl], L["cmd"][sl], L_sat[sl], L_clear[sl], bool(plant.crashed), crash_time,
         plant.crash_reason, n_sat / max(1, n_att_updates), n_att_updates,
-        mocap.n_dropped / max(1, mocap.n_sampled), world=bool(len(plant.boxes)))
+        mocap.n_dropped / max(1, mocap.n_sampled), world=bool(len(plant.boxes)),
+        safe_output=L_safe[sl], odometry_ok=L_odo[sl],
+        ground_impact_speed_mps=float(plant.max_impact_speed),
+        faults=tuple(injector.schedule.specs) if injector is not None else ())

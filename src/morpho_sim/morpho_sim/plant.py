@@ -38,6 +38,11 @@ Physics
   instead (what MAV_CMD_DO_SET_ACTUATOR carries after scaling).
 * **Disturbances**: drag on the air-relative velocity (wind from every disturbance that
   has one), direct forces and torques (pushes); evaluated once per step.
+* **Injected faults** (``faults``: a :class:`morpho_sim.faults.FaultInjector`, looked up
+  once per physics step): a motor loss multiplies a rotor's thrust command (and so its
+  thrust and reaction moment) by 1 - loss; a stuck fold servo does not move (its
+  command is kept: it moves on when freed); a slow servo turns at rate_scale x its
+  speed; a wind gust is one more wind for the drag.
 * **Ground** at z = 0 (NED): a unilateral contact (no penetration, no sliding, no
   spinning). Touching down faster than ``crash_speed_mps`` or tilted more than
   ``crash_tilt_rad`` is a crash; so is any contact of a rotor's envelope disc
@@ -128,7 +133,7 @@ class Plant:
     ``disturbances`` (iterable), ``world`` (boxes, see :func:`world_boxes`),
     ``overlap_lift_loss`` (0..1), ``arm_com_offsets_m``, ``upper_arm_mass_fraction``,
     ``motor_time_constant_s`` (override), ``ground`` (bool), ``crash_speed_mps``,
-    ``crash_tilt_rad``.
+    ``crash_tilt_rad``, ``faults`` (FaultInjector or None).
     """
 
     def __init__(self, vehicle, rate_hz: float = 1000.0, seed: int = 0, *,
@@ -136,7 +141,8 @@ class Plant:
                  disturbances=(), world=None, overlap_lift_loss: float = 0.0,
                  arm_com_offsets_m=(0.0, 0.0), upper_arm_mass_fraction: float = 0.35,
                  motor_time_constant_s: float | None = None, ground: bool = True,
-                 crash_speed_mps: float = 1.0, crash_tilt_rad: float = math.radians(45.0)):
+                 crash_speed_mps: float = 1.0, crash_tilt_rad: float = math.radians(45.0),
+                 faults=None):
         rate_hz = float(rate_hz)
         if not (math.isfinite(rate_hz) and rate_hz >= 500.0):
             raise ValueError(f"rate_hz must be >= 500 Hz (a fixed physics step), got {rate_hz!r}")
@@ -174,6 +180,13 @@ class Plant:
         self._com_offsets = tuple(float(x) for x in arm_com_offsets_m)
         self._mu = float(upper_arm_mass_fraction)
         self._build_tables()
+        self.faults = faults
+        if faults is not None and getattr(faults, "has_wind", False):
+            self.disturbances.append(faults)
+        self.motor_health = np.ones(4)
+        self.fold_stuck = False
+        self._servo_rate_nominal = self.fold.servo_rate_rad_s
+        self._fault_state = None
         self.reset()
 
     # -- alpha tables ------------------------------------------------------------------
@@ -261,8 +274,10 @@ class Plant:
         if rotor_thrusts_n is None:
             rotor_thrusts_n = self.hover_thrusts(alpha) if p[2] < 0.0 else np.full(4, self.t_min)
         self.thrusts = np.clip(np.asarray(rotor_thrusts_n, dtype=float), self.t_min, self.t_max)
-        self.rotor_cmd = self.thrusts.copy()
+        self._cmd_ok = self.thrusts.copy()        # command of healthy motors (before faults)
+        self.rotor_cmd = self._cmd_ok * self.motor_health
         self._wc = None
+        self._fault_state = None
         J = np.linalg.inv(np.asarray(self._Jinv_f).reshape(3, 3))
         hvec = J @ w
         self.t = float(t)
@@ -408,11 +423,28 @@ class Plant:
                 my - (wz * hx - wx * hz),
                 mz - (wx * hy - wy * hx))
 
+    def _apply_faults(self) -> None:
+        st = self.faults.state(self.t)
+        if st is self._fault_state:
+            return
+        self._fault_state = st
+        self.motor_health = np.asarray(st.motor_health, dtype=float)
+        self.rotor_cmd = self._cmd_ok * self.motor_health
+        self._wc = None
+        self.fold_stuck = bool(st.fold_stuck)
+        self.fold.servo_rate_rad_s = self._servo_rate_nominal * st.fold_rate_scale
+
     def _physics_step(self) -> None:
         h = self.h
+        if self.faults is not None:
+            self._apply_faults()
         # fold: kinematic, rate limited; the wrench/inertia use the mid-step alpha
         a0 = self.fold.alpha_rad
-        a1 = self.fold.step(h)
+        if self.fold_stuck:
+            a1 = a0
+            self.fold.alpha_rate_rad_s = 0.0
+        else:
+            a1 = self.fold.step(h)
         self.h_int = 0.5 * self.fold.alpha_rate_rad_s * self._dI
         a_mid = 0.5 * (a0 + a1)
         if a_mid != self._alpha_cached or self._wc is None:
@@ -534,7 +566,8 @@ class Plant:
         if cmd.shape != (4,):
             raise ValueError(f"rotor_cmd_n must have 4 entries, got {rotor_cmd_n!r}")
         cmd = np.where(np.isfinite(cmd), cmd, self.t_min)
-        self.rotor_cmd = np.clip(cmd, self.t_min, self.t_max)
+        self._cmd_ok = np.clip(cmd, self.t_min, self.t_max)
+        self.rotor_cmd = self._cmd_ok * self.motor_health
         self._wc = None
         if servo_cmd_rad is not None:
             self.fold.command_servo(servo_cmd_rad)

@@ -29,7 +29,7 @@ from .closed_loop import ClosedLoopResult, run_closed_loop
 from .disturbances import ImpulsePush, OscillatingFan
 
 __all__ = ["Scenario", "SCENARIOS", "ScenarioRun", "run_scenario", "run_mission", "load_trajectory",
-           "perturbation_disturbances", "ScenarioError"]
+           "perturbation_disturbances", "ScenarioError", "load_scenario", "load_scenario_file"]
 
 
 class ScenarioError(ValueError):
@@ -119,16 +119,26 @@ def load_scenario_file(path):
 
     Returns (ScenarioWorld, Mission). Every problem is a ConfigError naming the field.
     """
+    world, mission, _ = load_scenario(path)
+    return world, mission
+
+
+def load_scenario(path):
+    """A scenario file with its optional ``faults`` list (the fault-file schema, see
+    :mod:`morpho_sim.faults`): (ScenarioWorld, Mission, FaultSchedule)."""
     from morpho_model.config import Fields, load_yaml_mapping
     from morpho_trajectory.mission import mission_from_dict
+
+    from .faults import FaultSchedule, parse_fault_list
 
     data = load_yaml_mapping(path)
     f = Fields(data, path)
     f.string("description", "")
     world = _parse_boxes(f.sub("world"), path, "world.")
     mission = mission_from_dict(f.raw("mission"), path)
+    faults = parse_fault_list(f.raw("faults"), path) if f.has("faults") else ()
     f.finish()
-    return world, mission
+    return world, mission, FaultSchedule(faults, source=str(path))
 
 
 def load_world(path):
@@ -201,7 +211,8 @@ def run_scenario(name: str, alpha_rad: float | None = None, controller: str = "a
     """Run one scenario at one fold angle (default: the scenario's first default alpha).
 
     ``mission_path``/``world_path`` override the scenario's files (``morpho sim --mission``).
-    Extra keyword arguments go to :func:`morpho_sim.closed_loop.run_closed_loop`.
+    Extra keyword arguments go to :func:`morpho_sim.closed_loop.run_closed_loop` (e.g.
+    ``faults=FaultSchedule``; a scenario file's own ``faults`` are added to them).
     """
     from morpho_model.vehicle import load_vehicle
 
@@ -232,7 +243,13 @@ def run_scenario(name: str, alpha_rad: float | None = None, controller: str = "a
     if use_fallback:
         from morpho_trajectory.trajectory import solve_mission
 
-        world, mission = load_scenario_file(config_path(f"scenarios/{sc.fallback}"))
+        world, mission, sc_faults = load_scenario(config_path(f"scenarios/{sc.fallback}"))
+        if sc_faults:
+            from .faults import FaultSchedule
+
+            given = closed_loop_kwargs.get("faults")
+            closed_loop_kwargs["faults"] = FaultSchedule(
+                (tuple(given) if given is not None else ()) + sc_faults.faults, source=sc_faults.source)
         traj = solve_mission(mission, vehicle)
         extra["mission_source"] = f"config/scenarios/{sc.fallback} (hand-written)"
     else:

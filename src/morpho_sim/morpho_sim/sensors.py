@@ -158,6 +158,7 @@ class Mocap:
         self._queue.clear()
         self._next_t = float(t0)
         self._dropout_until = -math.inf
+        self._last_sample = None
 
     def due(self, t: float) -> bool:
         """True when a measurement should be taken at time ``t`` (its own clock)."""

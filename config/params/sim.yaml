@@ -40,3 +40,8 @@
     mocap_latency_s: 0.01
     mocap_dropout_prob: 0.005
     mocap_dropout_mean_s: 0.05
+    # fault injection (morpho_sim.faults; docs/failure-modes.md). morpho run --fault/--fault-file
+    # writes <run>/faults.yaml and sets fault_file; fault times count from fault_clock.
+    fault_file: ""                        # '' = no fault file
+    faults: ""                            # specs separated by ';', e.g. "mocap_dropout@5:1.5"
+    fault_clock: "armed"                  # armed: seconds since the first arming | sim: simulated time

@@ -134,8 +134,17 @@ class Check:
     def ok(self) -> bool:
         return self.error <= self.allowed
 
+    @staticmethod
+    def shown(v):
+        """Rotation matrices are shown as quaternions (x, y, z, w)."""
+        a = np.asarray(v) if isinstance(v, (list, tuple, np.ndarray)) else None
+        if a is not None and a.shape == (3, 3):
+            return Rotation.from_matrix(a).as_quat()
+        return v
+
     def text(self) -> str:
         def fmt(v):
+            v = self.shown(v)
             if isinstance(v, (list, tuple, np.ndarray)):
                 return "[" + ", ".join(f"{float(x):.6g}" for x in v) + "]"
             return f"{float(v):.6g}" if isinstance(v, (int, float, np.floating)) else str(v)
@@ -159,8 +168,7 @@ def compare_output(topic: str, t: float, expected: dict, got: dict | None,
         val = got[name]
         if name in ROTATION_FIELDS:
             err = _rotation_angle(np.asarray(exp), np.asarray(val))
-            checks.append(Check(topic, t, name + " (angle)", Rotation.from_matrix(exp).as_quat().tolist(),
-                                Rotation.from_matrix(val).as_quat().tolist(), err, tol.allowed(0.0)))
+            checks.append(Check(topic, t, name + " (angle)", exp, val, err, tol.allowed(0.0)))
             continue
         e, g = np.atleast_1d(np.asarray(exp, float)), np.atleast_1d(np.asarray(val, float))
         for i in range(len(e)):
@@ -263,10 +271,10 @@ class ReplayReport:
         for t, o in self.outputs.items():
             lines.append(f"  {t}: {o['recorded']} recorded, {o['compared']} compared, "
                          f"{o['skipped']} skipped (warm-up/outside), {o['missing']} without a replayed output")
-        if self.alignment:
+        if "off_default" in self.alignment:
             a = self.alignment
-            lines.append(f"  input alignment: {a.get('ticks', 0)} outputs, {a.get('off_default', 0)} matched "
-                         f"an older input than the newest published")
+            lines.append(f"  input alignment: of {a['ticks']} outputs, {a['off_default']} matched inputs other "
+                         f"than the newest the recorder had received by the output's stamp")
         lines.append(f"  {'field':42s} {'max error':>11s} {'rms':>11s} {'allowed':>10s} {'over':>5s}  at t")
         for (t, f), s in self.fields.items():
             lines.append(f"  {t + ' ' + f:42s} {s.max_error:11.3g} {s.rms:11.3g} {s.allowed_min:10.3g} "
@@ -281,8 +289,8 @@ class ReplayReport:
             "node": self.node, "bag": self.bag, "driver": self.driver, "ok": self.ok,
             "outputs": self.outputs, "alignment": self.alignment, "notes": self.notes,
             "first_divergence": None if f is None else {
-                "topic": f.topic, "t": f.t, "field": f.field, "expected": _jsonable(f.expected),
-                "got": _jsonable(f.got), "error": f.error, "allowed": f.allowed},
+                "topic": f.topic, "t": f.t, "field": f.field, "expected": _jsonable(Check.shown(f.expected)),
+                "got": _jsonable(Check.shown(f.got)), "error": f.error, "allowed": f.allowed},
             "divergences": self.divergences,
             "fields": {f"{t} {name}": {"count": s.count, "max_error": s.max_error, "rms": s.rms,
                                        "allowed": s.allowed_min, "exceeded": s.exceeded, "t_max": s.t_max}
@@ -311,6 +319,13 @@ class Recorded:
     raw: bytes
     msg: Any
     msgtype: str
+    stamp_ns: int = 0
+
+    @property
+    def clock_s(self) -> float:
+        """The stamp as a node's clock gives it (``nanoseconds * 1e-9``, which can differ in the
+        last bit from ``sec + nanosec * 1e-9``: it matters where a timeout is compared)."""
+        return self.stamp_ns * 1e-9
 
 
 def read_topics(bag: str | Path, topics) -> dict[str, list[Recorded]]:
@@ -333,8 +348,9 @@ def read_topics(bag: str | Path, topics) -> dict[str, list[Recorded]]:
         for conn, bag_t_ns, raw in reader.messages(connections=conns):
             msg = reader.deserialize(raw, conn.msgtype)
             hdr = getattr(msg, "header", None)
+            ns = hdr.stamp.sec * 1_000_000_000 + hdr.stamp.nanosec if hdr is not None else bag_t_ns
             stamp = hdr.stamp.sec + hdr.stamp.nanosec * 1e-9 if hdr is not None else bag_t_ns * 1e-9
-            out[conn.topic].append(Recorded(bag_t_ns * 1e-9, stamp, bytes(raw), msg, conn.msgtype))
+            out[conn.topic].append(Recorded(bag_t_ns * 1e-9, stamp, bytes(raw), msg, conn.msgtype, int(ns)))
     finally:
         reader.close()
     return out
@@ -504,6 +520,7 @@ class PositionModel(TimerModel):
     node = "position_controller"
     output_topic = ATT_SP
     input_topics = (ODOM, TRAJ_SP, PX4_STATUS)
+    required_inputs = (ODOM,)          # without setpoints the loop holds position
     integral_fields = "f_des_over_m_ned"
 
     def __init__(self, vehicle, params: dict):
@@ -578,6 +595,7 @@ class AttitudeModel(TimerModel):
     node = "attitude_controller"
     output_topic = WRENCH
     input_topics = (IMU, ATT_SP, FOLD_STATE, PX4_STATUS)
+    required_inputs = (IMU, ATT_SP)    # the fold angle starts at 0
     integral_fields = "torque_frd"
 
     def __init__(self, vehicle, params: dict):
@@ -664,12 +682,15 @@ class _Stream:
     stamps: np.ndarray
     pub_lo: np.ndarray        # earliest possible publication time (running max of stamps)
     records: list
+    rx_by: np.ndarray         # latest receive time: the bag time (running max)
 
 
 def _stream(model: TimerModel, topic: str, recs: list[Recorded]) -> _Stream:
     stamps = np.array([r.stamp for r in recs], float)
     pub_lo = np.maximum.accumulate(stamps) if len(stamps) else stamps
-    return _Stream(topic, [model.decode_input(topic, r.msg) for r in recs], stamps, pub_lo, recs)
+    bag_t = np.array([r.bag_t for r in recs], float)
+    rx_by = np.maximum.accumulate(bag_t) if len(bag_t) else bag_t
+    return _Stream(topic, [model.decode_input(topic, r.msg) for r in recs], stamps, pub_lo, recs, rx_by)
 
 
 @dataclass
@@ -685,7 +706,13 @@ class TimerReplay:
 
 def _published(s: _Stream, t: float) -> int:
     """How many messages of the stream were (at the earliest) published by ``t``."""
-    return int(np.searchsorted(s.pub_lo, t, side="right"))
+    return int(np.searchsorted(s.pub_lo, t + 1e-7, side="right"))
+
+
+def _received(s: _Stream, t: float) -> int:
+    """How many messages the recorder had received by ``t`` (its clock; the default guess of
+    what the node had received: both subscribe to the same publishers)."""
+    return int(np.searchsorted(s.rx_by, t + 1e-7, side="right"))
 
 
 def _choose(model: TimerModel, core, streams, cur, default, cands, prev_t, t, expected, tolerances):
@@ -699,14 +726,50 @@ def _choose(model: TimerModel, core, streams, cur, default, cands, prev_t, t, ex
     return _score(chk), c, chk
 
 
+def _item_key(item):
+    """A hashable key equal for identical decoded inputs (to try each distinct one once)."""
+    if item is None or isinstance(item, (bool, int, float, str)):
+        return item
+    if isinstance(item, np.ndarray):
+        return item.tobytes()
+    if isinstance(item, (tuple, list)):
+        return tuple(_item_key(x) for x in item)
+    if hasattr(item, "__dict__"):
+        return tuple(_item_key(x) for x in vars(item).values())
+    return repr(item)
+
+
+def _options(s: _Stream, held: int, default: int, t: float, window_s: float, lead_s: float) -> list[int]:
+    """Candidate newest-message indices of one input topic for a tick at ``t``: the one held,
+    the default, and those published in [t - window_s, t + lead_s]; of identical messages in
+    a row only the newest (freshest) is kept."""
+    hi = _published(s, t + lead_s)
+    lo = max(held, int(np.searchsorted(s.pub_lo, t - window_s, side="left")))
+    cands = sorted(set(range(lo, hi)) | {held, default})
+    out = []
+    for i in cands:
+        if i < 0:
+            out.append(i)
+            continue
+        if out and out[-1] >= 0 and out[-1] == i - 1 and _item_key(s.items[i]) == _item_key(s.items[i - 1]) \
+                and out[-1] not in (held, default):
+            out[-1] = i
+        else:
+            out.append(i)
+    return out
+
+
 def _run_timer(model: TimerModel, streams: list[_Stream], outputs: list[tuple[float, dict]],
-               tolerances: dict, *, lead_s: float, k: int, integral0=None) -> TimerReplay:
+               tolerances: dict, *, lead_s: float, window_s: float, integral0=None,
+               good: float = 0.05) -> TimerReplay:
     """Replay ``outputs`` in order, searching the input alignment of each (module docstring).
 
-    Per input topic the candidates are the message held so far and the newest ``k``
-    published by ``t + lead_s``; the default is the newest published by ``t``. The loops keep
-    only the newest message of each topic, so the search is a coordinate descent over the
-    topics (two sweeps), starting at the default; an exact match ends it at once.
+    Per input topic the default is the newest message the recorder had received by ``t``;
+    when it reproduces the output within ``good`` of the tolerance it is taken. Otherwise
+    the candidates are the message held so far and those published in
+    [t - ``window_s``, t + ``lead_s``] (never older than the one held: a node never
+    un-receives a message, and an older ``armed`` status would reset the integrators);
+    every combination is tried, nearest the default first, and the best kept.
     """
     core = model.make()
     if integral0 is not None:
@@ -715,32 +778,22 @@ def _run_timer(model: TimerModel, streams: list[_Stream], outputs: list[tuple[fl
     prev_t = -math.inf
     checks_all, used, off_default = [], [], 0
     for t, expected in outputs:
-        default = [max(_published(s, t) - 1, h) if _published(s, t) - 1 >= 0 else h
-                   for s, h in zip(streams, cur)]
+        default = [max(_received(s, t) - 1, h) for s, h in zip(streams, cur)]
         best_sc, best_c, best_chk = _choose(model, core, streams, cur, default, None, prev_t, t,
                                             expected, tolerances)
         best = list(default)
-        if best_sc > 1e-6:
-            options = []
-            for s, h in zip(streams, cur):
-                hi = _published(s, t + lead_s)
-                opts = sorted(set(range(max(0, hi - k), hi)) | {h})
-                options.append(opts)
-            for _ in range(2):
-                improved = False
-                for j, opts in enumerate(options):
-                    for i in sorted(opts, key=lambda i: abs(i - default[j])):
-                        if i == best[j]:
-                            continue
-                        trial = list(best)
-                        trial[j] = i
-                        sc, c, chk = _choose(model, core, streams, cur, None, trial, prev_t, t,
-                                             expected, tolerances)
-                        if sc < best_sc - 1e-9:
-                            best_sc, best_c, best_chk, best = sc, c, chk, trial
-                            improved = True
-                if not improved or best_sc <= 1e-6:
-                    break
+        if best_sc > good:
+            options = [_options(s, h, d, t, window_s, lead_s) for s, h, d in zip(streams, cur, default)]
+            trials = sorted(itertools.product(*options),
+                            key=lambda c: (sum(abs(a - b) for a, b in zip(c, default)), sum(c)))
+            for trial in trials:
+                if list(trial) == best:
+                    continue
+                sc, c, chk = _choose(model, core, streams, cur, None, trial, prev_t, t, expected, tolerances)
+                if sc < best_sc - 1e-9:
+                    best_sc, best_c, best_chk, best = sc, c, chk, list(trial)
+                    if sc <= 1e-6:
+                        break
         off_default += int(best != default)
         core, cur = best_c, best   # the chosen candidate has ticked: the node's state after t
         checks_all.append(best_chk)
@@ -762,7 +815,7 @@ def _estimate_integral(model: TimerModel, streams: list[_Stream], outputs, *, n:
     implied = []
     for t, expected in outputs:
         for j, s in enumerate(streams):
-            i = _published(s, t) - 1
+            i = _received(s, t) - 1
             if i > cur[j]:
                 model.feed(core, s.topic, min(max(s.stamps[i], prev_t), t), s.items[i])
                 cur[j] = i
@@ -808,18 +861,25 @@ def _implied_integral(model: TimerModel, core, t: float, expected: dict):
 
 
 def replay_timer_node(model: TimerModel, messages: dict[str, list[Recorded]], tolerances: dict,
-                      *, t_range=None, lead_s: float = 0.004, k: int = 6, warm_start: bool = True,
+                      *, t_range=None, lead_s: float = 0.006, window_s: float = 0.04, warm_start: bool = True,
                       warm_start_ticks: int = 20, report: ReplayReport) -> TimerReplay:
     """Replay a position or attitude controller; fills ``report``; returns the alignment."""
     streams = [_stream(model, t, messages.get(t, [])) for t in model.input_topics]
     recs = messages.get(model.output_topic, [])
     outputs = []
     skipped = 0
+    # outputs computed from inputs the bag does not have (a recorder that subscribed late, a
+    # recording started mid-flight) cannot be replayed: start once every input has appeared
+    req = [s for s in streams if s.topic in model.required_inputs]
+    t_inputs = (max(s.stamps[0] for s in req) + window_s) if all(len(s.stamps) for s in req) else math.inf
     for r in recs:
-        if t_range is not None and not (t_range[0] <= r.stamp <= t_range[1]):
+        if (t_range is not None and not (t_range[0] <= r.stamp <= t_range[1])) or r.stamp < t_inputs:
             skipped += 1
             continue
-        outputs.append((r.stamp, model.decode_output(r.msg)))
+        outputs.append((r.clock_s, model.decode_output(r.msg)))
+    if skipped and t_inputs > (recs[0].stamp if recs else 0.0):
+        report.notes.append(f"outputs before t = {t_inputs:.3f} s ({1e3 * window_s:.0f} ms after the first message "
+                            f"of {', '.join(model.required_inputs)}) are not compared")
     report.outputs[model.output_topic] = {"recorded": len(recs), "compared": len(outputs),
                                           "skipped": skipped, "missing": 0}
     integral0 = None
@@ -829,7 +889,8 @@ def replay_timer_node(model: TimerModel, messages: dict[str, list[Recorded]], to
             integral0 = np.median(np.array(implied), axis=0)
             report.notes.append("warm start: integral state at the first output inferred as "
                                 + np.array2string(integral0, precision=4) + f" from {len(implied)} outputs")
-    result = _run_timer(model, streams, outputs, tolerances, lead_s=lead_s, k=k, integral0=integral0)
+    result = _run_timer(model, streams, outputs, tolerances, lead_s=lead_s, window_s=window_s,
+                         integral0=integral0)
     for chk in result.checks:
         report.add(chk)
     report.alignment = {"ticks": len(outputs), "off_default": result.off_default}
@@ -892,10 +953,12 @@ class EstimatorModel:
 
 
 def replay_estimator(model: EstimatorModel, messages: dict[str, list[Recorded]], tolerances: dict, *,
-                     t_range=None, warmup_s: float = 0.3, lead_s: float = 0.05, k: int = 4,
+                     t_range=None, warmup_s: float = 0.5, lead_s: float = 0.03, window_s: float = 0.06,
                      report: ReplayReport) -> None:
     """Replay the state estimator: each odometry is the estimate at an accepted pose's stamp
-    (or a watchdog prediction at its own stamp); the fold angle's alignment is searched."""
+    (or a watchdog prediction at its own stamp); the fold angle's alignment is searched
+    among the fold states published in [t - ``window_s``, t + ``lead_s``] (a pose arrives
+    after its stamp: the mocap latency)."""
     from morpho_control.estimator import STATUS_PREDICTING
 
     mocap_topic = model.input_topics[0]
@@ -907,10 +970,16 @@ def replay_estimator(model: EstimatorModel, messages: dict[str, list[Recorded]],
     recs = messages.get(ODOM, [])
     est = model.make()
     pp = pf = 0
-    t_first = poses[0][0] if poses else math.inf
+    # start at the pose of the first recorded odometry: a node started during the recording
+    # initialised its filter there (outputs in the warm-up cover one that ran before)
+    t_first = recs[0].stamp if recs else math.inf
+    if recs:
+        first_ns = round(recs[0].stamp * 1e9)
+        hits = np.nonzero(pose_ns == first_ns)[0]
+        pp = int(hits[0]) if len(hits) else int(np.searchsorted(pose_ns, first_ns, side="right"))
     counts = {"recorded": len(recs), "compared": 0, "skipped": 0, "missing": 0}
     report.outputs[ODOM] = counts
-    off_default = ticks = 0
+    ticks = 0
     for r in recs:
         t = r.stamp
         expected = model.decode_output(r.msg)
@@ -922,48 +991,46 @@ def replay_estimator(model: EstimatorModel, messages: dict[str, list[Recorded]],
                 j = cand
                 break
         compare = t >= t_first + warmup_s and (t_range is None or t_range[0] <= t <= t_range[1])
-        if j is None:
-            # a watchdog prediction at t from the poses consumed so far
-            e = est.estimate(t)
-            got = model.out_of(e) if e.status == STATUS_PREDICTING else None
-            if compare:
+        # hypothesis 1: a watchdog prediction at t from the poses consumed so far
+        e = est.estimate(r.clock_s)
+        pred = model.out_of(e) if e.status == STATUS_PREDICTING else None
+        pred_chk = compare_output(ODOM, t, expected, pred, tolerances)
+        best = (_score(pred_chk), None, est, pred_chk)
+        if j is not None:
+            # hypothesis 2: the estimate at pose j (poses before it were rejected by the node);
+            # a watchdog tick can coincide with a pose stamp, so both are scored
+            hi_f = max(int(np.searchsorted(fold_pub, t + lead_s + 1e-7, side="right")), pf)
+            lo_f = max(pf, int(np.searchsorted(fold_pub, t - window_s, side="left")))
+            cands = list(range(lo_f, hi_f + 1))           # how many fold states were applied
+            for nf in cands:
+                c = copy.deepcopy(est)
+                for i in range(pf, nf):
+                    if fold_items[i] is not None and model.params["marker_on_lower_arm"]:
+                        c.set_alpha(fold_items[i])
+                ok = False
+                for i in range(pp, j + 1):
+                    if poses[i][1] is None:
+                        c.counts["non_finite"] += 1
+                        continue
+                    ok, _ = c.on_pose(*poses[i][1])
+                got = model.out_of(c.estimate(t)) if ok else None
                 chk = compare_output(ODOM, t, expected, got, tolerances)
-                report.add(chk)
-                counts["compared"] += 1
-            else:
-                counts["skipped"] += 1
-            continue
-        hi_f = max(int(np.searchsorted(fold_pub, t + lead_s, side="right")), pf)
-        cands = list(range(max(pf, hi_f - k + 1), hi_f + 1))
-        best = None
-        for nf in cands:
-            c = copy.deepcopy(est)
-            for i in range(pf, nf):
-                if fold_items[i] is not None and model.params["marker_on_lower_arm"]:
-                    c.set_alpha(fold_items[i])
-            ok = False
-            for i in range(pp, j + 1):
-                if poses[i][1] is None:
-                    c.counts["non_finite"] += 1
-                    continue
-                ok, _ = c.on_pose(*poses[i][1])
-            got = model.out_of(c.estimate(t)) if ok else None
-            chk = compare_output(ODOM, t, expected, got, tolerances)
-            sc = _score(chk)
-            if best is None or sc < best[0] - 1e-9 or (abs(sc - best[0]) <= 1e-9 and nf < best[1]):
-                best = (sc, nf, c, chk)
+                sc = _score(chk)
+                prefer = j == pp and best[1] is None and sc <= best[0] + 1e-9   # next pose: a pose event
+                if sc < best[0] - 1e-9 or prefer or (best[1] is not None and abs(sc - best[0]) <= 1e-9 and nf < best[1]):
+                    best = (sc, nf, c, chk)
         _, nf, est, chk = best
-        ticks += 1
-        off_default += int(nf != cands[-1])
-        pp, pf = j + 1, nf
+        if nf is not None:
+            ticks += 1
+            pp, pf = j + 1, nf
         if compare:
             report.add(chk)
             counts["compared"] += 1
         else:
             counts["skipped"] += 1
-    report.alignment = {"ticks": ticks, "off_default": off_default}
+    report.alignment = {"ticks": ticks}
     if warmup_s > 0:
-        report.notes.append(f"estimator warm-up: outputs in the first {warmup_s:.2f} s after the first pose "
+        report.notes.append(f"estimator warm-up: outputs in the first {warmup_s:.2f} s after the first odometry "
                             "are not compared (the filter forgets its initial state)")
 
 
@@ -1040,15 +1107,15 @@ def _decode_fold_sp(msg) -> dict:
     return {"alpha_rad": alpha, "alpha_rate_rad_s": rate}
 
 
-def infer_trajectory_start(model: TrajectoryModel, messages: dict[str, list[Recorded]],
-                           k: int = 5) -> TrajectoryStart | None:
+def infer_trajectory_start(model: TrajectoryModel, messages: dict[str, list[Recorded]]) -> TrajectoryStart | None:
     """The start (time, odometry position) of the recorded trajectory, from the bag.
 
     The node starts in a callback (no tick), at ``t_start = status stamp - t_s`` of its first
     ``running`` status (t_s has 1 ms resolution); the take-off starts at the newest odometry
-    it had then. Among the newest ``k`` odometry messages published by then, the one whose
-    trajectory matches the recorded setpoints best is taken, and t_start is refined within
-    +/- 2 ms by a bounded scalar fit. None when the bag does not contain the start.
+    it had then. Among the odometry messages published from 100 ms before to 20 ms after,
+    the one whose trajectory matches the first 3 s of recorded setpoints best is taken, and
+    t_start is refined within +/- 2 ms by a bounded scalar fit. None when the bag does not
+    contain the start.
     """
     from scipy.optimize import minimize_scalar
 
@@ -1070,7 +1137,8 @@ def infer_trajectory_start(model: TrajectoryModel, messages: dict[str, list[Reco
         return None                     # the bag starts after the trajectory did
     odo = messages.get(ODOM, [])
     pub = np.maximum.accumulate(np.array([r.stamp for r in odo], float)) if odo else np.zeros(0)
-    hi = int(np.searchsorted(pub, t0 + 0.004, side="right"))
+    hi = int(np.searchsorted(pub, t0 + 0.02, side="right"))
+    lo = int(np.searchsorted(pub, t0 - 0.1, side="left"))
     if hi == 0:
         return None
     ts = np.array([r.stamp for r in sps if r.stamp <= first + 3.0])
@@ -1078,7 +1146,7 @@ def infer_trajectory_start(model: TrajectoryModel, messages: dict[str, list[Reco
     exp_v = np.array([_decode_traj_sp(r.msg)["vel_ned"] for r in sps[:len(ts)]])
     best = None
     lo_b, hi_b = max(t0 - 0.002, first - 2.0 / model.params["rate_hz"]), min(t0 + 0.002, first)
-    for i in range(max(0, hi - k), hi):
+    for i in range(min(lo, hi - 1), hi):
         from morpho_msgs_py import convert
 
         try:
@@ -1220,7 +1288,7 @@ def replay_bag(bag: str | Path, node: str, *, params_file=None, overrides: dict 
                           warm_start=warm_start, report=report)
     elif node == "state_estimator":
         replay_estimator(EstimatorModel(params), messages, tol, t_range=t_range,
-                         warmup_s=0.3 if warm_start else 0.0, report=report)
+                         warmup_s=0.5 if warm_start else 0.0, report=report)
     else:
         from morpho_trajectory.mission import load_mission
 

@@ -111,6 +111,8 @@ def build_specs(args, run_dir: Path, cfg: Path, mission_path: Path, ports: dict)
             vehicle, listen_port=ports["px4"], remote_port=ports["onboard"], speed=args.speed,
             seed=args.seed, initial_pos_ned=list(args.start_ned), use_sim_time=False),
             ready_topic="/clock", watch_topic="/mocap/pose", sim_only=True))
+        if getattr(args, "faults_file", None):          # fault injection: <run>/faults.yaml
+            specs[-1].overrides["fault_file"] = str(args.faults_file)
     bridge = dict(vehicle, setpoint_mode=args.setpoint_mode)
     if args.bench:
         bridge.update(fcu_url=args.fcu_url, auto_arm=False)
@@ -164,6 +166,16 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--fcu-url", default="udpin:0.0.0.0:14540", help="pymavlink URL of the flight controller (bench)")
     ap.add_argument("--mocap-topic", default="/mocap/pose", help="PoseStamped topic of the mocap rigid body")
     ap.add_argument("--quiet", action="store_true", help="no progress lines")
+    # fault injection (morpho_sim.faults, docs/failure-modes.md); times: seconds after arming
+    ap.add_argument("--fault", action="append", default=[], metavar="SPEC",
+                    help="inject a fault into the simulator (repeatable): KIND@START[:DURATION][,KEY=VALUE]..., "
+                         "e.g. mocap_dropout@5:1.5, motor_loss@6,motor=0,loss=0.3, mavlink_cut@6:4 "
+                         "(seconds after arming; kinds: morpho sim --help)")
+    ap.add_argument("--fault-file", action="append", default=[], type=Path, metavar="FILE",
+                    help="inject the faults of a fault file (config/faults/*.yaml; repeatable)")
+    ap.add_argument("--kill", action="append", default=[], metavar="NODE@T",
+                    help="SIGKILL node NODE at T s of simulated time after arming, to test the "
+                         "supervision (repeatable)")
     return ap
 
 
@@ -321,6 +333,7 @@ class Runner:
         while True:
             self.spin(0.05)
             self.check_processes()
+            self.kill_due()
             px4, traj = self.state["px4"], self.state["traj"]
             if px4.get("armed") == "true" and not self.flying:
                 self.flying = True
@@ -336,6 +349,30 @@ class Runner:
             if time.monotonic() - t0 > wall_limit:
                 raise RunFailure(f"mission not complete after {wall_limit:.0f} s wall time "
                                  f"(trajectory: {traj.get('state', 'no status')})")
+
+    def kill_due(self) -> None:
+        """--kill NODE@T: SIGKILL the node once T s of (simulated) time have passed since arming."""
+        kills = getattr(self, "_kills", None)
+        if kills is None:
+            schedule = getattr(self.args, "fault_schedule", None)
+            kills = self._kills = list(schedule.node_kills()) if schedule else []
+        if not kills or not self.flying:
+            return
+        now = self.node.get_clock().now().nanoseconds * 1e-9
+        if getattr(self, "_armed_clock_s", None) is None:
+            self._armed_clock_s = now
+        for name, t_kill in list(kills):
+            if now - self._armed_clock_s < t_kill:
+                continue
+            kills.remove((name, t_kill))
+            for p in self.procs:
+                if p.spec.name == name and p.alive():
+                    self.log(f"fault injection: killing node '{name}' (SIGKILL) at "
+                             f"{now - self._armed_clock_s:.2f} s after arming")
+                    try:
+                        os.killpg(p.proc.pid, signal.SIGKILL)
+                    except ProcessLookupError:
+                        pass
 
     def progress(self) -> None:
         o, traj, px4 = self.state["odom"], self.state["traj"], self.state["px4"]
@@ -491,11 +528,37 @@ def main(argv: list[str] | None = None) -> int:
     first = mission.waypoints[0].pos_ned
     args.start_ned = (float(first[0]), float(first[1]), 0.0)
     try:
+        args.fault_schedule = _fault_schedule(args, cfg)
+    except ConfigError as exc:
+        print(f"morpho run: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    try:
         runner = Runner(args, cfg, vehicle, world, mission, traj, save)
     except ConfigError as exc:
         print(f"morpho run: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    if args.fault_schedule:                            # the injected faults, kept with the run
+        from morpho_sim.faults import save_fault_file
+
+        args.faults_file = save_fault_file(args.fault_schedule, runner.run_dir / "faults.yaml",
+                                           header="faults injected by morpho run")
+        runner.log("faults: " + "; ".join(args.fault_schedule.specs))
     return runner.run()
+
+
+def _fault_schedule(args, cfg):
+    """--fault, --fault-file and --kill as one validated schedule (ConfigError on bad input)."""
+    from morpho_sim.faults import schedule_from_cli
+
+    schedule = schedule_from_cli(args.fault, args.fault_file, args.kill)
+    if args.bench and schedule.without("node_kill"):
+        raise ConfigError("<command line>", "--fault", schedule.without("node_kill").specs[0],
+                          "fault injection needs the simulator (not with --bench)")
+    names = [s.name for s in build_specs(args, Path("."), cfg, Path("mission.yaml"), {"px4": 0, "onboard": 0})]
+    for node, _ in schedule.node_kills():
+        if node not in names:
+            raise ConfigError("<command line>", "--kill", node, f"no such node in this run (nodes: {names})")
+    return schedule
 
 
 if __name__ == "__main__":

@@ -319,8 +319,8 @@ def run_closed_loop(vehicle, reference, duration_s: float | None = None, *,
             plant.fold.command_alpha(alpha_cmd)
         # -- attitude controller + mixer --------------------------------------------------
         if k % n_att == 0:
-            sample = imu.sample(t, plant.R_fc, plant.omega_fc)
-            att_loop.on_imu(t, R_to_quat_xyzw(sample.R_fc), sample.gyro_frd)
+            sample = imu.sample(t, plant.R_fc, plant.omega_fc, plant.specific_force_fc())
+            att_loop.on_imu(t, R_to_quat_xyzw(sample.R_fc), sample.gyro_frd, sample.accel_frd)
             att_loop.on_fold(fold_est.alpha_rad)
             out = att_loop.tick(t)
             if out is not None:

@@ -4,6 +4,11 @@ PX4 SITL (``mavlink start -u 14580 ... -o 14540``) receives on UDP 14580 and sen
 on localhost, so a companion that binds 14540 (``udpin:127.0.0.1:14540``) hears it and its
 replies come back to 14580. No rclpy; the parser is pymavlink's with robust parsing, so
 garbage on the wire becomes BAD_DATA messages (counted), never an exception.
+
+Fault injection: ``impair(direction) -> bool`` (e.g. :meth:`morpho_sim.faults.FaultInjector.drop_packet`
+bound to the simulation clock) is asked for every datagram, 'up' for those received (to
+the vehicle), 'down' for those sent; True drops it (counted in ``dropped``), like a lossy
+or cut radio link. Whole datagrams are lost, as UDP loses them.
 """
 from __future__ import annotations
 
@@ -30,7 +35,7 @@ class UdpMavlinkLink:
     """A bound UDP socket speaking MAVLink 2 to one fixed remote address."""
 
     def __init__(self, listen=("127.0.0.1", 14580), remote=("127.0.0.1", 14540),
-                 system_id: int = 1, component_id: int = 1):
+                 system_id: int = 1, component_id: int = 1, impair=None):
         self.remote = (str(remote[0]), int(remote[1]))
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         # no SO_REUSEADDR: a second simulator on the same port must fail loudly, not share it
@@ -41,6 +46,8 @@ class UdpMavlinkLink:
         self.parse_errors = 0
         self.bytes_in = 0
         self.last_peer = None
+        self.impair = impair
+        self.dropped = {"up": 0, "down": 0}
 
     @property
     def port(self) -> int:
@@ -58,6 +65,9 @@ class UdpMavlinkLink:
                 if exc.errno in (errno.ECONNREFUSED, errno.EAGAIN):
                     continue
                 raise
+            if self.impair is not None and self.impair("up"):
+                self.dropped["up"] += 1
+                continue
             self.bytes_in += len(data)
             self.last_peer = peer
             try:
@@ -77,6 +87,9 @@ class UdpMavlinkLink:
         self.send_bytes(buf)
 
     def send_bytes(self, buf: bytes) -> None:
+        if self.impair is not None and self.impair("down"):
+            self.dropped["down"] += 1
+            return
         try:
             self.sock.sendto(buf, self.remote)
         except OSError as exc:   # nobody listening yet (ICMP port unreachable): like PX4, keep going

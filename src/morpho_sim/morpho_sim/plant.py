@@ -287,6 +287,7 @@ class Plant:
         self.crash_reason = ""
         self.on_ground = bool(self.ground and p[2] >= 0.0)
         self.max_impact_speed = 0.0
+        self.last_impact_speed = 0.0
         self._ext_cache = None
 
     def hover_thrusts(self, alpha_rad: float | None = None) -> np.ndarray:
@@ -500,6 +501,7 @@ class Plant:
             return
         speed = math.sqrt(y[3] * y[3] + y[4] * y[4] + y[5] * y[5])
         if not self.on_ground:
+            self.last_impact_speed = speed
             self.max_impact_speed = max(self.max_impact_speed, speed)
             R = self.R
             tilt = math.acos(max(-1.0, min(1.0, R[2, 2])))

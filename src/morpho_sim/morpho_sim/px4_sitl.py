@@ -36,6 +36,12 @@ DESIGN.md section 5):
   SET_MESSAGE_INTERVAL; STATUSTEXT on mode changes and failsafes.
 
 Hold and land use the true position (PX4 would use EKF2 fed by the mocap ODOMETRY).
+
+Simulation events (not PX4's, no STATUSTEXT; in :attr:`Px4Sitl.events` for the node's
+log): every touchdown after take-off with its speed, a crash with its cause, and the
+start and end of every injected fault (``faults``: a :class:`morpho_sim.faults.FaultInjector`
+given to the plant; ``fault_clock`` 'armed' starts its clock at the first arming,
+'sim' at time 0).
 """
 from __future__ import annotations
 
@@ -56,10 +62,11 @@ from .plant import Plant  # noqa: E402
 from .sensors import Imu  # noqa: E402
 
 __all__ = ["SitlConfig", "Px4Sitl", "RateControl", "AttitudeControl", "PositionHold",
-           "NAV_OFFBOARD", "NAV_LOITER", "NAV_LAND", "PX4_VERSIONS"]
+           "NAV_OFFBOARD", "NAV_LOITER", "NAV_LAND", "PX4_VERSIONS", "FAULT_CLOCKS"]
 
 PX4_VERSIONS = ("1.13", "1.14")
 LOSS_ACTIONS = ("land", "hold")
+FAULT_CLOCKS = ("armed", "sim")
 
 # PX4 custom modes (main, sub)
 NAV_OFFBOARD = (6, 0)
@@ -113,6 +120,7 @@ class SitlConfig:
     initial_alpha_rad: float = 0.0
     battery_cells: int = 4
     battery_capacity_mah: float = 3300.0
+    fault_clock: str = "armed"           # fault time 0: first arming ('armed') or t = 0 ('sim')
 
     def __post_init__(self):
         if self.px4_version not in PX4_VERSIONS:
@@ -130,6 +138,8 @@ class SitlConfig:
             raise ValueError("fold value endpoints must differ")
         if self.fold_pwm_at_alpha_min_us == self.fold_pwm_at_alpha_max_us:
             raise ValueError("fold PWM endpoints must differ")
+        if self.fault_clock not in FAULT_CLOCKS:
+            raise ValueError(f"fault_clock must be one of {FAULT_CLOCKS}, got {self.fault_clock!r}")
 
 
 # --- PX4-like controllers ---------------------------------------------------------------------
@@ -271,10 +281,18 @@ class _Setpoint:
 class Px4Sitl:
     """The PX4 stand-in. See the module docstring for its semantics."""
 
-    def __init__(self, vehicle, cfg: SitlConfig | None = None, seed: int = 0, plant: Plant | None = None):
+    def __init__(self, vehicle, cfg: SitlConfig | None = None, seed: int = 0, plant: Plant | None = None,
+                 faults=None):
         self.cfg = cfg = cfg or SitlConfig()
         self.vehicle = vehicle
-        self.plant = plant or Plant(vehicle, rate_hz=cfg.physics_rate_hz, seed=seed)
+        self.faults = faults
+        if faults is not None and cfg.fault_clock == "sim":
+            faults.start(0.0)
+        self.plant = plant or Plant(vehicle, rate_hz=cfg.physics_rate_hz, seed=seed, faults=faults)
+        if plant is not None and faults is not None:          # a given plant gets the faults too
+            plant.faults = faults
+            if faults.has_wind and faults not in plant.disturbances:
+                plant.disturbances.append(faults)
         self.plant.reset(cfg.initial_pos_ned, cfg.initial_yaw_rad, cfg.initial_alpha_rad)
         self.imu = Imu(rate_hz=cfg.control_rate_hz, noise=cfg.sensor_noise, seed=seed + 1)
         self.mixer = Px4Mixer(vehicle)
@@ -307,6 +325,9 @@ class Px4Sitl:
                            mavlink2.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0 / cfg.battery_rate_hz}
         self._defaults = dict(self._intervals)
         self._next_due = {k: 0.0 for k in self._intervals}
+        self._was_on_ground = self.plant.on_ground
+        self._liftoff_t = 0.0
+        self._crash_reported = False
         from morpho_control.fold import FoldServo
         self._servo_range = FoldServo(vehicle).servo_max
 
@@ -469,6 +490,10 @@ class Px4Sitl:
             self.rate_ctrl.reset()
             self.pos_ctrl.reset()
             self._event("Armed")
+            if self.faults is not None and not self.faults.started:
+                self.faults.start(self.t)
+                self.events.append((self.t, f"fault clock started at arming ({len(self.faults.schedule)} "
+                                            "fault(s) scheduled)"))
             return MAV_RESULT_ACCEPTED
         if action == 0:
             if not self.armed:
@@ -552,6 +577,22 @@ class Px4Sitl:
         self.t = round(self.t + dt, 9)
         self._battery(dt)
         self._land_detector()
+        self._sim_events()
+
+    def _sim_events(self) -> None:
+        """Touchdowns, a crash and fault transitions into :attr:`events` (simulation only)."""
+        pl = self.plant
+        if not pl.on_ground and self._was_on_ground:
+            self._liftoff_t = self.t
+        if pl.on_ground and not self._was_on_ground and self.t - self._liftoff_t >= 0.5:
+            self.events.append((self.t, f"touchdown at {pl.last_impact_speed:.2f} m/s"))   # not a hop
+        self._was_on_ground = pl.on_ground
+        if pl.crashed and not self._crash_reported:
+            self._crash_reported = True
+            self.events.append((self.t, f"CRASH: {pl.crash_reason}"))
+        if self.faults is not None:
+            for text in self.faults.transitions(self.t):
+                self.events.append((self.t, text))
 
     def _controls(self, imu, dt: float) -> np.ndarray:
         landed = self._landed()

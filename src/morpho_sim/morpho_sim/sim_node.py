@@ -13,6 +13,12 @@ Thin shell over :class:`morpho_sim.px4_sitl.Px4Sitl` (simulated PX4 flying the p
   ``speed`` = simulated seconds per wall second. ``/mocap/pose`` is stamped in simulated
   time, so every other node runs with ``use_sim_time:=true``. If the machine cannot keep
   up, simulated time slows down; it never skips physics.
+
+Fault injection (:mod:`morpho_sim.faults`): ``fault_file`` (a fault file; ``morpho run``
+writes ``<run>/faults.yaml`` from its ``--fault``/``--fault-file`` options) and ``faults``
+(specs separated by ';') are injected into the mocap, the plant and the UDP link, on the
+fault clock (``fault_clock``: 'armed' = seconds since the first arming, 'sim' = simulated
+time). Fault starts and ends, touchdowns (with their speed) and a crash are logged.
 """
 from __future__ import annotations
 
@@ -30,8 +36,9 @@ from morpho_msgs_py import convert, frames
 from morpho_msgs_py.node_params import ParameterError, declare, run_node
 from morpho_msgs_py.qos import qos_for
 
+from .faults import FaultInjector, FaultSchedule, load_fault_file, parse_fault_spec
 from .mavlink_link import UdpMavlinkLink
-from .px4_sitl import LOSS_ACTIONS, PX4_VERSIONS, Px4Sitl, SitlConfig
+from .px4_sitl import FAULT_CLOCKS, LOSS_ACTIONS, PX4_VERSIONS, Px4Sitl, SitlConfig
 from .sensors import Mocap
 
 
@@ -94,6 +101,9 @@ class SimNode(Node):
                                         lo=-math.pi, hi=math.pi),
                 initial_alpha_rad=declare(self, "initial_alpha_rad", d.initial_alpha_rad,
                                           "start fold angle [rad]", lo=0.0, hi=math.pi / 2),
+                fault_clock=declare(self, "fault_clock", d.fault_clock,
+                                    "fault time 0: the first arming (armed) or the simulator's start (sim)",
+                                    choices=FAULT_CLOCKS),
             )
         except ParameterError:
             raise
@@ -116,13 +126,19 @@ class SimNode(Node):
                                  lo=0.0, hi=1.0),
             dropout_mean_s=declare(self, "mocap_dropout_mean_s", 0.05, "mean dropout length [s]", lo=0.0, hi=5.0),
             noise=cfg.sensor_noise, seed=seed + 2)
+        self.faults = self._declare_faults(seed)
+        self.mocap.faults = self.faults
         tick_hz = declare(self, "tick_rate_hz", 250.0, "wall-clock rate of the simulation loop [Hz]", lo=20.0, hi=1000.0)
         self.max_lag_s = declare(self, "max_lag_s", 0.1, "simulated time may fall behind by this much before "
                                  "the simulation slows down [s]", lo=0.01, hi=5.0)
 
-        self.sitl = Px4Sitl(vehicle, cfg, seed=seed)
+        self.sitl = Px4Sitl(vehicle, cfg, seed=seed, faults=self.faults)
+        impair = None
+        if any(f.kind in ("mavlink_loss", "mavlink_cut") for f in self.faults.schedule):
+            impair = lambda direction: self.faults.drop_packet(self.sitl.t, direction)  # noqa: E731
         try:
-            self.link = UdpMavlinkLink((host, listen_port), (host, remote_port), cfg.system_id, cfg.component_id)
+            self.link = UdpMavlinkLink((host, listen_port), (host, remote_port), cfg.system_id, cfg.component_id,
+                                       impair=impair)
         except OSError as exc:
             raise ParameterError(self.get_name(), "listen_port", listen_port, f"cannot bind UDP: {exc}") from None
         self.clock_pub = self.create_publisher(Clock, "/clock", qos_for("/clock"))
@@ -133,6 +149,24 @@ class SimNode(Node):
         self._n_events = 0
         self.get_logger().info(f"simulated PX4 {cfg.px4_version}: UDP {host}:{listen_port} -> {remote_port}, "
                                f"speed {self.speed}, mocap {mocap_topic} ({self.convention})")
+
+    def _declare_faults(self, seed: int) -> FaultInjector:
+        fault_file = declare(self, "fault_file", "", "fault file to inject ('' = none; see morpho_sim.faults)")
+        specs = declare(self, "faults", "", "fault specs separated by ';', e.g. 'mocap_dropout@5:1.5; "
+                        "motor_loss@6,motor=0,loss=0.3' ('' = none)")
+        faults = []
+        try:
+            if fault_file:
+                faults.extend(load_fault_file(fault_file).faults)
+            for i, spec in enumerate(x for x in specs.split(";") if x.strip()):
+                faults.append(parse_fault_spec(spec, "<parameter faults>", f"faults[{i}]"))
+        except ConfigError as exc:
+            raise ParameterError(self.get_name(), "fault_file" if fault_file and "faults[" not in exc.field
+                                 else "faults", fault_file or specs, str(exc)) from None
+        schedule = FaultSchedule(tuple(faults)).without("node_kill")     # node kills are the runner's
+        for f in schedule:
+            self.get_logger().info(f"fault scheduled: {f.spec}")
+        return FaultInjector(schedule, seed=seed + 3, epoch_s=None)
 
     def on_tick(self) -> None:
         sitl = self.sitl

@@ -1,10 +1,15 @@
 """Rosbag2 recorder over raw (serialized) subscriptions, written with `rosbags`.
 
 Messages are written exactly as received (CDR bytes, never re-encoded), with the real type
-names and definitions (from rosbags' Jazzy typestore), MCAP by default or sqlite3. Topics
-are chosen by names and fnmatch patterns; topics matching a pattern are picked up as they
-appear in the graph. At the end :meth:`BagRecorder.close` returns, per topic, how many
-messages were received and written.
+names and definitions (from rosbags' Jazzy typestore), MCAP by default or sqlite3, and the
+offered QoS of each topic in ``metadata.yaml`` (``ros2 bag play`` republishes the status
+topics transient-local, like their publishers). Topics are chosen by exact names and
+fnmatch patterns (``patterns``: a name without wildcards is an exact name). The topic
+contract's topics that match are subscribed at once (so a node's first messages are not
+lost while discovery runs); any other matching topic is picked up as it appears in the
+graph. ``compress=True`` writes zstd-compressed MCAP chunks (a standard MCAP that
+``ros2 bag`` and the ``mcap`` readers decode). At the end :meth:`BagRecorder.close`
+returns, per topic, how many messages were received and written.
 """
 from __future__ import annotations
 
@@ -17,7 +22,9 @@ from pathlib import Path
 
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 from rosbags.typesys import Stores, get_typestore
 
 STORAGE = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
@@ -29,6 +36,17 @@ RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
 RECORD_QOS_LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                                 reliability=ReliabilityPolicy.RELIABLE,
                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def bag_qos(profile: QoSProfile) -> Qos:
+    """An rclpy QoS profile as rosbags writes it into metadata.yaml (offered_qos_profiles)."""
+    zero = QosTime(0, 0)
+    return Qos(QosHistory.KEEP_LAST, profile.depth,
+               QosReliability.RELIABLE if profile.reliability == ReliabilityPolicy.RELIABLE
+               else QosReliability.BEST_EFFORT,
+               QosDurability.TRANSIENT_LOCAL if profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+               else QosDurability.VOLATILE,
+               zero, zero, QosLiveliness.AUTOMATIC, zero, False)
 
 
 def message_class(type_name: str):
@@ -50,6 +68,7 @@ class BagRecorder:
     path: Path
     patterns: tuple[str, ...] = DEFAULT_PATTERNS
     storage: str = "mcap"
+    compress: bool = False
     counts: dict[str, TopicCount] = field(default_factory=dict)
 
     def __post_init__(self):
@@ -58,8 +77,17 @@ class BagRecorder:
         self.path = Path(self.path)
         if self.path.exists():
             raise FileExistsError(f"bag {self.path} already exists")
+        if isinstance(self.patterns, str):
+            self.patterns = (self.patterns,)
+        self.patterns = tuple(self.patterns)
+        if not self.patterns:
+            raise ValueError("patterns must name at least one topic or pattern")
+        if self.compress and self.storage != "mcap":
+            raise ValueError("compress needs storage 'mcap' (zstd chunks)")
         self.typestore = get_typestore(Stores.ROS2_JAZZY)
         self.writer = Writer(self.path, version=8, storage_plugin=STORAGE[self.storage])
+        if self.compress:
+            self.writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         self.writer.open()
         self.lock = threading.Lock()
         self.connections = {}
@@ -67,11 +95,20 @@ class BagRecorder:
         self.closed = False
         self.last_rx_ns: dict[str, int] = {}
         self.last_rx_wall: dict[str, float] = {}
+        self.subscribe_contract()
         self.discover()
         self.timer = self.node.create_timer(0.5, self.discover)
 
     def wants(self, topic: str) -> bool:
         return any(fnmatch.fnmatchcase(topic, p) for p in self.patterns)
+
+    def subscribe_contract(self) -> None:
+        """Subscribe now to every topic of the contract that matches (its type is known)."""
+        from morpho_msgs_py.topics import TOPICS
+
+        for name, t in TOPICS.items():
+            if name not in self.connections and self.wants(name):
+                self.add_topic(name, t.type)
 
     def discover(self) -> None:
         """Subscribe to every matching topic now in the graph (called periodically)."""
@@ -86,11 +123,19 @@ class BagRecorder:
             self.add_topic(topic, type_name)
 
     def add_topic(self, topic: str, type_name: str) -> None:
-        with self.lock:
-            self.connections[topic] = self.writer.add_connection(topic, type_name, typestore=self.typestore)
-        self.counts[topic] = TopicCount(type_name)
+        from morpho_msgs_py.topics import TOPICS
+
         latched = topic.endswith("/status")
         qos = RECORD_QOS_LATCHED if latched else RECORD_QOS
+        offered = qos
+        if topic in TOPICS:
+            from morpho_msgs_py.qos import qos_for
+
+            offered = qos_for(topic)
+        with self.lock:
+            self.connections[topic] = self.writer.add_connection(
+                topic, type_name, typestore=self.typestore, offered_qos_profiles=[bag_qos(offered)])
+        self.counts[topic] = TopicCount(type_name)
         self.subs.append(self.node.create_subscription(
             message_class(type_name), topic, lambda data, t=topic: self.on_message(t, data), qos, raw=True))
 

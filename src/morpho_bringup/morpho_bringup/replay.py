@@ -1002,13 +1002,16 @@ def replay_estimator(model: EstimatorModel, messages: dict[str, list[Recorded]],
             hi_f = max(int(np.searchsorted(fold_pub, t + lead_s + 1e-7, side="right")), pf)
             lo_f = max(pf, int(np.searchsorted(fold_pub, t - window_s, side="left")))
             cands = list(range(lo_f, hi_f + 1))           # how many fold states were applied
-            for nf in cands:
+            # poses between the last matched one and j were either rejected by the node
+            # (fed) or never reached it (a full subscription queue after a burst: skipped)
+            feeds = [range(pp, j + 1)] + ([range(j, j + 1)] if j > pp else [])
+            for nf, feed in itertools.product(cands, feeds):
                 c = copy.deepcopy(est)
                 for i in range(pf, nf):
                     if fold_items[i] is not None and model.params["marker_on_lower_arm"]:
                         c.set_alpha(fold_items[i])
                 ok = False
-                for i in range(pp, j + 1):
+                for i in feed:
                     if poses[i][1] is None:
                         c.counts["non_finite"] += 1
                         continue

@@ -1,4 +1,5 @@
-"""`morpho bag info|metrics|plot BAG`: inspect, measure and plot any bag with the stack's topics."""
+"""`morpho bag info|metrics|plot|replay BAG`: inspect, measure, plot and regression-test any bag
+with the stack's topics (simulated, or recorded with ``ros2 bag record`` on a real system)."""
 from __future__ import annotations
 
 import argparse
@@ -25,11 +26,94 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("bag", type=Path)
     pl.add_argument("--out", type=Path, required=True, help="directory for the PNGs")
     pl.add_argument("--world", type=Path, help="world YAML drawn under the X-Y path")
+    rp = sub.add_parser("replay", help="replay a node on the bag's inputs and compare with its recorded outputs",
+                        description="Feed the bag's recorded inputs of NODE into its functional core (or, with "
+                        "--dds, into the real node process over DDS) and compare what it computes with the "
+                        "outputs recorded in the bag, field by field. Exit 0: within tolerance; 1: diverged "
+                        "(the first divergence names topic, time, field, expected and got); 2: bad input.",
+                        epilog="examples:\n  morpho bag replay runs/x/bag --node position_controller\n"
+                        "  morpho bag replay test/data/fold_fixed/bag --node attitude_controller\n"
+                        "  morpho bag replay bench/bag --node attitude_controller --controller adaptive "
+                        "-p gains.roll_pitch.kp=2.0\n  morpho bag replay runs/x/bag --node trajectory_generator "
+                        "--mission runs/x/mission.yaml",
+                        formatter_class=argparse.RawDescriptionHelpFormatter)
+    rp.add_argument("bag", type=Path)
+    rp.add_argument("--node", required=True, choices=("position_controller", "attitude_controller",
+                                                      "state_estimator", "trajectory_generator", "all"),
+                    help="the node to replay ('all': every node the bag has the topics of)")
+    rp.add_argument("--controller", choices=("adaptive", "fixed", "allocation"),
+                    help="attitude law (default: the bag's replay.yaml / the run's metrics.json, else adaptive)")
+    rp.add_argument("--mission", type=Path, help="mission YAML the trajectory generator flew "
+                    "(default: mission.yaml beside the bag)")
+    rp.add_argument("--params", type=Path, help="ROS parameter file of the node (default: config/params/<node>.yaml)")
+    rp.add_argument("-p", "--param", action="append", default=[], metavar="NAME=VALUE",
+                    help="override a node parameter (repeatable), e.g. -p gains.xy.kp=5.0")
+    rp.add_argument("--tolerance", action="append", default=[], metavar="TOPIC:FIELD=ATOL",
+                    help="override a tolerance, e.g. /morpho/wrench/setpoint:torque_frd=0.01")
+    rp.add_argument("--from", dest="t_from", type=float, help="compare outputs stamped from this time [s]")
+    rp.add_argument("--to", dest="t_to", type=float, help="... up to this time [s]")
+    rp.add_argument("--no-warm-start", action="store_true",
+                    help="start integrators and filters from zero instead of inferring them from the first outputs")
+    rp.add_argument("--dds", action="store_true", help="run the real node process over DDS (position and "
+                    "attitude controller) instead of its pure core")
+    rp.add_argument("--json", action="store_true")
     return ap
+
+
+def _tolerances(items):
+    from .replay import Tolerance
+
+    out = {}
+    for item in items:
+        try:
+            key, value = item.rsplit("=", 1)
+            topic, fld = key.split(":", 1)
+            out[(topic, fld)] = Tolerance(float(value))
+        except ValueError:
+            raise ConfigError("<command line>", "--tolerance", item, "must be TOPIC:FIELD=ATOL") from None
+    return out
+
+
+def replay_main(args) -> int:
+    from . import replay as R
+
+    try:
+        overrides = R.parse_overrides(args.param)
+        if args.controller:
+            overrides["controller"] = args.controller
+        tol = _tolerances(args.tolerance)
+        t_range = None
+        if args.t_from is not None or args.t_to is not None:
+            t_range = (args.t_from if args.t_from is not None else -float("inf"),
+                       args.t_to if args.t_to is not None else float("inf"))
+        nodes = list(R.NODES) if args.node == "all" else [args.node]
+        reports = []
+        for node in nodes:
+            ov = {k: v for k, v in overrides.items() if k != "controller" or node == "attitude_controller"}
+            if args.dds:
+                reports.append(R.replay_dds(args.bag, node, params_file=args.params, overrides=ov,
+                                            tolerances=tol, t_range=t_range))
+            else:
+                reports.append(R.replay_bag(args.bag, node, params_file=args.params, overrides=ov,
+                                            mission_file=args.mission, tolerances=tol, t_range=t_range,
+                                            warm_start=not args.no_warm_start))
+    except (FileNotFoundError, ValueError, ConfigError) as exc:
+        print(f"morpho bag replay: {exc}", file=sys.stderr)
+        return 2
+    except RuntimeError as exc:
+        print(f"morpho bag replay: {exc}", file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps([r.to_dict() for r in reports] if len(reports) > 1 else reports[0].to_dict(), indent=2))
+    else:
+        print("\n".join(r.summary() for r in reports))
+    return 0 if all(r.ok for r in reports) else 1
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.cmd == "replay":
+        return replay_main(args)
     from .flight_data import load_flight
     from .metrics import compute_metrics, loop_rate
 

@@ -96,25 +96,28 @@ class Tolerance:
         return self.atol + self.rtol * abs(expected)
 
 
-#: Default tolerances per (topic, field), chosen from the residual mismatch measured on the
-#: golden bags (docs/rosbags.md, "Measured mismatch"): a few times the largest residual of
-#: the unchanged stack, far below what a 5 % gain change produces.
+#: Default tolerances per (topic, field), from the residual mismatch measured on the golden
+#: bags (docs/rosbags.md, "Measured mismatch"). The estimator and the trajectory generator
+#: replay to 1e-7 or better; the controllers' residual comes from inputs the node saw but
+#: the recorder did not (and the reverse): 99.9 % of their outputs are within these, and a
+#: replay passes with at most ``ReplayReport.max_glitch_fraction`` of its outputs over them
+#: (none by more than ``max_glitch_ratio`` times). A 10 % gain change fails.
 DEFAULT_TOLERANCES: dict[tuple[str, str], Tolerance] = {
-    (ATT_SP, "f_des_over_m_ned"): Tolerance(0.02),         # m/s^2
-    (ATT_SP, "R_des"): Tolerance(0.002),                   # rad
-    (WRENCH, "thrust_n"): Tolerance(0.05),                 # N
-    (WRENCH, "torque_frd"): Tolerance(0.004),              # N m
-    (ODOM, "pos_ned"): Tolerance(1e-4),                    # m
-    (ODOM, "vel_ned"): Tolerance(0.01),                    # m/s
-    (ODOM, "attitude"): Tolerance(1e-3),                   # rad
-    (ODOM, "omega_frd"): Tolerance(0.05),                  # rad/s
-    (TRAJ_SP, "pos_ned"): Tolerance(1e-4),
-    (TRAJ_SP, "vel_ned"): Tolerance(1e-3),
-    (TRAJ_SP, "acc_ned"): Tolerance(1e-2),
-    (TRAJ_SP, "yaw_rad"): Tolerance(1e-4),
-    (TRAJ_SP, "yaw_rate_rad_s"): Tolerance(1e-3),
-    (FOLD_SP, "alpha_rad"): Tolerance(1e-4),
-    (FOLD_SP, "alpha_rate_rad_s"): Tolerance(1e-3),
+    (ATT_SP, "f_des_over_m_ned"): Tolerance(0.03),         # m/s^2
+    (ATT_SP, "R_des"): Tolerance(0.004),                   # rad
+    (WRENCH, "thrust_n"): Tolerance(0.02),                 # N
+    (WRENCH, "torque_frd"): Tolerance(0.003),              # N m
+    (ODOM, "pos_ned"): Tolerance(1e-6),                    # m
+    (ODOM, "vel_ned"): Tolerance(1e-5),                    # m/s
+    (ODOM, "attitude"): Tolerance(1e-6),                   # rad
+    (ODOM, "omega_frd"): Tolerance(0.05),                  # rad/s (filtered differences of attitudes)
+    (TRAJ_SP, "pos_ned"): Tolerance(1e-6),
+    (TRAJ_SP, "vel_ned"): Tolerance(1e-5),
+    (TRAJ_SP, "acc_ned"): Tolerance(1e-4),
+    (TRAJ_SP, "yaw_rad"): Tolerance(1e-6),
+    (TRAJ_SP, "yaw_rate_rad_s"): Tolerance(1e-5),
+    (FOLD_SP, "alpha_rad"): Tolerance(1e-6),
+    (FOLD_SP, "alpha_rate_rad_s"): Tolerance(1e-5),
 }
 
 
@@ -228,11 +231,25 @@ class ReplayReport:
     fields: dict = field(default_factory=dict)    # (topic, field) -> FieldStats
     first: Check | None = None
     divergences: int = 0
-    alignment: dict = field(default_factory=dict)  # {"ticks", "default", "searched_off_default"}
+    alignment: dict = field(default_factory=dict)  # {"ticks", "off_default"}
     notes: list = field(default_factory=list)
     max_missing_fraction: float = 0.02
+    #: isolated outputs over tolerance that still pass (unobservable node timing: a stall, a
+    #: message the recorder missed); a behaviour change exceeds on many outputs
+    max_glitch_fraction: float = 0.005
+    max_glitch_ratio: float = 5.0
+    #: and the RMS error of every field must stay below this fraction of its tolerance (the
+    #: unchanged stack stays below 0.15; a small but systematic change does not)
+    max_rms_fraction: float = 0.25
+    glitches: int = 0
+    worst_ratio: float = 0.0
 
     def add(self, checks: list[Check]) -> None:
+        over = [c for c in checks if not c.ok and c.field != "<message>"]
+        if over:
+            self.glitches += 1
+            self.worst_ratio = max(self.worst_ratio, max(c.error / c.allowed if c.allowed > 0 else math.inf
+                                                         for c in over))
         for c in checks:
             if c.field == "<message>":
                 self.outputs[c.topic]["missing"] += 1
@@ -248,14 +265,30 @@ class ReplayReport:
         return o["missing"] / max(1, o["compared"])
 
     @property
+    def compared(self) -> int:
+        return sum(o["compared"] for o in self.outputs.values())
+
+    @property
+    def within_glitch_allowance(self) -> bool:
+        return (self.glitches <= int(self.max_glitch_fraction * self.compared)
+                and self.worst_ratio <= self.max_glitch_ratio)
+
+    def rms_exceeded(self) -> list:
+        return [(k, s) for k, s in self.fields.items() if s.rms > self.max_rms_fraction * s.allowed_min]
+
+    @property
     def ok(self) -> bool:
-        compared = sum(o["compared"] for o in self.outputs.values())
-        return (compared > 0 and self.first is None
+        return (self.compared > 0 and (self.first is None or self.within_glitch_allowance)
+                and not self.rms_exceeded()
                 and all(self.missing_fraction(t) <= self.max_missing_fraction for t in self.outputs))
 
     def first_divergence(self) -> str:
         if self.first is not None:
             return self.first.text()
+        for (t, f), s in self.rms_exceeded():
+            return (f"{t} field {f}: RMS error {s.rms:.3g} over {s.count} outputs exceeds "
+                    f"{self.max_rms_fraction:g} x the tolerance {s.allowed_min:.3g} (largest {s.max_error:.3g} "
+                    f"at t={s.t_max:.3f} s)")
         for t in self.outputs:
             if self.missing_fraction(t) > self.max_missing_fraction:
                 o = self.outputs[t]
@@ -280,6 +313,10 @@ class ReplayReport:
             lines.append(f"  {t + ' ' + f:42s} {s.max_error:11.3g} {s.rms:11.3g} {s.allowed_min:10.3g} "
                          f"{s.exceeded:5d}  {s.t_max if s.t_max is not None else float('nan'):.3f}")
         lines.append(f"  first divergence: {self.first_divergence()}")
+        if self.glitches:
+            lines.append(f"  outputs over tolerance: {self.glitches} of {self.compared} (worst {self.worst_ratio:.2g}x "
+                         f"the tolerance; {'within' if self.within_glitch_allowance else 'beyond'} the allowance of "
+                         f"{100 * self.max_glitch_fraction:.1f} % isolated glitches up to {self.max_glitch_ratio:g}x)")
         lines += [f"  note: {n}" for n in self.notes]
         return "\n".join(lines)
 
@@ -291,7 +328,8 @@ class ReplayReport:
             "first_divergence": None if f is None else {
                 "topic": f.topic, "t": f.t, "field": f.field, "expected": _jsonable(Check.shown(f.expected)),
                 "got": _jsonable(Check.shown(f.got)), "error": f.error, "allowed": f.allowed},
-            "divergences": self.divergences,
+            "divergences": self.divergences, "outputs_over_tolerance": self.glitches,
+            "worst_ratio": self.worst_ratio,
             "fields": {f"{t} {name}": {"count": s.count, "max_error": s.max_error, "rms": s.rms,
                                        "allowed": s.allowed_min, "exceeded": s.exceeded, "t_max": s.t_max}
                        for (t, name), s in self.fields.items()},
@@ -967,6 +1005,7 @@ def replay_estimator(model: EstimatorModel, messages: dict[str, list[Recorded]],
     folds = messages.get(FOLD_STATE, [])
     fold_items = [model.decode_fold(r.msg) for r in folds]
     fold_pub = np.maximum.accumulate(np.array([r.stamp for r in folds], float)) if folds else np.zeros(0)
+    fold_rx = np.maximum.accumulate(np.array([r.bag_t for r in folds], float)) if folds else np.zeros(0)
     recs = messages.get(ODOM, [])
     est = model.make()
     pp = pf = 0
@@ -991,21 +1030,33 @@ def replay_estimator(model: EstimatorModel, messages: dict[str, list[Recorded]],
                 j = cand
                 break
         compare = t >= t_first + warmup_s and (t_range is None or t_range[0] <= t <= t_range[1])
-        # hypothesis 1: a watchdog prediction at t from the poses consumed so far
-        e = est.estimate(r.clock_s)
-        pred = model.out_of(e) if e.status == STATUS_PREDICTING else None
-        pred_chk = compare_output(ODOM, t, expected, pred, tolerances)
-        best = (_score(pred_chk), None, est, pred_chk)
+        # Hypotheses, most natural first; a later one replaces the best only if it is better
+        # by a margin (numerical noise must not steer the alignment). A watchdog tick can
+        # coincide with a pose stamp, so the prediction is scored too; poses between the
+        # last matched one and j were either rejected by the node (fed) or never reached it
+        # (a full subscription queue after a burst: skipped); the fold state is the newest
+        # the recorder had when the pose arrived, or one published around it.
+        hyps = []
         if j is not None:
-            # hypothesis 2: the estimate at pose j (poses before it were rejected by the node);
-            # a watchdog tick can coincide with a pose stamp, so both are scored
             hi_f = max(int(np.searchsorted(fold_pub, t + lead_s + 1e-7, side="right")), pf)
             lo_f = max(pf, int(np.searchsorted(fold_pub, t - window_s, side="left")))
-            cands = list(range(lo_f, hi_f + 1))           # how many fold states were applied
-            # poses between the last matched one and j were either rejected by the node
-            # (fed) or never reached it (a full subscription queue after a burst: skipped)
+            arrival = messages[mocap_topic][j].bag_t
+            d_nf = min(max(int(np.searchsorted(fold_rx, arrival + 1e-7, side="right")), lo_f), hi_f)
             feeds = [range(pp, j + 1)] + ([range(j, j + 1)] if j > pp else [])
-            for nf, feed in itertools.product(cands, feeds):
+            for nf in sorted(range(lo_f, hi_f + 1), key=lambda n: (abs(n - d_nf), n)):
+                hyps += [(nf, feed) for feed in feeds]
+        hyps.insert(0 if (j is None or j != pp) else len(hyps), (None, None))
+        warm = not compare and j is not None
+        if warm:
+            # in the warm-up the filter's transient dominates the position and rate errors:
+            # a pose event with all poses fed, the fold state chosen by the attitude alone
+            hyps = [h for h in hyps if h[0] is not None and h[1] is feeds[0]]
+        best = None
+        for nf, feed in hyps:
+            if nf is None:
+                e = est.estimate(r.clock_s)
+                got, c = (model.out_of(e) if e.status == STATUS_PREDICTING else None), est
+            else:
                 c = copy.deepcopy(est)
                 for i in range(pf, nf):
                     if fold_items[i] is not None and model.params["marker_on_lower_arm"]:
@@ -1017,11 +1068,10 @@ def replay_estimator(model: EstimatorModel, messages: dict[str, list[Recorded]],
                         continue
                     ok, _ = c.on_pose(*poses[i][1])
                 got = model.out_of(c.estimate(t)) if ok else None
-                chk = compare_output(ODOM, t, expected, got, tolerances)
-                sc = _score(chk)
-                prefer = j == pp and best[1] is None and sc <= best[0] + 1e-9   # next pose: a pose event
-                if sc < best[0] - 1e-9 or prefer or (best[1] is not None and abs(sc - best[0]) <= 1e-9 and nf < best[1]):
-                    best = (sc, nf, c, chk)
+            chk = compare_output(ODOM, t, expected, got, tolerances)
+            sc = _score([x for x in chk if x.field.startswith(("attitude", "<"))] if warm else chk)
+            if best is None or sc < 0.999 * best[0] - 1e-3:
+                best = (sc, nf, c, chk)
         _, nf, est, chk = best
         if nf is not None:
             ticks += 1
@@ -1412,7 +1462,11 @@ def replay_dds(bag: str | Path, node: str, *, params_file=None, overrides: dict 
             raise RuntimeError(f"{node} did not match the harness's topics within {timeout_s:.0f} s")
         spin(0.2)
         streams = {t: messages.get(t, []) for t in model.input_topics}
-        ptrs = {t: 0 for t in model.input_topics}
+        # the node starts with the newest input of each topic the first output was computed from
+        ptrs = {t: max(0, i) for t, i in zip(model.input_topics, alignment.used[0])} if outs else {}
+        if outs:   # a clock just before the first tick: inputs are received "now", not at time 0
+            clock_pub.publish(Clock(clock=sec_to_stamp(outs[0].stamp - 0.001)))
+            spin(0.05)
         for n, rec in enumerate(outs):
             for t, newest in zip(model.input_topics, alignment.used[n]):
                 for i in range(ptrs[t], newest + 1):     # in order, up to the one the node had seen

@@ -190,6 +190,10 @@ def _validate(args) -> tuple:
         raise ConfigError("<command line>", "--speed", args.speed, "must be in [0.1, 20]")
     if not math.isfinite(args.margin) or not 0.0 <= args.margin <= 1.0:
         raise ConfigError("<command line>", "--margin", args.margin, "must be in [0, 1] m")
+    if args.timeout is not None and not (math.isfinite(args.timeout) and args.timeout > 0.0):
+        raise ConfigError("<command line>", "--timeout", args.timeout, "must be a positive number of seconds")
+    if args.out is not None and args.out.exists() and not args.out.is_dir():
+        raise ConfigError("<command line>", "--out", str(args.out), "exists and is not a directory")
     if not math.isfinite(args.max_error) or args.max_error <= 0.0:
         raise ConfigError("<command line>", "--max-error", args.max_error, "must be a positive number of metres")
     vehicle = load_vehicle(args.vehicle)

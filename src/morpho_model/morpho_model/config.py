@@ -33,6 +33,9 @@ def load_yaml_mapping(path: str | Path) -> dict:
         raise ConfigError(path, "<file>", str(path), "file does not exist") from None
     except OSError as exc:
         raise ConfigError(path, "<file>", str(path), f"cannot be read ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(path, "<file>", str(path),
+                          f"is not UTF-8 text (byte {exc.object[exc.start]:#04x} at offset {exc.start})") from None
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:

@@ -34,7 +34,12 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     report = design_report(vehicle)
     if args.plots:
-        report["plots"] = [str(p) for p in write_plots(vehicle, args.plots)]
+        try:
+            report["plots"] = [str(p) for p in write_plots(vehicle, args.plots)]
+        except OSError as exc:      # unwritable or missing parent: a bad --plots, not a crash
+            print(f"morpho design: --plots {args.plots}: cannot write ({exc.strerror or exc})",
+                  file=sys.stderr)
+            return 2
     if args.json:
         print(json.dumps(report, indent=2))
     else:

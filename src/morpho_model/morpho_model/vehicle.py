@@ -144,6 +144,13 @@ def _check_linkage(file, dims: LinkageDims, fold: Fold) -> None:
     except ValueError as exc:
         raise ConfigError(file, "linkage", {"a_m": dims.a_m, "b_m": dims.b_m, "c_m": dims.c_m,
                                             "d_m": dims.d_m}, f"not a usable four-bar: {exc}") from None
+    if not built.is_crank_rocker or not math.isfinite(built.alpha_max_rad):
+        # as_built gives NaN for a four-bar that cannot close (e.g. d > a + b + c), and a
+        # NaN swing would pass the comparison below
+        raise ConfigError(file, "linkage", {"a_m": dims.a_m, "b_m": dims.b_m, "c_m": dims.c_m,
+                                            "d_m": dims.d_m},
+                          "not a crank-rocker four-bar (Grashof: the horn a must turn fully and "
+                          "the loop must close)")
     if built.alpha_max_rad < fold.alpha_max_rad - 1e-6:
         raise ConfigError(file, "linkage.d_m", dims.d_m,
                           f"this linkage swings the arm only {math.degrees(built.alpha_max_rad):.2f} deg, "

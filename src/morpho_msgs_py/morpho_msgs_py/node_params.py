@@ -68,7 +68,8 @@ def declare(node: Node, name: str, default: Any, description: str, *, lo=None, h
     try:
         value = node.declare_parameter(name, default, desc).value
     except Exception as exc:  # rclpy rejects out-of-range values or wrong types itself
-        raise ParameterError(node.get_name(), name, None, str(exc)) from None
+        given = getattr(node, "_parameter_overrides", {}).get(name)
+        raise ParameterError(node.get_name(), name, None if given is None else given.value, str(exc)) from None
     return check_value(node.get_name(), name, value, default, lo=lo, hi=hi, choices=choices)
 
 
@@ -92,6 +93,20 @@ def on_set(node: Node, handlers: dict[str, Callable[[Any], None]], specs: dict[s
     node.add_on_set_parameters_callback(callback)
 
 
+#: Parameters rclpy itself may receive that no node of ours declares.
+_BUILTIN_PREFIXES = ("use_sim_time", "qos_overrides.", "start_type_description_service")
+
+
+def reject_undeclared(node: Node) -> None:
+    """A parameter given to the node (file or -p) that it never declared is an error: it
+    would otherwise be silently ignored (a misspelt gain flies with the default)."""
+    for name, param in getattr(node, "_parameter_overrides", {}).items():
+        if name.startswith(_BUILTIN_PREFIXES) or node.has_parameter(name):
+            continue
+        raise ParameterError(node.get_name(), name, param.value,
+                             "unknown parameter (misspelt?); known: " + ", ".join(sorted(node._parameters)))
+
+
 def clock_ready(node: Node) -> bool:
     """False while a use_sim_time node has not received /clock yet (its time is still 0)."""
     return node.get_clock().now().nanoseconds > 0
@@ -100,13 +115,19 @@ def clock_ready(node: Node) -> bool:
 def run_node(factory: Callable[[], Node], args=None) -> int:
     """Create a node with ``factory`` and spin it; clean exit on Ctrl-C or SIGTERM.
 
-    Returns the process exit code: 0 normal shutdown, 2 bad parameter, 1 other failure.
+    Returns the process exit code: 0 normal shutdown, 2 bad parameter (a bad value, a
+    parameter the node does not know, an unreadable parameter file), 1 other failure.
     """
-    rclpy.init(args=args)
+    try:
+        rclpy.init(args=args)
+    except Exception as exc:  # RCLError: malformed --ros-args or parameter file
+        print(f"[FATAL] cannot start: {exc}", file=sys.stderr, flush=True)
+        return 2
     node = None
     code = 0
     try:
         node = factory()
+        reject_undeclared(node)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin()

@@ -181,6 +181,31 @@ class ClosedLoopResult:
             out["min_clearance_m"] = float(np.min(self.clearance_m))
         return out
 
+    def fault_outcome(self, t_start: float, t_end: float, tol_m: float = 0.1) -> dict:
+        """How the flight took a fault active over [t_start, t_end) (s of the run):
+
+        ``max_err_m`` position error from t_start on; ``recovered_s`` time after t_end until
+        the error stays within ``tol_m`` to the end of the run (inf if it never does);
+        ``safe_output_s`` (first, last) time the attitude loop flew its safe output (None);
+        ``min_alt_m`` lowest altitude from t_start on; ``max_tilt_deg`` from t_start on.
+        """
+        e = np.linalg.norm(self.errors_m(), axis=1)
+        sel = self.t >= t_start
+        if not np.any(sel):
+            raise ValueError(f"the run ends before t_start = {t_start} s")
+        bad = np.nonzero(sel & (e > tol_m))[0]
+        if len(bad) and bad[-1] == len(e) - 1:
+            recovered = math.inf
+        else:
+            recovered = max(0.0, float(self.t[bad[-1] + 1]) - t_end) if len(bad) else 0.0
+        safe = self.t[self.safe_output] if self.safe_output is not None else np.zeros(0)
+        tilt = np.degrees(np.arccos(np.clip(np.cos(self.euler_rad[:, 0]) * np.cos(self.euler_rad[:, 1]), -1, 1)))
+        return {"max_err_m": float(e[sel].max()), "recovered_s": recovered,
+                "safe_output_s": (float(safe[0]), float(safe[-1])) if len(safe) else None,
+                "min_alt_m": float(-self.pos_ned[sel, 2].max()), "max_tilt_deg": float(tilt[sel].max()),
+                "crashed": bool(self.crashed), "crash_reason": self.crash_reason or None,
+                "ground_impact_speed_mps": float(self.ground_impact_speed_mps)}
+
     def to_csv(self, path) -> None:
         """CSV with t, actual and desired position, attitude, alpha, motor thrusts."""
         cols = (["t", "x", "y", "z", "x_des", "y_des", "z_des", "vx", "vy", "vz",

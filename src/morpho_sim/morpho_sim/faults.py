@@ -575,7 +575,8 @@ class FaultInjector:
         return lost
 
     def transitions(self, t: float) -> list[str]:
-        """'fault SPEC started' / 'ended' for every boundary crossed since the last call."""
+        """'fault SPEC started' / 'ended' for every boundary crossed since the last call, in
+        time order."""
         tf = self.fault_time(t)
         if tf is None:
             return []
@@ -584,7 +585,8 @@ class FaultInjector:
         out = []
         for f in self.schedule:
             if last < f.start_s <= tf:
-                out.append(f"fault {f.spec} started" if f.kind != "node_kill" else f"fault {f.spec} (runner)")
+                out.append((f.start_s, f"fault {f.spec} started" if f.kind != "node_kill"
+                            else f"fault {f.spec} (runner)"))
             if f.kind != "node_kill" and math.isfinite(f.end_s) and last < f.end_s <= tf:
-                out.append(f"fault {f.spec} ended")
-        return out
+                out.append((f.end_s, f"fault {f.spec} ended"))
+        return [text for _, text in sorted(out, key=lambda x: x[0])]

@@ -326,7 +326,7 @@ class Px4Sitl:
         self._defaults = dict(self._intervals)
         self._next_due = {k: 0.0 for k in self._intervals}
         self._was_on_ground = self.plant.on_ground
-        self._liftoff_t = 0.0
+        self._alt_max = max(0.0, -float(self.plant.y[2]))
         self._crash_reported = False
         from morpho_control.fold import FoldServo
         self._servo_range = FoldServo(vehicle).servo_max
@@ -492,8 +492,9 @@ class Px4Sitl:
             self._event("Armed")
             if self.faults is not None and not self.faults.started:
                 self.faults.start(self.t)
-                self.events.append((self.t, f"fault clock started at arming ({len(self.faults.schedule)} "
-                                            "fault(s) scheduled)"))
+                if self.faults.schedule:
+                    self.events.append((self.t, f"fault clock started at arming "
+                                                f"({len(self.faults.schedule)} fault(s) scheduled)"))
             return MAV_RESULT_ACCEPTED
         if action == 0:
             if not self.armed:
@@ -582,10 +583,12 @@ class Px4Sitl:
     def _sim_events(self) -> None:
         """Touchdowns, a crash and fault transitions into :attr:`events` (simulation only)."""
         pl = self.plant
-        if not pl.on_ground and self._was_on_ground:
-            self._liftoff_t = self.t
-        if pl.on_ground and not self._was_on_ground and self.t - self._liftoff_t >= 0.5:
-            self.events.append((self.t, f"touchdown at {pl.last_impact_speed:.2f} m/s"))   # not a hop
+        if not pl.on_ground:
+            self._alt_max = max(self._alt_max, -float(pl.y[2]))
+        elif not self._was_on_ground:
+            if self._alt_max > 0.1:                     # a landing, not a hop during take-off
+                self.events.append((self.t, f"touchdown at {pl.last_impact_speed:.2f} m/s"))
+            self._alt_max = 0.0
         self._was_on_ground = pl.on_ground
         if pl.crashed and not self._crash_reported:
             self._crash_reported = True

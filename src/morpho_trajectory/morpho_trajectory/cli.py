@@ -18,6 +18,8 @@ from morpho_model.config import ConfigError
 from morpho_model.vehicle import load_vehicle
 
 CSV_COLUMNS = ("t", "x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az", "yaw", "alpha")
+#: Most rows --csv writes: a tiny --sample would otherwise exhaust memory (1e-9 s: 224 GiB).
+MAX_CSV_ROWS = 10_000_000
 
 
 class _Parser(argparse.ArgumentParser):
@@ -176,6 +178,9 @@ def traj_main(argv: list[str] | None = None) -> int:
         if args.alpha is not None:
             mission = mission.with_default_alpha(args.alpha)
         traj = solve_mission(mission, vehicle)
+        if args.sample is not None and traj.duration_s / args.sample > MAX_CSV_ROWS:
+            raise _UsageError(f"{parser.prog}: error: --sample {args.sample} s gives more than "
+                              f"{MAX_CSV_ROWS} rows for {traj.duration_s:.1f} s; use a larger step")
         report = evaluate_feasibility(traj, vehicle)
         summary = _summary(traj, report, vehicle, args.mission)
         if args.plots:

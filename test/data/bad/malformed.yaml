@@ -1,0 +1,2 @@
+name: x
+mass_kg: [1.8,

@@ -1,0 +1,52 @@
+"""`morpho bag metrics` on a run's bag gives the run's own metrics.json (the golden hover_a0
+bag is a whole `morpho run` with the metrics.json the runner wrote), and `morpho bag plot`
+draws the paper's figures from it."""
+import json
+from pathlib import Path
+
+import pytest
+
+DATA = Path(__file__).resolve().parent / "data"
+RUNNER_ONLY = ("recorder", "mission", "controller", "setpoint_mode", "failure", "plots")
+
+
+def _approx_equal(a, b, path="metrics"):
+    if isinstance(a, dict):
+        assert set(a) == set(b), f"{path}: keys {sorted(set(a) ^ set(b))} differ"
+        for k in a:
+            _approx_equal(a[k], b[k], f"{path}.{k}")
+    elif isinstance(a, list):
+        assert len(a) == len(b), f"{path}: {len(a)} vs {len(b)} items"
+        for i, (x, y) in enumerate(zip(a, b)):
+            _approx_equal(x, y, f"{path}[{i}]")
+    elif isinstance(a, float) or isinstance(b, float):
+        assert a == pytest.approx(b, rel=1e-9, abs=1e-12), path
+    else:
+        assert a == b, path
+
+
+def test_bag_metrics_matches_the_runs_metrics_json(capsys):
+    from morpho_bringup.bag_cli import main
+
+    run = json.loads((DATA / "hover_a0" / "metrics.json").read_text())
+    assert main(["metrics", str(DATA / "hover_a0" / "bag"), "--json"]) == 0
+    from_bag = json.loads(capsys.readouterr().out)
+    expected = {k: v for k, v in run.items() if k not in RUNNER_ONLY}
+    _approx_equal(from_bag, expected)
+    # and the recorder wrote every message it received during that run
+    for topic, c in run["recorder"].items():
+        assert c["received"] == c["written"], topic
+        assert from_bag["topics"].get(topic, {"count": 0})["count"] == c["written"], topic
+
+
+def test_bag_info_and_plot(capsys, tmp_path):
+    from morpho_bringup.bag_cli import main
+
+    assert main(["info", str(DATA / "fold_adaptive" / "bag")]) == 0
+    out = capsys.readouterr().out
+    assert "/morpho/wrench/setpoint" in out and "Hz" in out
+    assert main(["plot", str(DATA / "fold_adaptive" / "bag"), "--out", str(tmp_path)]) == 0
+    for name in ("timeseries.png", "xy.png", "error_histogram.png"):
+        assert (tmp_path / name).stat().st_size > 10_000
+    assert main(["metrics", str(DATA / "fold_adaptive" / "bag")]) == 0
+    assert "fold" in capsys.readouterr().out

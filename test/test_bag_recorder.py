@@ -1,0 +1,126 @@
+"""Recorder options: sqlite3 storage, topic selection by exact name and by pattern, zstd MCAP
+chunks, offered QoS in metadata.yaml; golden bags open in third-party MCAP readers."""
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+DATA = Path(__file__).resolve().parent / "data"
+N = 40
+
+
+def _publish_and_record(tmp_path, **recorder_kwargs):
+    """Publish N messages on four topics from a second node and record them."""
+    from conftest import RosProbe
+    from diagnostic_msgs.msg import DiagnosticArray
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
+
+    from morpho_bringup.recorder import BagRecorder
+    from morpho_msgs_py import convert
+    from morpho_msgs_py.diagnostics import status_msg
+    from morpho_msgs_py.qos import qos_for
+
+    probe = RosProbe("bag_recorder_test")
+    rec = BagRecorder(probe.node, tmp_path / "bag", **recorder_kwargs)
+    pub_node = probe.rclpy.create_node("bag_recorder_test_pub", context=probe.context)
+    probe.executor.add_node(pub_node)
+    pubs = {
+        "/morpho/odometry": pub_node.create_publisher(Odometry, "/morpho/odometry", qos_for("/morpho/odometry")),
+        "/morpho/fold/state": pub_node.create_publisher(JointState, "/morpho/fold/state", qos_for("/morpho/fold/state")),
+        "/morpho/px4/status": pub_node.create_publisher(DiagnosticArray, "/morpho/px4/status",
+                                                         qos_for("/morpho/px4/status")),
+        "/other/chatter": pub_node.create_publisher(String, "/other/chatter", 10),
+    }
+    try:
+        wanted = [t for t in pubs if rec.wants(t)]
+        assert probe.spin_until(lambda: all(pubs[t].get_subscription_count() > 0 for t in wanted), 30.0)
+        for k in range(N):
+            t = 10.0 + 0.01 * k
+            pubs["/morpho/odometry"].publish(convert.odometry_to_msg(convert.OdometryData(
+                t, np.array([k * 0.01, 0.0, -1.0]), np.array([0, 0, 0, 1.0]), np.zeros(3), np.zeros(3))))
+            pubs["/morpho/fold/state"].publish(convert.fold_to_msg(t, 0.01 * k))
+            pubs["/morpho/px4/status"].publish(status_msg(t, "px4_bridge", "ok", "x", {"armed": "true"}))
+            pubs["/other/chatter"].publish(String(data=f"m{k}"))
+            probe.spin_for(0.004)
+        probe.spin_until(lambda: all(rec.counts[t].received >= N for t in wanted if t in rec.counts), 10.0)
+    finally:
+        counts = rec.close()
+        pub_node.destroy_node()
+        probe.close()
+    return tmp_path / "bag", counts
+
+
+@pytest.mark.ros
+def test_sqlite3_storage_and_patterns(tmp_path):
+    bag, counts = _publish_and_record(tmp_path, storage="sqlite3",
+                                      patterns=("/morpho/odometry", "/morpho/fold/*"))
+    assert sorted(counts) == ["/morpho/fold/setpoint", "/morpho/fold/state", "/morpho/odometry"]
+    for t in ("/morpho/odometry", "/morpho/fold/state"):
+        assert counts[t].received == counts[t].written == N
+    assert counts["/morpho/fold/setpoint"].received == 0     # subscribed up front, nobody published
+    assert (bag / "metadata.yaml").is_file() and list(bag.glob("*.db3"))
+    from morpho_bringup.replay import read_topics
+
+    msgs = read_topics(bag, ["/morpho/odometry", "/morpho/fold/state", "/morpho/px4/status"])
+    assert len(msgs["/morpho/odometry"]) == N and len(msgs["/morpho/fold/state"]) == N
+    assert msgs["/morpho/px4/status"] == []                  # not selected
+    assert [round(m.stamp, 3) for m in msgs["/morpho/odometry"]] == [round(10.0 + 0.01 * k, 3) for k in range(N)]
+
+
+@pytest.mark.ros
+def test_compressed_mcap_with_qos_and_a_pattern_for_other_topics(tmp_path):
+    bag, counts = _publish_and_record(tmp_path, compress=True, patterns=("/morpho/px4/*", "/other/*"))
+    assert counts["/morpho/px4/status"].written == N
+    assert counts["/other/chatter"].written == N             # not in the contract: found by discovery
+    assert "/morpho/odometry" not in counts
+    import yaml
+
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    qos = {t["topic_metadata"]["name"]: t["topic_metadata"]["offered_qos_profiles"]
+           for t in meta["topics_with_message_count"]}
+    assert "transient_local" in str(qos["/morpho/px4/status"]).lower() or "durability: 1" in str(qos["/morpho/px4/status"])
+    _third_party_read(next(bag.glob("*.mcap")), expect_compression="zstd")
+
+
+def test_bad_recorder_options(tmp_path):
+    pytest.importorskip("rclpy")
+    from morpho_bringup.recorder import BagRecorder
+
+    with pytest.raises(ValueError, match="storage"):
+        BagRecorder(None, tmp_path / "a", storage="rosbag1")
+    with pytest.raises(ValueError, match="compress"):
+        BagRecorder(None, tmp_path / "b", storage="sqlite3", compress=True)
+
+
+def _third_party_read(path: Path, expect_compression=None) -> dict:
+    """Decode every message with the mcap + mcap-ros2-support readers (not rosbags)."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    seen = {}
+    with open(path, "rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        if expect_compression:
+            chunks = reader.get_summary().chunk_indexes
+            assert chunks and all(c.compression == expect_compression for c in chunks)
+        for schema, channel, message, decoded in reader.iter_decoded_messages():
+            assert schema.encoding == "ros2msg" and channel.message_encoding == "cdr"
+            seen[channel.topic] = seen.get(channel.topic, 0) + 1
+    return seen
+
+
+@pytest.mark.parametrize("name", ["hover_a0", "fold_allocation"])
+def test_golden_bags_open_in_third_party_readers(name):
+    bag = DATA / name / "bag"
+    assert (bag / "metadata.yaml").is_file()
+    seen = _third_party_read(next(bag.glob("*.mcap")), expect_compression="zstd")
+    import yaml
+
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
+    assert seen == {t: n for t, n in counts.items() if n}
+    for t in ("/mocap/pose", "/morpho/odometry", "/morpho/imu", "/morpho/wrench/setpoint",
+              "/morpho/attitude/setpoint", "/morpho/trajectory/setpoint", "/morpho/fold/state"):
+        assert seen.get(t, 0) > 0, t

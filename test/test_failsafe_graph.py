@@ -1,0 +1,125 @@
+"""Fault injection through the real node graph: `morpho run --fault/--kill` (speed 1).
+
+Three runs (~35 s each), one per failsafe chain that only the processes can show:
+
+* a mocap dropout longer than stale_s: state_estimator stops the odometry, the position
+  controller goes quiet, the attitude controller flies its damped descent; when the mocap
+  returns the mission completes (exit 0);
+* a MAVLink cut: the simulated PX4 leaves OFFBOARD after COM_OF_LOSS_T and lands; the
+  runner ends the run naming the bridge; the bridge reports the link lost and, when it
+  returns, does not re-enter OFFBOARD;
+* ``--kill state_estimator@T``: the runner ends the run naming the node, lands first.
+
+Vehicle-level figures for every fault are in src/morpho_sim/test/test_faults_flight.py
+(ROS-free, deterministic); the MAVLink faults also in test_failsafe_mavlink.py.
+"""
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+REPO = Path(__file__).resolve().parents[1]
+MORPHO = [sys.executable, "-m", "morpho_bringup.cli"]
+MISSION = """order: snap
+description: "fault tests: hover at 1.0 m"
+alpha: 0.0
+waypoints:
+  - {t: 0.0, pos: [0.0, 0.0, -1.0], yaw: 0.0}
+  - {t: 10.0, pos: [0.0, 0.0, -1.0]}
+"""
+
+
+def morpho_run(tmp_path, *args, timeout=240):
+    mission = tmp_path / "hover.yaml"
+    mission.write_text(MISSION)
+    out = tmp_path / "run"
+    r = subprocess.run(MORPHO + ["run", "--mission", str(mission), "--out", str(out), "--speed", "1",
+                                 "--no-plots", "--quiet", *args],
+                       cwd=REPO, capture_output=True, text=True, timeout=timeout)
+    if "SIGKILL" in r.stdout:          # a SIGKILLed Fast DDS participant leaves shared memory
+        subprocess.run([str(Path(sys.prefix, "bin", "fastdds")), "shm", "clean"], capture_output=True,
+                       timeout=30)
+    return r, out
+
+
+def log(out: Path, node: str) -> str:
+    return (out / "logs" / f"{node}.log").read_text(errors="replace")
+
+
+def sim_events(out: Path, pattern: str) -> list[tuple[float, str]]:
+    """(simulated time, text) of the sim node's event lines matching ``pattern``."""
+    return [(float(m.group(1)), m.group(2)) for m in re.finditer(r"\[t=([0-9.]+)\] (.*)", log(out, "sim"))
+            if re.search(pattern, m.group(2))]
+
+
+def touchdown_after(out: Path, t: float) -> float:
+    speeds = [float(text.split()[2]) for ts, text in sim_events(out, "^touchdown at") if ts > t]
+    assert speeds, log(out, "sim")
+    return speeds[0]
+
+
+def test_mocap_dropout_through_the_nodes(tmp_path):
+    r, out = morpho_run(tmp_path, "--fault", "mocap_dropout@7:1.0", "--max-error", "0.5")
+    text = r.stdout + r.stderr
+    assert r.returncode == 0, text[-3000:]
+    (t0, _), = sim_events(out, "^fault mocap_dropout@7:1 started")
+    (t1, _), = sim_events(out, "^fault mocap_dropout@7:1 ended")
+    assert "mocap status: stale" in log(out, "state_estimator")
+    att = log(out, "attitude_controller")
+    assert "safe output (damped descent)" in att and "setpoints back, leaving the safe output" in att
+    assert "odometry stale" in log(out, "position_controller")
+
+    from morpho_bringup.flight_data import load_flight
+
+    f = load_flight(out / "bag")
+    o, s = f.odometry, f.trajectory
+    # no odometry from stale_s after the last sample until the mocap is back
+    assert not np.any((o.t > t0 + 0.3) & (o.t < t1))
+    sel = (o.t >= t1) & (o.t <= t1 + 5.0)
+    des = np.stack([np.interp(o.t[sel], s.t, s.values["pos_ned"][:, k]) for k in range(3)], axis=1)
+    err = np.linalg.norm(o.values["pos_ned"][sel] - des, axis=1)
+    # measured (idle machine): 0.13 m below the setpoint when the mocap returned, within
+    # 0.1 m 0.6 s later -- as in the ROS-free loop (test_faults_flight.py)
+    assert err.max() < 0.35
+    late = o.t[sel][err > 0.1]
+    assert len(late) == 0 or late[-1] - t1 < 2.0
+    assert not sim_events(out, "^CRASH")
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["mission"]["completed"] and m["failure"] is None
+
+
+def test_mavlink_cut_px4_lands_and_the_run_fails_naming_the_bridge(tmp_path):
+    r, out = morpho_run(tmp_path, "--fault", "mavlink_cut@6:4")
+    text = r.stdout + r.stderr
+    assert r.returncode == 1, text[-3000:]
+    assert "node 'px4_bridge' stopped publishing /morpho/imu" in text     # the telemetry stopped
+    (t0, _), = sim_events(out, "^fault mavlink_cut@6:4,direction=both started")
+    (t_fs, _), = sim_events(out, "^Failsafe: no offboard signal, AUTO.LAND")
+    assert t_fs - t0 == pytest.approx(1.0, abs=0.1)                       # COM_OF_LOSS_T
+    assert len(sim_events(out, "^mode OFFBOARD")) == 1                    # never re-entered
+    # actuator_control: PX4 holds the last controls for COM_OF_LOSS_T, then lands at 0.7 m/s
+    assert touchdown_after(out, t_fs) < 1.0 and not sim_events(out, "^CRASH")
+    assert sim_events(out, r"^Disarmed \(landed\)")
+    assert "link lost" in log(out, "px4_bridge")
+    m = json.loads((out / "metrics.json").read_text())
+    assert "px4_bridge" in m["failure"]
+
+
+def test_killed_state_estimator_ends_the_run_after_landing(tmp_path):
+    r, out = morpho_run(tmp_path, "--kill", "state_estimator@6")
+    text = r.stdout + r.stderr
+    assert r.returncode == 1, text[-3000:]
+    assert "killing node 'state_estimator' (SIGKILL)" in text
+    assert "node 'state_estimator' exited with code -9" in text
+    assert text.index("exited with code -9") < text.index("landing") < text.index("disarmed")
+    (t_land, _), = sim_events(out, "^mode AUTO.LAND: commanded")
+    assert touchdown_after(out, t_land) < 1.0 and not sim_events(out, "^CRASH")
+    m = json.loads((out / "metrics.json").read_text())
+    assert "state_estimator" in m["failure"]
+    assert (out / "faults.yaml").read_text().count("node_kill") == 1

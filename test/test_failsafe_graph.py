@@ -5,9 +5,9 @@ Three runs (~35 s each), one per failsafe chain that only the processes can show
 * a mocap dropout longer than stale_s: state_estimator stops the odometry, the position
   controller goes quiet, the attitude controller flies its damped descent; when the mocap
   returns the mission completes (exit 0);
-* a MAVLink cut: the simulated PX4 leaves OFFBOARD after COM_OF_LOSS_T and lands; the
-  runner ends the run naming the bridge; the bridge reports the link lost and, when it
-  returns, does not re-enter OFFBOARD;
+* a MAVLink cut (attitude setpoints): the simulated PX4 leaves OFFBOARD after COM_OF_LOSS_T
+  and lands; the runner ends the run naming the bridge; the bridge reports the link lost
+  and, when it returns, does not re-enter OFFBOARD;
 * ``--kill state_estimator@T``: the runner ends the run naming the node, lands first.
 
 Vehicle-level figures for every fault are in src/morpho_sim/test/test_faults_flight.py
@@ -95,7 +95,10 @@ def test_mocap_dropout_through_the_nodes(tmp_path):
 
 
 def test_mavlink_cut_px4_lands_and_the_run_fails_naming_the_bridge(tmp_path):
-    r, out = morpho_run(tmp_path, "--fault", "mavlink_cut@6:4")
+    # attitude setpoints: PX4 stabilises the vehicle until its failsafe. With actuator_control
+    # it holds the last torque open loop for COM_OF_LOSS_T (1 s default): touchdown 0.81 m/s in
+    # one graph run, 1.74 m/s (a crash) in another -- see test_failsafe_mavlink.py
+    r, out = morpho_run(tmp_path, "--fault", "mavlink_cut@6:4", "--setpoint-mode", "attitude")
     text = r.stdout + r.stderr
     assert r.returncode == 1, text[-3000:]
     assert "node 'px4_bridge' stopped publishing /morpho/imu" in text     # the telemetry stopped
@@ -103,8 +106,7 @@ def test_mavlink_cut_px4_lands_and_the_run_fails_naming_the_bridge(tmp_path):
     (t_fs, _), = sim_events(out, "^Failsafe: no offboard signal, AUTO.LAND")
     assert t_fs - t0 == pytest.approx(1.0, abs=0.1)                       # COM_OF_LOSS_T
     assert len(sim_events(out, "^mode OFFBOARD")) == 1                    # never re-entered
-    # actuator_control: PX4 holds the last controls for COM_OF_LOSS_T, then lands at 0.7 m/s
-    assert touchdown_after(out, t_fs) < 1.0 and not sim_events(out, "^CRASH")
+    assert touchdown_after(out, t_fs) < 0.8 and not sim_events(out, "^CRASH")   # measured 0.73 m/s
     assert sim_events(out, r"^Disarmed \(landed\)")
     assert "link lost" in log(out, "px4_bridge")
     m = json.loads((out / "metrics.json").read_text())

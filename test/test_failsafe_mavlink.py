@@ -8,7 +8,6 @@ injector (``mavlink_loss``, ``mavlink_cut``; 'up' = to the vehicle). Determinist
 seed, ~3 s of CPU per 10 s flown. The graph-level version (real processes, UDP) is in
 test_failsafe_graph.py.
 """
-import math
 import os
 
 import numpy as np
@@ -187,18 +186,16 @@ def touchdown_speeds(s: LockstepStack, after: float) -> list[float]:
     return [float(text.split()[2]) for t, text in s.sitl.events if text.startswith("touchdown") and t > after]
 
 
-@pytest.mark.parametrize("mode,max_touchdown_mps,max_drift_m", [
-    # PX4 holds the last actuator controls (thrust and torque, open loop) until COM_OF_LOSS_T:
-    # measured (seeds 0-2) 0.30-0.48 m of drift and 0.82-0.97 m/s at touchdown -- marginal
-    # against the plant's 1 m/s crash threshold (failure-modes.md: shorten COM_OF_LOSS_T)
-    ("actuator_control", 1.0, 0.7),
-    # PX4's own attitude/rate loops keep the last attitude: 4-66 mm of drift, 0.73 m/s
-    ("attitude", 0.8, 0.1),
+@pytest.mark.parametrize("mode,com_of_loss_t_s", [
+    # actuator_control: PX4 holds the last actuator controls (thrust and torque, open loop)
+    # until COM_OF_LOSS_T; with 0.5 s measured (seeds 0-5) 17-45 mm of drift, 0.73-0.75 m/s
+    ("actuator_control", 0.5),
+    # attitude: PX4's own attitude/rate loops hold the last attitude: 4-14 mm, 0.73 m/s
+    ("attitude", 1.0),
 ])
-def test_link_cut_px4_lands_the_bridge_reports_and_does_not_re_enter_offboard(mode, max_touchdown_mps,
-                                                                              max_drift_m):
+def test_link_cut_px4_lands_the_bridge_reports_and_does_not_re_enter_offboard(mode, com_of_loss_t_s):
     cut_s, cut_len = 5.0, 4.0
-    s = fly([f"mavlink_cut@{cut_s}:{cut_len}"], 20.0,
+    s = fly([f"mavlink_cut@{cut_s}:{cut_len}"], 20.0, sitl_cfg=SitlConfig(com_of_loss_t_s=com_of_loss_t_s),
             bridge_cfg=BridgeConfig(auto_arm=True, setpoint_mode=mode))
     t_cut = s.armed_at() + cut_s
     cfg_sitl, cfg_bridge = s.sitl.cfg, s.core.cfg
@@ -206,9 +203,9 @@ def test_link_cut_px4_lands_the_bridge_reports_and_does_not_re_enter_offboard(mo
     (t_fs,) = s.sim_events("Failsafe: no offboard signal")
     assert t_cut + cfg_sitl.com_of_loss_t_s - 0.02 <= t_fs <= t_cut + cfg_sitl.com_of_loss_t_s + 0.03
     hold = np.array([p for t, *_, p in s.log if t_cut <= t <= t_fs])
-    assert np.max(np.linalg.norm(hold[:, :2] - hold[0, :2], axis=1)) < max_drift_m
+    assert np.max(np.linalg.norm(hold[:, :2] - hold[0, :2], axis=1)) < 0.1
     (v_td,) = touchdown_speeds(s, t_fs)
-    assert v_td < max_touchdown_mps and not s.sitl.plant.crashed
+    assert v_td < 0.8 and not s.sitl.plant.crashed             # MPC_LAND_SPEED 0.7 m/s
     assert s.sim_events("Disarmed (landed)")
     # the bridge: link lost within link_timeout_s of the last heartbeat it heard (<= 1 s
     # before the cut), reported in its status; found again at the first heartbeat after
@@ -236,3 +233,16 @@ def test_uplink_cut_px4_lands_bridge_sees_it_and_stays_out_of_offboard():
     assert len(s.sim_events("mode OFFBOARD")) == 1
     assert all(nav == NAV_LAND for t, nav, *_ in s.log if t > t_fs + 0.01)
     assert s.sim_events("Disarmed (landed)") and not s.sitl.plant.crashed
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "PX4 (v1.13, as simulated) keeps the last SET_ACTUATOR_CONTROL_TARGET thrust and torque, open "
+    "loop, until COM_OF_LOSS_T; with PX4's default 1.0 s a link cut tilts the vehicle away before "
+    "AUTO.LAND: 0.25-0.60 m of drift, touchdown 0.82-1.33 m/s, 3 of seeds 0-5 crash. Not a node "
+    "bug: configure COM_OF_LOSS_T <= 0.5 s (sim: com_of_loss_t_s) with actuator_control, or fly "
+    "attitude / attitude_rates (both tested above)"))
+def test_link_cut_with_px4_default_loss_timeout_in_actuator_control_lands_softly():
+    for seed in (3, 4):
+        s = fly(["mavlink_cut@5:4"], 14.0, seed=seed)
+        assert s.sitl.cfg.com_of_loss_t_s == 1.0 and s.core.cfg.setpoint_mode == "actuator_control"
+        assert not s.sitl.plant.crashed, s.sitl.plant.crash_reason

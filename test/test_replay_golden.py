@@ -53,8 +53,8 @@ def test_the_wrong_attitude_law_diverges(golden, wrong):
     ("attitude_controller", "shape8_a90", {"gains.roll_pitch.kd": 0.33}, WRENCH, ("torque_frd",)),
     ("attitude_controller", "gap_course", {"gains.roll_pitch.kp": 2.42}, WRENCH, ("torque_frd",)),
     ("state_estimator", "shape8_a90", {"accel_noise_mps2": 4.4}, ODOM, ("pos_ned", "vel_ned")),
-    ("trajectory_generator", "hover_a0", {"takeoff_speed_mps": 0.55}, TRAJ_SP, ("pos_ned", "vel_ned", "acc_ned")),
-    ("trajectory_generator", "fold_adaptive", {"alpha_rad": 1.0}, FOLD_SP, ("alpha_rad",)),
+    ("trajectory_generator", "hover_a0", {"takeoff_min_time_s": 3.3}, TRAJ_SP, ("pos_ned", "vel_ned", "acc_ned")),
+    ("trajectory_generator", "shape8_a90", {"alpha_rad": 1.4137}, FOLD_SP, ("alpha_rad",)),
 ])
 def test_a_ten_percent_behaviour_change_fails_and_says_where(node, golden, overrides, topic, fields):
     r = replay_bag(bag(golden), node, overrides=overrides)

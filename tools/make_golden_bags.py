@@ -20,7 +20,6 @@ time on a loaded 2-core machine; the replay harness copes with late nodes either
 from __future__ import annotations
 
 import argparse
-import json
 import shutil
 import subprocess
 import sys

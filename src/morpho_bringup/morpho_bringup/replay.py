@@ -19,9 +19,9 @@ Two drivers share one comparison (:func:`compare_output`, per-topic and per-fiel
 timer tick; the inputs it was computed from are not recorded as such. The inputs reach the
 recorder and the node at slightly different instants (and a loaded node reads its queue
 late), so for each recorded output at ``t`` the harness starts from the newest message of
-each input topic published by ``t`` (the message stamps) and, unless that reproduces the
-output exactly, searches the newest ``k`` published by ``t + lead_s`` (clock skew between
-processes) for the one the node had seen. A behaviour change (a gain, a law, a limit)
+each input topic the recorder had received by ``t`` and, unless that reproduces the output
+(within 5 % of the tolerance), searches the messages published in [t - ``window_s``,
+t + ``lead_s``] (``lead_s``: clock skew between processes) for the ones the node had seen. A behaviour change (a gain, a law, a limit)
 changes the output for every candidate, so it still diverges; what the search absorbs is
 only *which* recorded message the node had seen.
 
@@ -46,7 +46,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import yaml
@@ -740,6 +740,7 @@ class TimerReplay:
     used: list                   # per output: tuple of message indices per input topic
     off_default: int
     integral0: np.ndarray | None
+    records: list = field(default_factory=list)   # the recorded outputs compared, in order
 
 
 def _published(s: _Stream, t: float) -> int:
@@ -905,6 +906,7 @@ def replay_timer_node(model: TimerModel, messages: dict[str, list[Recorded]], to
     streams = [_stream(model, t, messages.get(t, [])) for t in model.input_topics]
     recs = messages.get(model.output_topic, [])
     outputs = []
+    compared_recs = []
     skipped = 0
     # outputs computed from inputs the bag does not have (a recorder that subscribed late, a
     # recording started mid-flight) cannot be replayed: start once every input has appeared
@@ -915,6 +917,7 @@ def replay_timer_node(model: TimerModel, messages: dict[str, list[Recorded]], to
             skipped += 1
             continue
         outputs.append((r.clock_s, model.decode_output(r.msg)))
+        compared_recs.append(r)
     if skipped and t_inputs > (recs[0].stamp if recs else 0.0):
         report.notes.append(f"outputs before t = {t_inputs:.3f} s ({1e3 * window_s:.0f} ms after the first message "
                             f"of {', '.join(model.required_inputs)}) are not compared")
@@ -929,6 +932,7 @@ def replay_timer_node(model: TimerModel, messages: dict[str, list[Recorded]], to
                                 + np.array2string(integral0, precision=4) + f" from {len(implied)} outputs")
     result = _run_timer(model, streams, outputs, tolerances, lead_s=lead_s, window_s=window_s,
                          integral0=integral0)
+    result.records = compared_recs
     for chk in result.checks:
         report.add(chk)
     report.alignment = {"ticks": len(outputs), "off_default": result.off_default}
@@ -1361,8 +1365,11 @@ def replay_bag(bag: str | Path, node: str, *, params_file=None, overrides: dict 
 # --------------------------------------------------------------------------------------------
 
 def _param_arg(v) -> str:
+    """A value for ``-p name:=value`` (rcl parses it as YAML): strings are quoted."""
     if isinstance(v, bool):
         return "true" if v else "false"
+    if isinstance(v, str):
+        return "'" + v.replace("'", "''") + "'"
     return str(v)
 
 
@@ -1395,7 +1402,7 @@ def replay_dds(bag: str | Path, node: str, *, params_file=None, overrides: dict 
     messages = read_topics(bag, sorted(set(model.input_topics) | {model.output_topic}))
     plan = ReplayReport(node, str(bag), "core")
     alignment = replay_timer_node(model, messages, tol, t_range=t_range, warm_start=False, report=plan)
-    outs = [r for r in messages[model.output_topic] if t_range is None or t_range[0] <= r.stamp <= t_range[1]]
+    outs = alignment.records
 
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -1467,12 +1474,19 @@ def replay_dds(bag: str | Path, node: str, *, params_file=None, overrides: dict 
         if outs:   # a clock just before the first tick: inputs are received "now", not at time 0
             clock_pub.publish(Clock(clock=sec_to_stamp(outs[0].stamp - 0.001)))
             spin(0.05)
+        from rclpy.duration import Duration
+
         for n, rec in enumerate(outs):
+            sent = []
             for t, newest in zip(model.input_topics, alignment.used[n]):
                 for i in range(ptrs[t], newest + 1):     # in order, up to the one the node had seen
                     pubs[t].publish(streams[t][i].raw)
+                    sent.append(t)
                 ptrs[t] = max(ptrs[t], newest + 1)
-            spin(0.002)
+            # reliable delivery acknowledged: the inputs sit in the node's reader queues before
+            # the clock does, and its executor takes them before the timer the clock releases
+            for t in set(sent):
+                pubs[t].wait_for_all_acked(Duration(seconds=tick_timeout_s))
             before = len(got)
             clock_pub.publish(Clock(clock=sec_to_stamp(rec.stamp)))
             end = time.monotonic() + tick_timeout_s
@@ -1480,8 +1494,6 @@ def replay_dds(bag: str | Path, node: str, *, params_file=None, overrides: dict 
                 executor.spin_once(timeout_sec=0.001)
                 if proc.poll() is not None:
                     raise RuntimeError(f"{node} exited with code {proc.returncode} during the replay")
-            if time.monotonic() > deadline + 600:
-                break
         spin(0.1)
     finally:
         executor.shutdown()

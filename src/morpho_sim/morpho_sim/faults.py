@@ -51,6 +51,7 @@ the take-off segment comes first) or from the simulator's start (``fault_clock: 
 """
 from __future__ import annotations
 
+import bisect
 import math
 import re
 from dataclasses import dataclass, field
@@ -543,8 +544,6 @@ class FaultInjector:
         lo, hi = self._valid
         if lo <= tf < hi:
             return self._state
-        import bisect
-
         i = bisect.bisect_right(self._bounds, tf)
         lo = self._bounds[i - 1] if i > 0 else -math.inf
         hi = self._bounds[i] if i < len(self._bounds) else math.inf

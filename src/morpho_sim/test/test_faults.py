@@ -377,3 +377,22 @@ def test_sitl_fault_clock_events_touchdown_and_crash():
     assert any(e.startswith("touchdown at") for e in texts)
     assert any(e.startswith("CRASH: ground impact") for e in texts)         # a motor out: no control
     assert sitl.plant.motor_health[0] == 0.0
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("param,value,named", [
+    ("faults", "mocap_dropout@1:x", "faults"),
+    ("faults", "mocap_dropout@1:1;warp@2", "unknown fault kind 'warp'"),
+    ("fault_file", "/no/such/faults.yaml", "file does not exist"),
+    ("fault_clock", "launch", "fault_clock"),
+])
+def test_sim_node_refuses_bad_fault_parameters(param, value, named):
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "morpho_sim.sim_node", "--ros-args", "-p", f"{param}:={value}",
+                        "-p", f"listen_port:={free_udp_port()}", "-p", f"remote_port:={free_udp_port()}"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2, r.stdout + r.stderr
+    fatal = [l for l in (r.stdout + r.stderr).splitlines() if "[FATAL]" in l]
+    assert len(fatal) == 1 and f"parameter '{param}'" in fatal[0] and named in fatal[0]

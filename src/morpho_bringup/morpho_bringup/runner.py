@@ -294,8 +294,14 @@ class Runner:
             topic = p.spec.watch_topic
             last = self.recorder.last_rx_wall.get(topic) if topic else None
             if last is not None and now - last > self.silence_s:
+                cause = ""
+                px4 = self.state["px4"]
+                if p.spec.name == "px4_bridge" and px4.get("link") in ("lost", "never") or (
+                        p.spec.name == "px4_bridge" and float(px4.get("heartbeat_age_s", 0.0) or 0.0) > 1.0):
+                    cause = (f"; the bridge hears no HEARTBEAT from the flight controller "
+                             f"(link {px4.get('link', '?')}, {px4.get('heartbeat_age_s', '?')} s): MAVLink link lost")
                 raise RunFailure(f"node '{p.spec.name}' stopped publishing {topic} "
-                                 f"({now - last:.1f} s of silence); last lines of {p.log_path}:\n{p.tail()}")
+                                 f"({now - last:.1f} s of silence){cause}; last lines of {p.log_path}:\n{p.tail()}")
 
     def wait_ready(self, p: Process, timeout: float) -> None:
         deadline = time.monotonic() + timeout

@@ -47,7 +47,7 @@ class StateEstimatorNode(Node):
         try:
             self.est = MocapEstimator(params)
         except ValueError as exc:
-            from morpho_msgs_py.node_params import clock_ready, ParameterError
+            from morpho_msgs_py.node_params import ParameterError
 
             raise ParameterError(self.get_name(), "stale_s/predict_s", None, str(exc)) from None
         watchdog_hz = declare(self, "watchdog_rate_hz", 100.0, "rate of dropout prediction and staleness checks [Hz]", lo=5.0, hi=1000.0)
@@ -85,6 +85,13 @@ class StateEstimatorNode(Node):
                                    frames.quat_to_ned_frd(q, self.convention))
         if not ok:
             self.get_logger().warn(f"mocap pose rejected: {why}", throttle_duration_sec=1.0)
+            return
+        age = self.now_s() - t
+        if age > self.est.params.stale_s:
+            # a sample this old (latency spike, or a mocap clock not synchronised with ours)
+            # must not keep odometry flowing: the watchdog reports the estimator stale
+            self.get_logger().warn(f"mocap pose {age:.3f} s old (> stale_s): not published",
+                                   throttle_duration_sec=1.0)
             return
         self.publish(self.est.estimate(t))
 

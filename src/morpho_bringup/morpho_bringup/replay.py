@@ -1431,13 +1431,18 @@ def replay_dds(bag: str | Path, node: str, *, params_file=None, overrides: dict 
     for k, v in {**overrides, "use_sim_time": True}.items():
         args += ["-p", f"{k}:={_param_arg(v)}"]
     env = dict(os.environ)
+    # a private DDS domain: no other test's (or a leftover) node on these topics
+    import random
+
+    domain = random.Random().randint(150, 230)
+    env["ROS_DOMAIN_ID"] = str(domain)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
     env["PYTHONUNBUFFERED"] = "1"
     log = open(log_path, "wb") if log_path else subprocess.DEVNULL
     proc = subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True)
     context = rclpy.Context()
-    rclpy.init(context=context)
+    rclpy.init(context=context, domain_id=domain)
     rnode = rclpy.create_node("morpho_replay_harness", context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(rnode)
@@ -1483,10 +1488,13 @@ def replay_dds(bag: str | Path, node: str, *, params_file=None, overrides: dict 
                     pubs[t].publish(streams[t][i].raw)
                     sent.append(t)
                 ptrs[t] = max(ptrs[t], newest + 1)
-            # reliable delivery acknowledged: the inputs sit in the node's reader queues before
-            # the clock does, and its executor takes them before the timer the clock releases
-            for t in set(sent):
-                pubs[t].wait_for_all_acked(Duration(seconds=tick_timeout_s))
+            # reliable delivery acknowledged (or 10 ms): the inputs sit in the node's reader
+            # queues before the clock does, and its executor takes them before the timer the
+            # clock releases
+            acked_by = time.monotonic() + 0.01
+            while time.monotonic() < acked_by and not all(
+                    pubs[t].wait_for_all_acked(Duration(seconds=0)) for t in set(sent)):
+                executor.spin_once(timeout_sec=0.0005)
             before = len(got)
             clock_pub.publish(Clock(clock=sec_to_stamp(rec.stamp)))
             end = time.monotonic() + tick_timeout_s

@@ -1373,6 +1373,10 @@ def _param_arg(v) -> str:
     return str(v)
 
 
+#: Consecutive ticks without an output after which a DDS replay gives up (bounds its time).
+MAX_SILENT_TICKS = 25
+
+
 def replay_dds(bag: str | Path, node: str, *, params_file=None, overrides: dict | None = None,
                tolerances: dict | None = None, t_range=None, timeout_s: float = 60.0,
                tick_timeout_s: float = 0.5, log_path: str | Path | None = None) -> ReplayReport:
@@ -1481,6 +1485,7 @@ def replay_dds(bag: str | Path, node: str, *, params_file=None, overrides: dict 
             spin(0.05)
         from rclpy.duration import Duration
 
+        silent = 0
         for n, rec in enumerate(outs):
             sent = []
             for t, newest in zip(model.input_topics, alignment.used[n]):
@@ -1502,6 +1507,10 @@ def replay_dds(bag: str | Path, node: str, *, params_file=None, overrides: dict 
                 executor.spin_once(timeout_sec=0.001)
                 if proc.poll() is not None:
                     raise RuntimeError(f"{node} exited with code {proc.returncode} during the replay")
+            silent = silent + 1 if len(got) == before else 0
+            if silent >= MAX_SILENT_TICKS:   # bounded: a node that stopped answering ends the replay
+                raise RuntimeError(f"{node} produced no output for {silent} ticks in a row "
+                                   f"(t = {rec.stamp:.3f} s); see its log")
         spin(0.1)
     finally:
         executor.shutdown()

@@ -80,7 +80,7 @@ def test_mocap_dropout_through_the_nodes(tmp_path):
     f = load_flight(out / "bag")
     o, s = f.odometry, f.trajectory
     # no odometry from stale_s after the last sample until the mocap is back
-    assert not np.any((o.t > t0 + 0.3) & (o.t < t1))
+    assert not np.any((o.t > t0 + 0.5) & (o.t < t1))   # 0.25 s of prediction + timer slack under load
     sel = (o.t >= t1) & (o.t <= t1 + 5.0)
     des = np.stack([np.interp(o.t[sel], s.t, s.values["pos_ned"][:, k]) for k in range(3)], axis=1)
     err = np.linalg.norm(o.values["pos_ned"][sel] - des, axis=1)

@@ -37,6 +37,7 @@ shape the take-off segment): inferred from the bag when it contains the start, e
 """
 from __future__ import annotations
 
+import abc
 import copy
 import itertools
 import math
@@ -508,7 +509,7 @@ def parse_overrides(items) -> dict:
 # timer-driven nodes: position and attitude controller
 # --------------------------------------------------------------------------------------------
 
-class TimerModel:
+class TimerModel(abc.ABC):
     """A node whose output is computed at a fixed-rate tick from the newest inputs."""
 
     node: str
@@ -517,29 +518,37 @@ class TimerModel:
     integral_fields: str          # output field that is affine in the integral state
     vehicle: Any
 
+    @abc.abstractmethod
     def make(self):
-        raise NotImplementedError
+        """Implemented by each node model."""
 
+    @abc.abstractmethod
     def decode_input(self, topic: str, msg):
-        raise NotImplementedError
+        """Implemented by each node model."""
 
+    @abc.abstractmethod
     def feed(self, core, topic: str, rx_t: float, item) -> None:
-        raise NotImplementedError
+        """Implemented by each node model."""
 
+    @abc.abstractmethod
     def tick(self, core, t: float) -> dict | None:
-        raise NotImplementedError
+        """Implemented by each node model."""
 
+    @abc.abstractmethod
     def decode_output(self, msg) -> dict:
-        raise NotImplementedError
+        """Implemented by each node model."""
 
+    @abc.abstractmethod
     def get_integral(self, core) -> np.ndarray:
-        raise NotImplementedError
+        """Implemented by each node model."""
 
+    @abc.abstractmethod
     def set_integral(self, core, value) -> None:
-        raise NotImplementedError
+        """Implemented by each node model."""
 
+    @abc.abstractmethod
     def integral_limit(self) -> float:
-        raise NotImplementedError
+        """Implemented by each node model."""
 
     def clone(self, core):
         return copy.deepcopy(core, {id(self.vehicle): self.vehicle})

@@ -13,7 +13,6 @@ a replayed bag or a bench flight.
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
@@ -95,23 +94,26 @@ def tracking_errors(flight: FlightData, t_start: float | None = None, t_end: flo
 def min_clearance(flight: FlightData, world, vehicle, t_start: float | None = None,
                   t_end: float | None = None) -> dict:
     """Smallest clearance of the real footprint to the world's boxes along the flight."""
-    from morpho_trajectory.clearance import min_clearance_m
+    from morpho_trajectory.clearance import clearance_many
 
     o = flight.odometry
     if len(o) == 0:
         return {"min_clearance_m": None, "t": None}
-    yaw = np.array([math.atan2(2 * (q[3] * q[2] + q[0] * q[1]), 1 - 2 * (q[1] ** 2 + q[2] ** 2))
-                    for q in o.values["quat_xyzw"]])
+    sel = np.ones(len(o), dtype=bool)
+    if t_start is not None:
+        sel &= o.t >= t_start
+    if t_end is not None:
+        sel &= o.t <= t_end
+    if not np.any(sel):
+        return {"min_clearance_m": None, "t": None}
+    q = o.values["quat_xyzw"][sel]
+    yaw = np.arctan2(2 * (q[:, 3] * q[:, 2] + q[:, 0] * q[:, 1]), 1 - 2 * (q[:, 1] ** 2 + q[:, 2] ** 2))
     fs = flight.fold_state
-    alpha = (np.interp(o.t, fs.t, fs.values["alpha_rad"]) if len(fs) else np.zeros(len(o)))
-    best, best_t = math.inf, None
-    for k in range(len(o)):
-        if (t_start is not None and o.t[k] < t_start) or (t_end is not None and o.t[k] > t_end):
-            continue
-        c = float(min_clearance_m(world, o.values["pos_ned"][k], yaw[k], alpha[k], vehicle))
-        if c < best:
-            best, best_t = c, float(o.t[k])
-    return {"min_clearance_m": best if math.isfinite(best) else None, "t": best_t}
+    t = o.t[sel]
+    alpha = np.interp(t, fs.t, fs.values["alpha_rad"]) if len(fs) else np.zeros(len(t))
+    c = clearance_many(world, o.values["pos_ned"][sel], yaw, alpha, vehicle)   # one vectorised pass
+    k = int(np.argmin(c))
+    return {"min_clearance_m": float(c[k]), "t": float(t[k])}
 
 
 def mission_window(flight: FlightData) -> tuple[float | None, float | None]:

@@ -27,7 +27,7 @@ from morpho_model.geometry import effectiveness_matrix
 from morpho_model.vehicle import load_vehicle
 from morpho_msgs_py import convert
 from morpho_msgs_py.diagnostics import status_values
-from morpho_msgs_py.node_params import clock_ready, ParameterError, declare, on_set, run_node
+from morpho_msgs_py.node_params import clock_ready, ParameterError, declare, declare_tunable, run_node
 from morpho_msgs_py.qos import qos_for
 
 from .attitude import CONTROLLERS, AttitudeController, AttitudeGains
@@ -50,14 +50,11 @@ class AttitudeControllerNode(Node):
         self.failsafe_descent = declare(self, "failsafe_descent_mps", 0.5, "safe output: descent speed held from the IMU [m/s]", lo=0.1, hi=3.0)
         self.failsafe_idle = declare(self, "failsafe_idle_after_s", 10.0, "safe output: idle thrust after this long (on the ground) [s]", lo=1.0, hi=120.0)
         g = self.vehicle.gains
-        self.gain_specs, self.gains = {}, {}
-        for axis, pid in (("roll_pitch", g.attitude_roll_pitch), ("yaw", g.attitude_yaw)):
-            for name, default in (("kp", pid.kp), ("ki", pid.ki), ("kd", pid.kd)):
-                pname = f"gains.{axis}.{name}"
-                self.gains[pname] = declare(self, pname, float(default), f"attitude gain {name} for {axis} at alpha = 0 (eq. 23) [N m ...]", lo=0.0, hi=100.0)
-                self.gain_specs[pname] = {"default": float(default), "lo": 0.0, "hi": 100.0}
+        self.gains = declare_tunable(self, {
+            f"gains.{axis}.{name}": (float(default), f"attitude gain {name} for {axis} at alpha = 0 (eq. 23)")
+            for axis, pid in (("roll_pitch", g.attitude_roll_pitch), ("yaw", g.attitude_yaw))
+            for name, default in (("kp", pid.kp), ("ki", pid.ki), ("kd", pid.kd))}, self._set_gain, lo=0.0, hi=100.0)
         self.ctrl = AttitudeController(self.vehicle, self.mode, self._gains())
-        on_set(self, {k: (lambda v, k=k: self._set_gain(k, v)) for k in self.gain_specs}, self.gain_specs)
         self.loop = AttitudeLoop(self.ctrl, rate, effectiveness_matrix(0.0, self.vehicle), self.sp_timeout,
                                  self.imu_timeout, self.failsafe_thrust, self.failsafe_descent,
                                  failsafe_idle_after_s=self.failsafe_idle)

@@ -20,7 +20,7 @@ from morpho_model.config import ConfigError
 from morpho_model.vehicle import load_vehicle
 from morpho_msgs_py import convert
 from morpho_msgs_py.diagnostics import status_values
-from morpho_msgs_py.node_params import clock_ready, ParameterError, declare, on_set, run_node
+from morpho_msgs_py.node_params import clock_ready, ParameterError, declare, declare_tunable, run_node
 from morpho_msgs_py.qos import qos_for
 
 from .loops import PositionLoop, PositionTargets
@@ -39,16 +39,11 @@ class PositionControllerNode(Node):
         self.odom_timeout = declare(self, "odometry_timeout_s", 0.1, "odometry older than this stops the output [s]", lo=0.005, hi=5.0)
         self.sp_timeout = declare(self, "setpoint_timeout_s", 0.2, "trajectory setpoint older than this: hold position [s]", lo=0.005, hi=5.0)
         g = self.vehicle.gains
-        self.gain_specs = {}
-        gains = {}
-        for axis, pid in (("xy", g.position_xy), ("z", g.position_z)):
-            for name, default in (("kp", pid.kp), ("ki", pid.ki), ("kv", pid.kd)):
-                pname = f"gains.{axis}.{name}"
-                gains[pname] = declare(self, pname, float(default), f"position gain {name} for {axis} (eq. 11)", lo=0.0, hi=100.0)
-                self.gain_specs[pname] = {"default": float(default), "lo": 0.0, "hi": 100.0}
-        self.gains = dict(gains)
+        self.gains = declare_tunable(self, {
+            f"gains.{axis}.{name}": (float(default), f"position gain {name} for {axis} (eq. 11)")
+            for axis, pid in (("xy", g.position_xy), ("z", g.position_z))
+            for name, default in (("kp", pid.kp), ("ki", pid.ki), ("kv", pid.kd))}, self._set_gain, lo=0.0, hi=100.0)
         self.ctrl = PositionController(self.vehicle, self._gains())
-        on_set(self, {k: (lambda v, k=k: self._set_gain(k, v)) for k in self.gain_specs}, self.gain_specs)
 
         self.loop = PositionLoop(self.ctrl, rate, self.odom_timeout, self.sp_timeout)
         self.was_publishing = False

@@ -112,6 +112,19 @@ def clock_ready(node: Node) -> bool:
     return node.get_clock().now().nanoseconds > 0
 
 
+def declare_tunable(node: Node, params: dict, on_change: Callable[[str, Any], None], *, lo=None,
+                    hi=None) -> dict:
+    """Declare run-time tunable parameters ``{name: (default, description)}`` with one range.
+
+    Returns the validated start values; later changes are validated the same way and
+    passed to ``on_change(name, value)`` (a rejected change leaves everything unchanged).
+    """
+    values = {name: declare(node, name, default, desc, lo=lo, hi=hi) for name, (default, desc) in params.items()}
+    specs = {name: {"default": default, "lo": lo, "hi": hi} for name, (default, _) in params.items()}
+    on_set(node, {name: (lambda v, name=name: on_change(name, v)) for name in params}, specs)
+    return values
+
+
 def run_node(factory: Callable[[], Node], args=None) -> int:
     """Create a node with ``factory`` and spin it; clean exit on Ctrl-C or SIGTERM.
 

@@ -70,8 +70,7 @@ def test_bad_mission_file_is_a_config_error(tmp_path, capsys):
 
 def test_help_and_the_morpho_entry_point():
     assert main(["--help"]) == 0
-    if not MORPHO.exists():
-        pytest.skip("morpho console script not installed")
+    assert MORPHO.exists(), "the morpho console script is missing: the packages are not installed"
     env = dict(os.environ, MPLBACKEND="Agg")
     p = subprocess.run([str(MORPHO), "sim", "hover", "--duration", "0.5", "--json"],
                        capture_output=True, text=True, env=env, timeout=60)

@@ -124,8 +124,7 @@ def test_plan_no_path_exits_2(tmp_path, capsys):
 
 def test_morpho_entry_point_dispatches():
     exe = Path(sys.executable).with_name("morpho")
-    if not exe.exists():
-        pytest.skip("morpho console script not installed in this environment")
+    assert exe.exists(), "the morpho console script is missing: the packages are not installed"
     r = subprocess.run([str(exe), "traj", str(MISSIONS / "hover.yaml"), "--json"], capture_output=True, text=True,
                        timeout=60)
     assert r.returncode == 0, r.stderr

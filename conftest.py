@@ -19,6 +19,16 @@ os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 REPO = Path(__file__).resolve().parent
+_DOMAINS = iter(d for n in range(100) if (d := 1 + (os.getpid() + 7 * n) % 100) != int(os.environ["ROS_DOMAIN_ID"]))
+
+
+def fresh_domain_env() -> dict:
+    """The test environment with a ROS domain no earlier run of this session used.
+
+    A whole graph (``morpho run``) gets a domain of its own, so that no participant left
+    over from an earlier test, or still in discovery caches, can publish into its bag.
+    Domains 1-100: the ones whose ports never reach Linux's ephemeral range."""
+    return dict(os.environ, ROS_DOMAIN_ID=str(next(_DOMAINS)))
 
 
 class ProcessGroup:

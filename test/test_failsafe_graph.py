@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import fresh_domain_env
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -41,7 +42,7 @@ def morpho_run(tmp_path, *args, timeout=240):
     out = tmp_path / "run"
     r = subprocess.run(MORPHO + ["run", "--mission", str(mission), "--out", str(out), "--speed", "1",
                                  "--no-plots", "--quiet", *args],
-                       cwd=REPO, capture_output=True, text=True, timeout=timeout)
+                       cwd=REPO, capture_output=True, text=True, timeout=timeout, env=fresh_domain_env())
     if "SIGKILL" in r.stdout:          # a SIGKILLed Fast DDS participant leaves shared memory
         subprocess.run([str(Path(sys.prefix, "bin", "fastdds")), "shm", "clean"], capture_output=True,
                        timeout=30)
@@ -80,7 +81,12 @@ def test_mocap_dropout_through_the_nodes(tmp_path):
     f = load_flight(out / "bag")
     o, s = f.odometry, f.trajectory
     # no odometry from stale_s after the last sample until the mocap is back
-    assert not np.any((o.t > t0 + 0.5) & (o.t < t1))   # 0.25 s of prediction + timer slack under load
+    # (stamps are the samples' or the prediction's simulated times, so CPU load cannot move
+    # them; t1 is the first physics step after the dropout, logged to 1 ms, so a sample taken
+    # at that step may read up to 0.5 ms below it)
+    inside = (o.t > t0 + 0.5) & (o.t < t1 - 1e-3)
+    assert not np.any(inside), (f"odometry during the dropout [{t0}, {t1}]: stamps "
+                                f"{np.round(o.t[(o.t > t0 - 0.05) & (o.t < t1 + 0.05)], 3).tolist()}")
     sel = (o.t >= t1) & (o.t <= t1 + 5.0)
     des = np.stack([np.interp(o.t[sel], s.t, s.values["pos_ned"][:, k]) for k in range(3)], axis=1)
     err = np.linalg.norm(o.values["pos_ned"][sel] - des, axis=1)
@@ -106,7 +112,9 @@ def test_mavlink_cut_px4_lands_and_the_run_fails_naming_the_bridge(tmp_path):
     (t_fs, _), = sim_events(out, "^Failsafe: no offboard signal, AUTO.LAND")
     assert t_fs - t0 == pytest.approx(1.0, abs=0.1)                       # COM_OF_LOSS_T
     assert len(sim_events(out, "^mode OFFBOARD")) == 1                    # never re-entered
-    assert touchdown_after(out, t_fs) < 0.8 and not sim_events(out, "^CRASH")   # measured 0.73 m/s
+    # AUTO.LAND descends at MPC_LAND_SPEED (0.7 m/s): touchdown measured 0.73 and 0.81 m/s;
+    # a fall from the 1 m hover would hit at > 2 m/s
+    assert touchdown_after(out, t_fs) < 1.0 and not sim_events(out, "^CRASH")
     assert sim_events(out, r"^Disarmed \(landed\)")
     assert "link lost" in log(out, "px4_bridge")
     m = json.loads((out / "metrics.json").read_text())

@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import fresh_domain_env
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -21,7 +22,8 @@ MORPHO = [sys.executable, "-m", "morpho_bringup.cli"]
 
 
 def run_morpho(args, timeout):
-    return subprocess.run(MORPHO + args, cwd=REPO, capture_output=True, text=True, timeout=timeout)
+    return subprocess.run(MORPHO + args, cwd=REPO, capture_output=True, text=True, timeout=timeout,
+                          env=fresh_domain_env())
 
 
 def children_of(pid: int) -> list[tuple[int, str]]:
@@ -76,7 +78,8 @@ def test_main_job_flies_the_gap_course(tmp_path):
 def start_until_armed(out):
     proc = subprocess.Popen(MORPHO + ["run", "--mission", str(REPO / "test/missions/hover_fold.yaml"),
                                       "--out", str(out), "--no-plots"],
-                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            env=fresh_domain_env())
     lines = []
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline:
@@ -108,7 +111,8 @@ def test_killed_node_ends_the_run_cleanly(tmp_path):
     out = tmp_path / "kill"
     proc = subprocess.Popen(MORPHO + ["run", "--mission", str(REPO / "test/missions/hover_fold.yaml"),
                                       "--out", str(out), "--no-plots"],
-                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            env=fresh_domain_env())
     try:
         lines = []
         deadline = time.monotonic() + 120

@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 import yaml
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
@@ -53,6 +53,8 @@ def _only_config_error(parse, data):
 @pytest.mark.parametrize("fmt", sorted(PARSERS))
 @SETTINGS
 @given(data=st.one_of(mappings, values))
+@example(data={"waypoints": [], "": None})            # an empty key is named too (found by CI)
+@example(data={"waypoints": [{"": 1.0, "pos": [0, 0, -1]}]})
 def test_any_data_gives_a_result_or_a_config_error(fmt, data):
     _only_config_error(PARSERS[fmt], data)
 

@@ -115,7 +115,8 @@ class Fields:
         unknown = sorted(set(self.data) - self._used, key=str)
         if unknown:
             key = unknown[0]
-            raise ConfigError(self.file, self._name(str(key)), self.data[key],
+            label = str(key) if str(key).strip() else f"<empty key {key!r}>"   # '' must still be named
+            raise ConfigError(self.file, self._name(label), self.data[key],
                               f"unknown key (known keys: {sorted(self._used)})")
 
 

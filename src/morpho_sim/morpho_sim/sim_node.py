@@ -189,7 +189,7 @@ class SimNode(Node):
             self.pose_pub.publish(convert.pose_to_msg(s.stamp_s, pos, q, self.mocap_frame))
         self.clock_pub.publish(Clock(clock=convert.sec_to_stamp(sitl.t)))
         for t, text in sitl.events[self._n_events:]:
-            self.get_logger().info(f"[t={t:.2f}] {text}")
+            self.get_logger().info(f"[t={t:.3f}] {text}")
         self._n_events = len(sitl.events)
         if self._n_events > 1000:
             del sitl.events[:]

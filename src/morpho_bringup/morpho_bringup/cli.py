@@ -17,6 +17,7 @@ SUBCOMMANDS = {
     "sim": ("morpho_sim.cli", "main", "fly the paper's evaluation scenarios in the ROS-free simulator"),
     "run": ("morpho_bringup.runner", "main", "start the node graph (simulation or bench)"),
     "bag": ("morpho_bringup.bag_cli", "main", "inspect, measure and plot rosbags"),
+    "netns": ("morpho_bringup.netns", "main", "network namespaces to rehearse the onboard/ground split (root)"),
 }
 
 

@@ -37,6 +37,7 @@ class NodeSpec:
     ready_topic: str | None = None      # a publisher on this topic means the node is up
     watch_topic: str | None = None      # once flowing, silence on it means the node hung
     sim_only: bool = False
+    host: str = "ground"                # split deployment: "onboard" computer or "ground" station
 
 
 class RunFailure(RuntimeError):
@@ -59,11 +60,13 @@ def _param_arg(value) -> str:
 
 
 class Process:
-    def __init__(self, spec: NodeSpec, run_dir: Path, env: dict, use_sim_time: bool):
+    def __init__(self, spec: NodeSpec, run_dir: Path, env: dict, use_sim_time: bool,
+                 prefix: list[str] | None = None):
         self.spec = spec
         self.log_path = run_dir / "logs" / f"{spec.name}.log"
         # No __node remap: it would rename every node of the process (the bridge has two).
-        args = [sys.executable, "-m", spec.module, "--ros-args"]
+        # ``prefix``: e.g. ``ip netns exec NAME``, which execs the node (same pid).
+        args = list(prefix or []) + [sys.executable, "-m", spec.module, "--ros-args"]
         if spec.params_file:
             args += ["--params-file", spec.params_file]
         overrides = dict(spec.overrides)
@@ -110,7 +113,7 @@ def build_specs(args, run_dir: Path, cfg: Path, mission_path: Path, ports: dict)
         specs.append(NodeSpec("sim", "morpho_sim.sim_node", p("sim"), dict(
             vehicle, listen_port=ports["px4"], remote_port=ports["onboard"], speed=args.speed,
             seed=args.seed, initial_pos_ned=list(args.start_ned), use_sim_time=False),
-            ready_topic="/clock", watch_topic="/mocap/pose", sim_only=True))
+            ready_topic="/clock", watch_topic="/mocap/pose", sim_only=True, host="onboard"))
         if getattr(args, "faults_file", None):          # fault injection: <run>/faults.yaml
             specs[-1].overrides["fault_file"] = str(args.faults_file)
     bridge = dict(vehicle, setpoint_mode=args.setpoint_mode)
@@ -120,13 +123,13 @@ def build_specs(args, run_dir: Path, cfg: Path, mission_path: Path, ports: dict)
         bridge.update(fcu_url=f"udpin:127.0.0.1:{ports['onboard']}", auto_arm=True)
     specs += [
         NodeSpec("px4_bridge", "morpho_mavlink_bridge.px4_bridge_node", p("px4_bridge"), bridge,
-                 ready_topic="/morpho/px4/status", watch_topic="/morpho/imu"),
+                 ready_topic="/morpho/px4/status", watch_topic="/morpho/imu", host="onboard"),
         NodeSpec("state_estimator", "morpho_control.state_estimator_node", p("state_estimator"),
                  {"mocap_topic": args.mocap_topic}, ready_topic="/morpho/odometry",
                  watch_topic="/morpho/odometry"),
         NodeSpec("attitude_controller", "morpho_control.attitude_controller_node", p("attitude_controller"),
                  dict(vehicle, controller=args.controller), ready_topic="/morpho/wrench/setpoint",
-                 watch_topic=None),
+                 watch_topic=None, host="onboard"),
         NodeSpec("position_controller", "morpho_control.position_controller_node", p("position_controller"),
                  dict(vehicle), ready_topic="/morpho/attitude/setpoint", watch_topic="/morpho/attitude/setpoint"),
         NodeSpec("trajectory_generator", "morpho_trajectory.trajectory_generator_node", p("trajectory_generator"),
@@ -166,6 +169,11 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--fcu-url", default="udpin:0.0.0.0:14540", help="pymavlink URL of the flight controller (bench)")
     ap.add_argument("--mocap-topic", default="/mocap/pose", help="PoseStamped topic of the mocap rigid body")
     ap.add_argument("--quiet", action="store_true", help="no progress lines")
+    ap.add_argument("--onboard-netns", metavar="NAME",
+                    help="split deployment rehearsal (simulation, root): start the simulator, px4_bridge "
+                         "and attitude_controller in network namespace NAME (the onboard computer); the "
+                         "runner and the other nodes stay in this one (the ground station). DDS crosses "
+                         "over UDP with static peers; see 'morpho netns --help' and docs/failure-modes.md")
     # fault injection (morpho_sim.faults, docs/failure-modes.md); times: seconds after arming
     ap.add_argument("--fault", action="append", default=[], metavar="SPEC",
                     help="inject a fault into the simulator (repeatable): KIND@START[:DURATION][,KEY=VALUE]..., "
@@ -196,6 +204,8 @@ def _validate(args) -> tuple:
         raise ConfigError("<command line>", "--out", str(args.out), "exists and is not a directory")
     if not math.isfinite(args.max_error) or args.max_error <= 0.0:
         raise ConfigError("<command line>", "--max-error", args.max_error, "must be a positive number of metres")
+    if args.onboard_netns is not None:
+        args.split_peers = _split_peers(args)
     vehicle = load_vehicle(args.vehicle)
     world = None
     if args.mission is None and args.world is None:
@@ -212,6 +222,32 @@ def _validate(args) -> tuple:
         mission = plan(world, vehicle, margin_m=args.margin)
     traj = solve_mission(mission, vehicle)
     return cfg, vehicle, world, mission, traj, save_mission
+
+
+def _split_peers(args) -> dict:
+    """--onboard-netns: check it can work and return each side's IPv4 addresses."""
+    from . import netns
+
+    name = args.onboard_netns
+    bad = lambda why: ConfigError("<command line>", "--onboard-netns", name, why)  # noqa: E731
+    if args.bench:
+        raise bad("a namespace split rehearses the deployment in simulation (not with --bench: "
+                  "on real hosts set ROS_STATIC_PEERS on each side yourself)")
+    if not netns.valid_name(name) or not netns.exists(name):
+        raise bad(f"no such network namespace (ip netns list; 'morpho netns up' creates one)")
+    try:
+        netns.check_usable()
+        onboard, ground = netns.ipv4_addresses(name), netns.ipv4_addresses(None)
+    except netns.NetnsError as exc:
+        raise bad(str(exc)) from None
+    if netns.same_netns(os.getpid(), name):
+        raise bad("the runner itself runs in that namespace: start it in the ground-station namespace "
+                  "(e.g. ip netns exec morpho_ground morpho run --onboard-netns morpho_onboard)")
+    if not onboard:
+        raise bad("the namespace has no IPv4 address to reach it by")
+    if not ground:
+        raise bad("this (ground) namespace has no IPv4 address the onboard side could reach")
+    return {"onboard": onboard, "ground": ground}
 
 
 class Runner:
@@ -232,6 +268,7 @@ class Runner:
         self.failure: str | None = None
         self.interrupted = False
         self.interrupt_requested = False
+        self.split = getattr(args, "split_peers", None)     # --onboard-netns: peer addresses
 
     def log(self, msg: str) -> None:
         line = f"[morpho run] {msg}"
@@ -249,8 +286,15 @@ class Runner:
         env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
         env["PYTHONUNBUFFERED"] = "1"
         env["MORPHO_CONFIG_DIR"] = str(self.cfg)
-        os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "ROS_LOG_DIR",
-                                                 "AMENT_PREFIX_PATH")})
+        keys = ["ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "ROS_LOG_DIR", "AMENT_PREFIX_PATH"]
+        if self.split:
+            from .netns import dds_env
+
+            # the ground side (this runner and its nodes) reaches the onboard side, and back
+            self.onboard_env = dict(env, **dds_env(self.split["ground"]))
+            env.update(dds_env(self.split["onboard"]))
+            keys += ["ROS_STATIC_PEERS", "FASTDDS_BUILTIN_TRANSPORTS"]
+        os.environ.update({k: env[k] for k in keys})
         return env
 
     def start_ros(self) -> None:
@@ -295,6 +339,13 @@ class Runner:
             last = self.recorder.last_rx_wall.get(topic) if topic else None
             if last is not None and now - last > self.silence_s:
                 cause = ""
+                silent = self.onboard_silent_s() if p.spec.host == "onboard" else None
+                if silent is not None and silent > self.silence_s:
+                    raise RunFailure(
+                        f"onboard side unreachable: nothing from any onboard node ({', '.join(q.spec.name for q in self.procs if q.spec.host == 'onboard')}) "
+                        f"for {silent:.1f} s while their processes run: the link between the ground station and "
+                        f"network namespace '{self.args.onboard_netns}' is down (node '{p.spec.name}' stopped "
+                        f"publishing {topic})")
                 px4 = self.state["px4"]
                 if p.spec.name == "px4_bridge" and px4.get("link") in ("lost", "never") or (
                         p.spec.name == "px4_bridge" and float(px4.get("heartbeat_age_s", 0.0) or 0.0) > 1.0):
@@ -317,11 +368,27 @@ class Runner:
 
     def start_graph(self, env: dict) -> None:
         ports = {"px4": _free_udp_port(), "onboard": _free_udp_port()}
+        if self.split:
+            self.log(f"split deployment: onboard nodes in network namespace '{self.args.onboard_netns}' "
+                     f"({', '.join(self.split['onboard'])}), ground nodes here ({', '.join(self.split['ground'])}); "
+                     f"DDS over UDP with static peers")
         for spec in build_specs(self.args, self.run_dir, self.cfg, self.mission_path, ports):
-            self.log(f"starting {spec.name}")
-            p = Process(spec, self.run_dir, env, use_sim_time=not self.args.bench)
-            self.procs.append(p)
+            onboard = bool(self.split) and spec.host == "onboard"
+            self.log(f"starting {spec.name}" + (" (onboard)" if onboard else ""))
+            if onboard:
+                from .netns import exec_prefix, same_netns
+
+                p = Process(spec, self.run_dir, self.onboard_env, use_sim_time=not self.args.bench,
+                            prefix=exec_prefix(self.args.onboard_netns))
+                self.procs.append(p)
+                self._check_in_netns(p, same_netns)
+            else:
+                p = Process(spec, self.run_dir, env, use_sim_time=not self.args.bench)
+                self.procs.append(p)
+            t_start = time.monotonic()
             self.wait_ready(p, timeout=45.0)
+            if self.split:
+                self.log(f"{spec.name} discovered after {time.monotonic() - t_start:.2f} s")
         self.log("all nodes up; waiting for the MAVLink link")
         deadline = time.monotonic() + 30.0
         while self.state["px4"].get("link") != "up":
@@ -331,6 +398,30 @@ class Runner:
                 raise RunFailure("no MAVLink heartbeat from the flight controller within 30 s "
                                  f"(px4 status: {self.state['px4'] or 'none'})")
         self.log("MAVLink heartbeat seen" + ("" if self.args.bench else "; the bridge arms and enters OFFBOARD"))
+
+    def _check_in_netns(self, p: Process, same_netns) -> None:
+        """The process really is in the onboard namespace (``ip netns exec`` execs in place)."""
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline:
+            if same_netns(p.proc.pid, self.args.onboard_netns):
+                self.log(f"{p.spec.name} (pid {p.proc.pid}) runs in network namespace '{self.args.onboard_netns}'")
+                return
+            if not p.alive():
+                break
+            time.sleep(0.02)
+        raise RunFailure(f"node '{p.spec.name}' did not start in network namespace "
+                         f"'{self.args.onboard_netns}'; last lines of {p.log_path}:\n{p.tail()}")
+
+    def onboard_silent_s(self) -> float | None:
+        """Split deployment: seconds since the ground last heard any onboard node (None: not
+        split, or nothing heard yet)."""
+        if not self.split:
+            return None
+        topics = [p.spec.watch_topic for p in self.procs if p.spec.host == "onboard" and p.spec.watch_topic]
+        topics.append("/morpho/px4/status")
+        last = [self.recorder.last_rx_wall.get(t) for t in topics]
+        last = [t for t in last if t is not None]
+        return time.monotonic() - max(last) if last else None
 
     # --- the flight ----------------------------------------------------------------------
 
@@ -398,6 +489,15 @@ class Runner:
             return
         from std_srvs.srv import Trigger
 
+        silent = self.onboard_silent_s()
+        if silent is not None and silent > self.silence_s:
+            # the ground cannot command anything: the onboard failsafe (the attitude
+            # controller's damped descent) has to bring the vehicle down on its own
+            grace = 15.0 / self.args.speed + 3.0
+            self.log(f"landing: the onboard side is out of reach ({silent:.1f} s of silence); leaving the "
+                     f"vehicle {grace:.0f} s to its onboard failsafe before stopping the nodes")
+            self.spin(grace)
+            return
         self.log("landing")
         client = self.node.create_client(Trigger, "/morpho/px4/land")
         if client.wait_for_service(timeout_sec=2.0):

@@ -93,11 +93,11 @@ class AttitudeControllerNode(Node):
 
     def on_imu(self, msg) -> None:
         try:
-            _, q, w, a = convert.imu_from_msg(msg)
+            stamp, q, w, a = convert.imu_from_msg(msg)
         except convert.NonFiniteMessage as exc:
             self.get_logger().warn(f"IMU rejected: {exc}", throttle_duration_sec=1.0)
             return
-        self.loop.on_imu(self.now_s(), q, w, a)
+        self.loop.on_imu(self.now_s(), q, w, a, stamp_s=stamp)
 
     def on_fold(self, msg) -> None:
         try:

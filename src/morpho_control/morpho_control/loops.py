@@ -112,7 +112,8 @@ class AttitudeLoop:
     * no attitude setpoint yet: no output; one older than ``setpoint_timeout_s``: the safe
       output, a damped descent: level at the current body yaw, with the thrust that brings
       the vertical speed to ``failsafe_descent_mps`` (estimated by integrating the IMU's
-      specific force from the moment the setpoints stopped; without accelerometer data,
+      specific force from the moment the setpoints stopped, every sample once over its
+      own interval, so that the landing shock is never skipped; without accelerometer data,
       ``failsafe_thrust_fraction`` of the weight), and idle thrust after
       ``failsafe_idle_after_s`` (on the ground by then; PX4's land detector disarms);
     * ``allocation`` mode outputs B(0) T_alloc, the wrench PX4's fixed alpha = 0 mixer
@@ -134,6 +135,7 @@ class AttitudeLoop:
         self.failsafe_idle_after_s = failsafe_idle_after_s
         self.failsafe_since: float | None = None
         self.vz_est_mps = 0.0   # vertical speed (NED, down +) integrated during the failsafe
+        self._vz_int_t: float | None = None   # time of the last IMU sample integrated into it
         self.imu = None         # (rx_t, quat_fc_xyzw, omega_fc_frd, accel_fc_frd or None)
         self.setpoint = None    # (rx_t, R_des, f_des_over_m)
         self.alpha_rad = 0.0
@@ -141,9 +143,23 @@ class AttitudeLoop:
         self.in_failsafe = False
         self.events: list[str] = []
 
-    def on_imu(self, t: float, quat_fc_xyzw, omega_fc_frd, accel_fc_frd=None) -> None:
+    def on_imu(self, t: float, quat_fc_xyzw, omega_fc_frd, accel_fc_frd=None,
+               stamp_s: float | None = None) -> None:
+        """One IMU sample received at ``t``; ``stamp_s`` its measurement time (default ``t``)."""
         accel = None if accel_fc_frd is None else np.asarray(accel_fc_frd, float)
         self.imu = (t, np.asarray(quat_fc_xyzw, float), np.asarray(omega_fc_frd, float), accel)
+        if self.in_failsafe and accel is not None:
+            self._integrate_vz(t if stamp_s is None else float(stamp_s), quat_xyzw_to_R(self.imu[1]), accel)
+
+    def _integrate_vz(self, t_sample: float, R_fc: np.ndarray, accel_fc_frd: np.ndarray) -> None:
+        """vz_est += a_down dt over the interval since the previous sample (at most 50 ms: a
+        gap in the IMU stream is not integrated as if the last reading had lasted)."""
+        v = self.ctrl.vehicle
+        a_down = float((R_fc @ accel_fc_frd)[2]) + v.gravity_mps2   # specific force + gravity, NED
+        if self._vz_int_t is not None:
+            dt = min(max(t_sample - self._vz_int_t, 0.0), 0.05)
+            self.vz_est_mps += a_down * dt
+        self._vz_int_t = t_sample
 
     def on_setpoint(self, t: float, R_des, f_des_over_m_ned) -> None:
         self.setpoint = (t, np.asarray(R_des, float), np.asarray(f_des_over_m_ned, float))
@@ -166,9 +182,6 @@ class AttitudeLoop:
             return R_des, np.array([0.0, 0.0, -1e-3 * v.weight_n])
         if accel_fc_frd is None:
             return R_des, np.array([0.0, 0.0, -self.failsafe_thrust_fraction * v.weight_n])
-        # specific force in the world plus gravity = acceleration (NED, down +)
-        a_down = float((R_fc @ accel_fc_frd)[2]) + v.gravity_mps2
-        self.vz_est_mps += a_down * self.dt
         a_cmd = self.failsafe_gain_1_s * (self.failsafe_descent_mps - self.vz_est_mps)
         up = v.mass_kg * (v.gravity_mps2 - a_cmd)
         up = min(max(up, 0.5 * v.weight_n), 1.3 * v.weight_n)
@@ -189,6 +202,7 @@ class AttitudeLoop:
                 self.events.append(f"{t:.3f}: attitude setpoint stale, safe output (damped descent)")
                 self.failsafe_since = t
                 self.vz_est_mps = 0.0
+                self._vz_int_t = None
             self.in_failsafe = True
             R_des, f_des = self.safe_setpoint(t, R_fc, accel)
         if self.armed is False:

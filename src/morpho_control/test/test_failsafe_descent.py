@@ -28,6 +28,7 @@ def fly_failsafe(alpha, with_accel=True, seconds=6.0):
     mixer = Px4Mixer(V)
     loop.on_setpoint(0.0, np.eye(3), np.array([0.0, 0.0, -V.gravity_mps2]))   # last setpoint at t = 0
     vz_max, touchdown_speed, t = 0.0, None, 0.0
+    plant.lift_after_touchdown_m = 0.0
     thrusts = plant.state.rotor_thrusts_n
     while t < seconds:
         s = plant.imu_sample()
@@ -40,6 +41,8 @@ def fly_failsafe(alpha, with_accel=True, seconds=6.0):
         vz_max = max(vz_max, vz)
         if touchdown_speed is None and plant.state.pos_ned[2] >= -0.005 and z_before < -0.005:
             touchdown_speed = vz
+        if touchdown_speed is not None:
+            plant.lift_after_touchdown_m = max(plant.lift_after_touchdown_m, -plant.state.pos_ned[2])
     return plant, loop, vz_max, touchdown_speed
 
 
@@ -56,3 +59,17 @@ def test_safe_output_is_a_damped_descent(alpha):
 def test_without_accelerometer_it_still_descends_but_faster():
     _, _, vz_max, touchdown = fly_failsafe(0.0, with_accel=False)
     assert touchdown is not None and touchdown > 1.0   # the constant-thrust fallback is harder
+
+
+@pytest.mark.parametrize("alpha", [0.0, math.pi / 2])
+def test_after_touchdown_it_stays_down_until_idle(alpha):
+    # The accelerometer feels the landing shock, so the integrated vertical speed drops to
+    # ~0 at touchdown and the loop asks for less than the weight: the vehicle stays down.
+    # (Before the plant reported the contact impulse to the IMU, the estimate kept the
+    # descent speed, the loop held ~1.0 W on the ground, the accelerometer bias lifted the
+    # vehicle off and the idle step at failsafe_idle_after_s dropped it: impact 1.35 m/s.)
+    plant, loop, _, touchdown = fly_failsafe(alpha, seconds=13.0)
+    assert touchdown is not None and touchdown < 1.0
+    assert plant.lift_after_touchdown_m < 0.01, f"lifted off again by {plant.lift_after_touchdown_m:.3f} m"
+    assert not plant.crashed, plant.crash_reason
+    assert abs(loop.vz_est_mps) < 0.2        # the estimate knows it stopped

@@ -47,6 +47,10 @@ Physics
   spinning). Touching down faster than ``crash_speed_mps`` or tilted more than
   ``crash_tilt_rad`` is a crash; so is any contact of a rotor's envelope disc
   (``geometry.footprint_diameter_m``) with a box of the world. A crashed plant stops.
+  The contact stops the vehicle within one step; the accelerometer feels that impulse:
+  :meth:`specific_force_frd` reports it averaged over the time since the previous read
+  (as an IMU that integrates delta-velocity over its sample interval does), so a landing
+  shows as the shock it is, whatever the IMU rate.
 
 The wrench and inertia depend on alpha only; they are tabulated over the fold range at
 construction (1025 points over [alpha_min, alpha_max], linear interpolation: relative
@@ -288,6 +292,8 @@ class Plant:
         self.on_ground = bool(self.ground and p[2] >= 0.0)
         self.max_impact_speed = 0.0
         self.last_impact_speed = 0.0
+        self._contact_dv_ned = np.zeros(3)     # velocity the ground took away since the last read
+        self._sf_read_t = self.t
         self._ext_cache = None
 
     def hover_thrusts(self, alpha_rad: float | None = None) -> np.ndarray:
@@ -357,9 +363,14 @@ class Plant:
         if self.drag is not None:
             F_ext += self.drag.force_ned(v, total_wind(self.disturbances, self.t, self.y[0:3]))
         F_ext += total_force_torque(self.disturbances, self.t, self.y[0:3], R)[0]
+        shock = np.zeros(3)
+        if np.any(self._contact_dv_ned):   # a touchdown since the last read: its impulse / interval
+            shock = R.T @ (self._contact_dv_ned / max(self.t - self._sf_read_t, 1e-6))
+            self._contact_dv_ned = np.zeros(3)
+        self._sf_read_t = self.t
         if self.on_ground:      # resting on the ground: the contact force holds the weight
-            return R.T @ np.array([0.0, 0.0, -self.g])
-        return (f_body + R.T @ F_ext) / self.mass
+            return R.T @ np.array([0.0, 0.0, -self.g]) + shock
+        return (f_body + R.T @ F_ext) / self.mass + shock
 
     def imu_sample(self, imu=None):
         """One sample of the flight controller's IMU (attitude estimate, gyro, accel in the
@@ -509,6 +520,8 @@ class Plant:
                 self.crashed = True
                 self.crash_reason = (f"ground impact at {speed:.2f} m/s, tilt "
                                      f"{math.degrees(tilt):.0f} deg")
+        if not self.on_ground:      # the impact (resting contact is the weight branch of specific_force_frd)
+            self._contact_dv_ned -= np.array([y[3], y[4], max(y[5], 0.0)])
         self.on_ground = True
         # unilateral contact: no penetration, no sliding, no spinning
         y[2] = 0.0

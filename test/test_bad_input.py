@@ -276,6 +276,7 @@ def test_bad_world_field(path, value, field, shown, tmp_path):
 
 def _flag_cases():
     from morpho_bringup.bag_cli import main as bag
+    from morpho_bringup.netns import main as netns
     from morpho_bringup.runner import main as run
     from morpho_model.design_cli import main as design
     from morpho_trajectory.cli import plan_main as plan
@@ -321,6 +322,16 @@ def _flag_cases():
         (run, ["--mission", h, "--fault-file", "{tmp}/nope.yaml", "--out", "{tmp}/run"], ["{tmp}/nope.yaml"]),
         (run, ["--mission", h, "--bench", "--fault", "mocap_dropout@5:1.5", "--out", "{tmp}/run"],
          ["--fault", "needs the simulator"]),
+        (run, ["--mission", h, "--onboard-netns", "no_such_ns_x", "--out", "{tmp}/run"],
+         ["--onboard-netns", "no_such_ns_x", "no such network namespace"]),
+        (run, ["--mission", h, "--onboard-netns", "../etc", "--out", "{tmp}/run"], ["--onboard-netns", "../etc"]),
+        (run, ["--mission", h, "--bench", "--onboard-netns", "x", "--out", "{tmp}/run"],
+         ["--onboard-netns", "not with --bench"]),
+        (netns, ["cut", "--ground", "no_such_g", "--onboard", "no_such_o"], ["no_such_g"]),
+        (netns, ["up", "--ground", "a b", "--onboard", "o"], ["'a b'"]),
+        (netns, ["up", "--ground", "g_x", "--onboard", "o_x", "--onboard-addr", "10.9.9.9"],
+         ["10.251.0.1", "10.9.9.9", "share"]),
+        (netns, ["explode"], ["invalid choice: 'explode'"]),
         (bag, [], ["required: cmd"]),
         (bag, ["info"], ["required: bag"]),
         (bag, ["info", "{tmp}/nope"], ["{tmp}/nope", "does not exist"]),

@@ -84,16 +84,20 @@ def create_pair(pair: SplitPair) -> None:
     """Create both namespaces, the veth pair and the addresses; bring every link up.
 
     A half-made pair (a step failed) is removed again before the error is raised."""
-    check_usable()
     for name in (pair.ground, pair.onboard):
         if not valid_name(name):
             raise NetnsError(f"namespace name {name!r}: use 1-32 letters, digits, '_', '.', '-'")
         if exists(name):
             raise NetnsError(f"namespace {name!r} already exists (morpho netns down first)")
-    net = ipaddress.ip_interface(f"{pair.ground_addr}/{pair.prefix_len}").network
-    if ipaddress.ip_address(pair.onboard_addr) not in net or pair.onboard_addr == pair.ground_addr:
+    try:
+        net = ipaddress.ip_interface(f"{pair.ground_addr}/{pair.prefix_len}").network
+        onboard_ip = ipaddress.ip_address(pair.onboard_addr)
+    except ValueError as exc:
+        raise NetnsError(f"bad address: {exc}") from None
+    if onboard_ip not in net or pair.onboard_addr == pair.ground_addr:
         raise NetnsError(f"addresses {pair.ground_addr} and {pair.onboard_addr} must differ and share "
                          f"one /{pair.prefix_len} network")
+    check_usable()
     try:
         _ip("netns", "add", pair.ground)
         _ip("netns", "add", pair.onboard)
@@ -192,10 +196,10 @@ def main(argv: list[str] | None = None) -> int:
             delete_pair(pair)
             print(f"{pair.ground}, {pair.onboard}: removed")
         else:
-            check_usable()
             for name in (pair.ground, pair.onboard):
                 if not exists(name):
                     raise NetnsError(f"namespace {name!r} does not exist (morpho netns up first)")
+            check_usable()
             if args.action in ("cut", "restore"):
                 set_link(pair, up=args.action == "restore")
             state = _ip("-n", pair.onboard, "-o", "link", "show", "dev", pair.onboard_dev).stdout

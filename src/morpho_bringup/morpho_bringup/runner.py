@@ -5,6 +5,11 @@ parameter file, waits for each to be ready, shows progress, supervises (a node t
 or stops publishing ends the run with a message naming it and the tail of its log), and
 shuts down in order (land first when flying). It records every /morpho/* and /mocap/*
 topic into ``<run>/bag`` and writes ``metrics.json`` and plots when the run ends.
+
+``--onboard-netns NAME`` rehearses the split deployment: the simulator, px4_bridge and
+attitude_controller start in network namespace NAME (the onboard computer), the runner and
+the other nodes stay here (the ground station), DDS crosses between them over UDP with
+static peers (:mod:`morpho_bringup.netns`, docs/split-deployment.md).
 """
 from __future__ import annotations
 
@@ -173,7 +178,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="split deployment rehearsal (simulation, root): start the simulator, px4_bridge "
                          "and attitude_controller in network namespace NAME (the onboard computer); the "
                          "runner and the other nodes stay in this one (the ground station). DDS crosses "
-                         "over UDP with static peers; see 'morpho netns --help' and docs/failure-modes.md")
+                         "over UDP with static peers; see 'morpho netns --help' and docs/split-deployment.md")
     # fault injection (morpho_sim.faults, docs/failure-modes.md); times: seconds after arming
     ap.add_argument("--fault", action="append", default=[], metavar="SPEC",
                     help="inject a fault into the simulator (repeatable): KIND@START[:DURATION][,KEY=VALUE]..., "

@@ -49,12 +49,14 @@ def test_mocap_dropout_beyond_stale_descends_then_recovers(alpha):
 
 
 def test_mocap_lost_for_good_lands_softly():
-    r, o, _ = fly("hover", 0.0, ["mocap_dropout@3"], 9.0)
+    r, o, _ = fly("hover", 0.0, ["mocap_dropout@3"], 15.0)
     # the damped descent (0.5 m/s from the IMU) reaches the ground in ~2.6 s; measured
     # touchdown 0.45-0.52 m/s (seeds 0-2); the plant's crash threshold is 1 m/s
     assert not o["crashed"], o["crash_reason"]
     assert 0.0 < o["ground_impact_speed_mps"] < 0.8
-    assert r.pos_ned[-1, 2] == pytest.approx(0.0, abs=1e-6)       # on the ground
+    # and it stays down, through the idle step at failsafe_idle_after_s (10 s) as well
+    down = np.flatnonzero(r.pos_ned[:, 2] >= -1e-6)
+    assert len(down) and np.all(r.pos_ned[down[0]:, 2] >= -0.01)
     assert r.safe_output[-1] and o["max_tilt_deg"] < 3.0
 
 

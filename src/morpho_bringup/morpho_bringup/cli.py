@@ -7,6 +7,7 @@ Each subcommand lives in the package that owns it and is imported only when used
 from __future__ import annotations
 
 import importlib
+import importlib.util
 import sys
 
 #: subcommand -> (module, function, one-line help)

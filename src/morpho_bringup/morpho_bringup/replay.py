@@ -1125,7 +1125,7 @@ class TrajectoryModel:
         if params["alpha_rad"] >= 0.0:
             mission = mission.with_default_alpha(params["alpha_rad"])
         self.mission = mission
-        _, alphas = resolved_yaw_alpha(mission, mission.alpha_rad or 0.0)
+        _, alphas = resolved_yaw_alpha(mission, vehicle.fold.alpha_min_rad)
         self.alpha0 = float(alphas[0])
 
     def trajectory(self, pos_ned):
@@ -1133,7 +1133,7 @@ class TrajectoryModel:
         from morpho_trajectory.trajectory import solve_mission
 
         m = with_takeoff(self.mission, np.asarray(pos_ned, float), self.params["takeoff_speed_mps"],
-                         self.params["takeoff_min_time_s"])
+                         self.params["takeoff_min_time_s"], self.vehicle.fold.alpha_min_rad)
         return solve_mission(m, self.vehicle)
 
     def takeoff_duration(self, pos_ned) -> float:
@@ -1141,7 +1141,7 @@ class TrajectoryModel:
         from morpho_trajectory.takeoff import with_takeoff
 
         m = with_takeoff(self.mission, np.asarray(pos_ned, float), self.params["takeoff_speed_mps"],
-                         self.params["takeoff_min_time_s"])
+                         self.params["takeoff_min_time_s"], self.vehicle.fold.alpha_min_rad)
         return float(m.waypoints[1].t)
 
     @staticmethod

@@ -7,9 +7,11 @@ X geometry, so in ``allocation`` mode the node publishes the wrench *PX4 must be
 for* to produce the allocated rotor thrusts, B(0) T_alloc, and says so in the log.
 
 Safety: a non-finite input is rejected and logged. When the attitude setpoint is older
-than ``setpoint_timeout_s`` the node outputs the defined safe wrench: level attitude at
-the current yaw with ``failsafe_thrust_fraction`` of hover thrust (a slow descent); when
-the IMU is stale it publishes nothing (the bridge then stops forwarding and lands).
+than ``setpoint_timeout_s`` the node outputs the defined safe wrench (:class:`morpho_control.loops.AttitudeLoop`):
+level attitude at the current yaw, with the thrust that holds a ``failsafe_descent_mps``
+descent estimated from the integrated accelerometer (``failsafe_thrust_fraction`` of hover
+thrust only when the IMU carries no acceleration), idle after ``failsafe_idle_after_s``;
+when the IMU is stale it publishes nothing (the bridge then stops forwarding and lands).
 """
 from __future__ import annotations
 

@@ -5,7 +5,8 @@ capture cameras" (section III-A). This is the functional core of the ``state_est
 node (and of the simulator's closed loop):
 
 * position/velocity: a per-axis constant-velocity Kalman filter (discrete white-noise
-  acceleration of 1 sigma ``accel_noise_mps2`` per interval, measurement noise ``pos_noise_m``); the three axes share one 2x2
+  acceleration: a constant acceleration of 1 sigma ``accel_noise_mps2`` over each
+  interval, measurement noise ``pos_noise_m``); the three axes share one 2x2
   covariance. The filter runs in measurement time; :meth:`MocapEstimator.estimate`
   extrapolates to the asked time (latency compensation, coasting through dropouts) and
   the position variance grows while it does;
@@ -21,9 +22,7 @@ node (and of the simulator's closed loop):
 * body rates from successive attitudes, omega = log(R_prev^T R)/dt, first-order filtered
   with ``omega_filter_tau_s``.
 
-NOTE: this file was reconstructed by the simulation engineer after an accidental
-overwrite; it is written to the API and tests of the state-estimator engineer
-(test/test_estimator.py, state_estimator_node.py).
+Tests: src/morpho_control/test/test_estimator.py; the node: state_estimator_node.py.
 """
 from __future__ import annotations
 
@@ -47,7 +46,7 @@ STATUS_FROZEN = "frozen"
 @dataclass(frozen=True)
 class EstimatorParams:
     pos_noise_m: float = 0.002          # mocap position noise, 1 sigma
-    accel_noise_mps2: float = 4.0       # process noise: white acceleration (1 sigma density)
+    accel_noise_mps2: float = 4.0       # process noise: 1 sigma acceleration, constant over each interval
     gate_sigma: float = 6.0             # outlier gate, innovation standard deviations
     jump_m: float = 0.15                # never reject a sample closer than this to the prediction
     reinit_after: int = 10              # consecutive outliers before re-initialising

@@ -75,7 +75,7 @@ class BridgeConfig:
     rates_kp_yaw: float = 2.8
     rates_max_roll_pitch_rad_s: float = math.radians(220.0)
     rates_max_yaw_rad_s: float = math.radians(200.0)
-    invert_yaw_control: bool = False          # PX4 runs the stock quad_x mixer (default spins)
+    invert_yaw_control: bool = False          # true for PX4's stock quad_x mixer (its spins are the vehicle's reversed); false: a mixer with the vehicle's spins (and the simulated PX4)
 
     def __post_init__(self):
         if self.setpoint_mode not in SETPOINT_MODES:

@@ -113,7 +113,7 @@ def adaptation_factors(alpha_rad, vehicle: Vehicle, *, pitch: str = "consistent"
     k_roll = I_x(A)/I_x(A0) * tau_x(A0)/tau_x(A) and likewise for pitch, with A0 = pi/4.
     ``pitch='consistent'`` (default) uses :func:`tau_y_consistent`, the sign a physical
     vehicle has; it is also the one that reproduces the paper's own statement that the
-    pitch gains stay "almost constant" (1.00-1.08 over alpha, against 1.00-1.36 with
+    pitch gains stay "almost constant" (1.00-1.09 over alpha, against 1.00-1.36 with
     eq. (7) as printed). ``pitch='paper'`` uses eq. (7) as printed.
     """
     if pitch not in ("paper", "consistent"):

@@ -1,4 +1,4 @@
-"""Alpha geometry, inertia, eq. (6)-(7), adaptation (eq. 26) and B(alpha) against the paper."""
+"""Alpha geometry, inertia, eq. (6)-(7), adaptation (eq. 25; eq. 26 in the issue numbering) and B(alpha) against the paper."""
 import math
 from dataclasses import replace
 

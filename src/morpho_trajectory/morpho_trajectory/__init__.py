@@ -4,5 +4,7 @@ Pure numpy/scipy modules (no rclpy): ``mission`` (mission files), ``polynomial``
 minimum-derivative solve), ``trajectory`` (solve_mission, sampling), ``fold`` (alpha(t)),
 ``flatness`` (attitude and feed-forward body rates), ``feasibility`` (vehicle limits),
 ``world`` and ``clearance`` (obstacles, the real footprint), ``planner`` (narrow-gap
-planning), ``plots`` and ``cli`` (``morpho traj`` / ``morpho plan``). See docs/trajectory.md.
+planning), ``safety`` (the pre-flight clearance check), ``takeoff`` (the take-off segment),
+``plots`` and ``cli`` (``morpho traj`` / ``morpho plan``). The one ROS module is
+``trajectory_generator_node``. See docs/trajectory.md.
 """

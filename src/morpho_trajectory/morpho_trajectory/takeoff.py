@@ -8,16 +8,19 @@ import numpy as np
 from .mission import Mission, Waypoint, resolved_yaw_alpha
 
 
-def with_takeoff(mission: Mission, pos_ned, takeoff_speed_mps: float, min_time_s: float) -> Mission:
+def with_takeoff(mission: Mission, pos_ned, takeoff_speed_mps: float, min_time_s: float,
+                 alpha_default_rad: float = 0.0) -> Mission:
     """The mission with a first segment from ``pos_ned`` to its first waypoint.
 
     Given waypoint times are shifted by the take-off duration, max(min_time_s, 1.5 d / v).
-    The take-off waypoint keeps the first waypoint's yaw and fold angle.
+    The take-off waypoint keeps the first waypoint's yaw and fold angle (for a mission
+    that sets no alpha at all: ``alpha_default_rad``, the vehicle's ``alpha_min``, as
+    :func:`morpho_trajectory.trajectory.solve_mission` uses).
     """
     first = mission.waypoints[0]
     d = float(np.linalg.norm(np.asarray(first.pos_ned) - np.asarray(pos_ned)))
     t_to = max(min_time_s, 1.5 * d / takeoff_speed_mps)
-    yaw, alpha = resolved_yaw_alpha(mission, mission.alpha_rad or 0.0)
+    yaw, alpha = resolved_yaw_alpha(mission, alpha_default_rad)
     shifted = [replace(w, t=None if w.t is None else w.t + t_to) for w in mission.waypoints]
     if shifted[0].t is None:
         shifted[0] = replace(shifted[0], t=t_to)

@@ -83,7 +83,7 @@ class TrajectoryGeneratorNode(Node):
             if not check.ok:
                 raise ParameterError(self.get_name(), "mission_file", mission_file,
                                      f"unsafe in {world_file}: {check.describe(margin)}")
-        _, alphas = resolved_yaw_alpha(self.mission, self.mission.alpha_rad or 0.0)
+        _, alphas = resolved_yaw_alpha(self.mission, self.vehicle.fold.alpha_min_rad)
         self.alpha0 = float(alphas[0])
         self.state = WAITING
         self.t_start = None
@@ -131,7 +131,8 @@ class TrajectoryGeneratorNode(Node):
             return False, "no /clock yet"
         if self.odom is None:
             return False, "no odometry yet: cannot plan the take-off"
-        mission = with_takeoff(self.mission, self.odom.pos_ned, self.takeoff_speed, self.takeoff_min_s)
+        mission = with_takeoff(self.mission, self.odom.pos_ned, self.takeoff_speed, self.takeoff_min_s,
+                               self.vehicle.fold.alpha_min_rad)
         try:
             trajectory = solve_mission(mission, self.vehicle)
         except (ConfigError, ValueError) as exc:

@@ -28,3 +28,15 @@ def test_short_hop_uses_the_minimum_time():
     m2 = with_takeoff(m, [0.0, 0.0, -1.15], takeoff_speed_mps=0.5, min_time_s=3.0)
     assert m2.waypoints[1].t == pytest.approx(3.0)
     assert m2.waypoints[2].t is None
+
+
+def test_a_mission_without_alpha_takes_off_at_the_given_default():
+    # the node passes the vehicle's alpha_min, as solve_mission resolves an absent alpha;
+    # with the old fallback (0.0) a vehicle whose alpha_min > 0 took off at 0
+    m = mission_from_dict({"order": "snap", "waypoints": [{"pos": [0, 0, -1.0]}, {"pos": [1, 0, -1.0]}]})
+    assert m.alpha_rad is None
+    m2 = with_takeoff(m, [0.0, 0.0, 0.0], takeoff_speed_mps=0.5, min_time_s=3.0, alpha_default_rad=0.2)
+    assert m2.waypoints[0].alpha_rad == pytest.approx(0.2)
+    m3 = with_takeoff(m, [0.0, 0.0, 0.0], takeoff_speed_mps=0.5, min_time_s=3.0,
+                      alpha_default_rad=V.fold.alpha_min_rad)
+    assert m3.waypoints[0].alpha_rad == pytest.approx(V.fold.alpha_min_rad)

@@ -57,3 +57,13 @@ def test_console_scripts_point_at_real_functions(pkg):
     for target in scripts.values():
         module, func = target.split(":")
         assert callable(getattr(importlib.import_module(module), func))
+
+
+@pytest.mark.parametrize("pkg", PACKAGES)
+def test_every_package_has_a_readme_naming_each_module(pkg):
+    readme = SRC / pkg / "README.md"
+    assert readme.exists(), f"{pkg} has no README.md"
+    text = readme.read_text()
+    modules = sorted(p.name for p in (SRC / pkg / pkg).glob("*.py") if p.name != "__init__.py")
+    missing = [m for m in modules if f"`{m}`" not in text]
+    assert not missing, f"{readme} does not describe {missing}"

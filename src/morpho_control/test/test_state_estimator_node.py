@@ -49,6 +49,32 @@ def test_enu_pose_becomes_ned_odometry_and_nan_is_dropped(processes, ros_probe):
     assert "non-finite" in processes.log_text(node)
 
 
+def test_samples_older_than_stale_s_are_not_published(processes, ros_probe):
+    # a mocap whose samples arrive 0.5 s late (> stale_s 0.25): the node must not keep
+    # odometry flowing with them; it reports the mocap stale instead
+    node = processes.start(NODE + ["--ros-args", "-p", "marker_on_lower_arm:=false"], "state_estimator")
+    got = []
+    ros_probe.node.create_subscription(Odometry, "/morpho/odometry", got.append, qos_for("/morpho/odometry"))
+    pub = ros_probe.node.create_publisher(PoseStamped, "/mocap/pose", qos_for("/mocap/pose"))
+    assert ros_probe.spin_until(lambda: pub.get_subscription_count() > 0, 30.0), processes.log_text(node)
+    now = lambda: ros_probe.node.get_clock().now().nanoseconds * 1e-9  # noqa: E731
+    for k in range(60):                                   # 0.5 s of fresh samples: published
+        pub.publish(convert.pose_to_msg(now(), [1e-4 * k, 0.0, 1.0], [0, 0, 0, 1], "world"))   # moving: not frozen
+        ros_probe.spin_for(1 / 120)
+    assert ros_probe.spin_until(lambda: len(got) > 20, 10.0), processes.log_text(node)
+    ros_probe.spin_for(0.5)                               # the watchdog declares them stale
+    got.clear()
+    for k in range(120):                                  # 1 s of samples 0.5 s old
+        pub.publish(convert.pose_to_msg(now() - 0.5, [6e-3 + 1e-4 * k, 0.0, 1.0], [0, 0, 0, 1], "world"))
+        ros_probe.spin_for(1 / 120)
+    ros_probe.spin_for(0.2)
+    assert got == [], f"{len(got)} odometry messages from samples older than stale_s"
+    node.terminate()
+    node.wait(timeout=10)
+    log = processes.log_text(node)
+    assert "old (> stale_s): not published" in log and "mocap status: stale" in log
+
+
 def test_bad_parameter_stops_the_node_naming_it(processes):
     node = processes.start(NODE + ["--ros-args", "-p", "mocap_convention:=zup"], "bad")
     assert node.wait(timeout=30) == 2

@@ -344,8 +344,8 @@ class Runner:
             last = self.recorder.last_rx_wall.get(topic) if topic else None
             if last is not None and now - last > self.silence_s:
                 cause = ""
-                silent = self.onboard_silent_s() if p.spec.host == "onboard" else None
-                if silent is not None and silent > self.silence_s:
+                silent = self.onboard_unreachable() if p.spec.host == "onboard" else None
+                if silent is not None:
                     raise RunFailure(
                         f"onboard side unreachable: nothing from any onboard node ({', '.join(q.spec.name for q in self.procs if q.spec.host == 'onboard')}) "
                         f"for {silent:.1f} s while their processes run: the link between the ground station and "
@@ -428,6 +428,14 @@ class Runner:
         last = [t for t in last if t is not None]
         return time.monotonic() - max(last) if last else None
 
+    def onboard_unreachable(self) -> float | None:
+        """Split deployment: the onboard side's silence [s] if it is unreachable as a whole,
+        else None. All onboard topics stop together when the link goes; the first one to
+        pass ``silence_s`` is checked while the others are a few ms behind it, hence the
+        0.5 s of slack (one node that still publishes means it is not the link)."""
+        silent = self.onboard_silent_s()
+        return silent if silent is not None and silent > self.silence_s - 0.5 else None
+
     # --- the flight ----------------------------------------------------------------------
 
     def fly(self) -> None:
@@ -494,8 +502,8 @@ class Runner:
             return
         from std_srvs.srv import Trigger
 
-        silent = self.onboard_silent_s()
-        if silent is not None and silent > self.silence_s:
+        silent = self.onboard_unreachable()
+        if silent is not None:
             # the ground cannot command anything: the onboard failsafe (the attitude
             # controller's damped descent) has to bring the vehicle down on its own
             grace = 15.0 / self.args.speed + 3.0

@@ -10,3 +10,4 @@
     auto_start: true               # start once PX4 reports armed + OFFBOARD
     takeoff_speed_mps: 0.5
     takeoff_min_time_s: 3.0
+    max_clock_step_s: 0.1          # a longer clock advance between ticks (a stall) pauses the trajectory: flown late, never skipped

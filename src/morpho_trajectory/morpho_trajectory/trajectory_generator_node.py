@@ -31,7 +31,7 @@ from morpho_msgs_py.qos import qos_for
 
 from .mission import load_mission, resolved_yaw_alpha
 from .safety import check_clearance
-from .takeoff import with_takeoff
+from .takeoff import MissionClock, with_takeoff
 from .trajectory import solve_mission
 
 WAITING, RUNNING, COMPLETE = "waiting", "running", "complete"
@@ -50,6 +50,12 @@ class TrajectoryGeneratorNode(Node):
         self.auto_start = declare(self, "auto_start", True, "start once PX4 reports armed + OFFBOARD")
         self.takeoff_speed = declare(self, "takeoff_speed_mps", 0.5, "average speed of the take-off segment [m/s]", lo=0.05, hi=5.0)
         self.takeoff_min_s = declare(self, "takeoff_min_time_s", 3.0, "shortest take-off segment [s]", lo=0.5, hi=60.0)
+        self.max_clock_step_s = declare(self, "max_clock_step_s", 0.1, "a clock advance between two ticks beyond "
+                                        "this counts as one period: after a stall the trajectory is flown late, "
+                                        "never skipped [s]", lo=0.002, hi=5.0)
+        if self.max_clock_step_s < 1.0 / rate:
+            raise ParameterError(self.get_name(), "max_clock_step_s", self.max_clock_step_s,
+                                 f"must be at least one period (1 / rate_hz = {1.0 / rate:.4f} s)")
         try:
             self.vehicle = load_vehicle(vehicle_file or None)
         except ConfigError as exc:
@@ -145,6 +151,8 @@ class TrajectoryGeneratorNode(Node):
                 return False, msg
         self.trajectory = trajectory
         self.t_start = self.now_s()
+        self.clock = MissionClock(self.dt, self.max_clock_step_s)
+        self.clock.start(self.t_start)
         self.state = RUNNING
         msg = f"started: {self.trajectory.duration_s:.1f} s including take-off"
         self.get_logger().info(msg)
@@ -157,7 +165,11 @@ class TrajectoryGeneratorNode(Node):
         if self.state == WAITING:
             self.fold_pub.publish(convert.fold_to_msg(now, self.alpha0, 0.0))
             return
-        t = now - self.t_start
+        t = self.clock.update(now)
+        if self.clock.last_jump_s is not None:
+            self.get_logger().warn(f"clock advanced {self.clock.last_jump_s:.3f} s between two ticks (node stalled "
+                                   f"or catching up): trajectory paused, not skipped; {self.clock.paused_s:.3f} s "
+                                   f"late in all", throttle_duration_sec=1.0)
         if t >= self.trajectory.duration_s and self.state == RUNNING:
             self.state = COMPLETE
             self.get_logger().info("trajectory complete: holding the final point")
@@ -173,7 +185,7 @@ class TrajectoryGeneratorNode(Node):
         if not clock_ready(self):
             return
         now = self.now_s()
-        t = 0.0 if self.t_start is None else now - self.t_start
+        t = 0.0 if self.t_start is None else self.clock.t
         dur = self.trajectory.duration_s
         self.status_pub.publish(status_msg(now, "trajectory_generator", "ok", self.state, {
             "state": self.state, "t_s": f"{min(t, dur):.3f}", "duration_s": f"{dur:.3f}",

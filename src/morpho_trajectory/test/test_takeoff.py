@@ -40,3 +40,36 @@ def test_a_mission_without_alpha_takes_off_at_the_given_default():
     m3 = with_takeoff(m, [0.0, 0.0, 0.0], takeoff_speed_mps=0.5, min_time_s=3.0,
                       alpha_default_rad=V.fold.alpha_min_rad)
     assert m3.waypoints[0].alpha_rad == pytest.approx(V.fold.alpha_min_rad)
+
+
+def test_mission_clock_follows_regular_ticks():
+    from morpho_trajectory.takeoff import MissionClock
+
+    c = MissionClock(0.01, 0.1)
+    c.start(5.0)
+    ts = [c.update(5.0 + 0.01 * k) for k in range(1, 101)]
+    assert ts[-1] == pytest.approx(1.0) and c.paused_s == 0.0 and c.last_jump_s is None
+
+
+def test_mission_clock_flies_late_instead_of_skipping_after_a_stall():
+    from morpho_trajectory.takeoff import MissionClock
+
+    c = MissionClock(0.01, 0.1)
+    c.start(10.0)
+    assert c.update(11.5) == pytest.approx(0.01)        # 1.5 s jump right after the start
+    assert c.last_jump_s == pytest.approx(1.5) and c.paused_s == pytest.approx(1.49)
+    assert c.update(11.51) == pytest.approx(0.02) and c.last_jump_s is None
+    assert c.update(11.59) == pytest.approx(0.10)       # 8 periods late: followed (< max_step)
+    assert c.update(11.58) == pytest.approx(0.10)       # backwards: the trajectory does not go back
+    assert c.update(11.60) == pytest.approx(0.11)
+
+
+def test_mission_clock_rejects_bad_settings_and_use_before_start():
+    from morpho_trajectory.takeoff import MissionClock
+
+    with pytest.raises(ValueError):
+        MissionClock(0.0, 0.1)
+    with pytest.raises(ValueError):
+        MissionClock(0.02, 0.01)
+    with pytest.raises(RuntimeError):
+        MissionClock(0.01, 0.1).update(1.0)

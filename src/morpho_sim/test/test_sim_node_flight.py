@@ -149,7 +149,10 @@ def test_bridge_flies_the_simulated_px4(processes, mode, sim_time):
     f = Flyer(mode, sim_time)
     logs = lambda: processes.log_text(sim) + "\n--- bridge ---\n" + processes.log_text(bridge)  # noqa: E731
     try:
-        assert f.spin(40.0, until=lambda: f.imu is not None and len(f.poses) > 10), logs()
+        # an operator asks for OFFBOARD once the bridge reports the link up (a HEARTBEAT seen:
+        # 1 Hz, while IMU data can arrive up to a second earlier; asking before is refused)
+        assert f.spin(40.0, until=lambda: f.imu is not None and len(f.poses) > 10 and bool(f.status)
+                      and f.status[-1].get("link") == "up"), logs()
         f.flying = True
         off = f.call("/morpho/px4/offboard")
         assert off.success, off.message + logs()

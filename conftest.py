@@ -22,6 +22,19 @@ REPO = Path(__file__).resolve().parent
 _DOMAINS = iter(d for n in range(100) if (d := 1 + (os.getpid() + 7 * n) % 100) != int(os.environ["ROS_DOMAIN_ID"]))
 
 
+def node_log(run_dir: Path, node: str) -> str:
+    """The log of node ``node`` in a ``morpho run`` directory."""
+    return (Path(run_dir) / "logs" / f"{node}.log").read_text(errors="replace")
+
+
+def sim_events(run_dir: Path, pattern: str) -> list[tuple[float, str]]:
+    """(simulated time, text) of the sim node's event lines ("[t=12.345] text") matching ``pattern``."""
+    import re
+
+    return [(float(m.group(1)), m.group(2)) for m in re.finditer(r"\[t=([0-9.]+)\] (.*)", node_log(run_dir, "sim"))
+            if re.search(pattern, m.group(2))]
+
+
 def fresh_domain_env() -> dict:
     """The test environment with a ROS domain no earlier run of this session used.
 

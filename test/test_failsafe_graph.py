@@ -14,14 +14,14 @@ Vehicle-level figures for every fault are in src/morpho_sim/test/test_faults_fli
 (ROS-free, deterministic); the MAVLink faults also in test_failsafe_mavlink.py.
 """
 import json
-import re
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import fresh_domain_env
+from conftest import fresh_domain_env, sim_events
+from conftest import node_log as log
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -47,16 +47,6 @@ def morpho_run(tmp_path, *args, timeout=240):
         subprocess.run([str(Path(sys.prefix, "bin", "fastdds")), "shm", "clean"], capture_output=True,
                        timeout=30)
     return r, out
-
-
-def log(out: Path, node: str) -> str:
-    return (out / "logs" / f"{node}.log").read_text(errors="replace")
-
-
-def sim_events(out: Path, pattern: str) -> list[tuple[float, str]]:
-    """(simulated time, text) of the sim node's event lines matching ``pattern``."""
-    return [(float(m.group(1)), m.group(2)) for m in re.finditer(r"\[t=([0-9.]+)\] (.*)", log(out, "sim"))
-            if re.search(pattern, m.group(2))]
 
 
 def touchdown_after(out: Path, t: float) -> float:

@@ -26,7 +26,8 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import fresh_domain_env
+from conftest import fresh_domain_env, sim_events
+from conftest import node_log as log
 
 from morpho_bringup import netns
 
@@ -64,15 +65,6 @@ def run_cmd(pair, tmp_path, *extra):
         sys.executable, "-m", "morpho_bringup.cli", "run", "--onboard-netns", pair.onboard,
         "--mission", str(mission), "--out", str(out), "--speed", "1", "--no-plots", *extra]
     return cmd, out
-
-
-def log(out: Path, node: str) -> str:
-    return (out / "logs" / f"{node}.log").read_text(errors="replace")
-
-
-def sim_events(out: Path, pattern: str) -> list[tuple[float, str]]:
-    return [(float(m.group(1)), m.group(2)) for m in re.finditer(r"\[t=([0-9.]+)\] (.*)", log(out, "sim"))
-            if re.search(pattern, m.group(2))]
 
 
 UDP_RX = """

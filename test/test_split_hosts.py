@@ -97,9 +97,10 @@ def test_the_pair_is_two_hosts_and_the_cut_separates_them(pair):
     assert netns.ipv4_addresses(pair.ground) == [pair.ground_addr]
     assert netns.ipv4_addresses(pair.onboard) == [pair.onboard_addr]
     assert not netns.same_netns(os.getpid(), pair.onboard)
-    assert udp_across(pair) == "hello"
+    assert udp_across(pair) == "hello" and netns.link_is_up(pair.onboard, pair.onboard_dev)
     netns.set_link(pair, up=False)
     try:
+        assert not netns.link_is_up(pair.onboard, pair.onboard_dev)
         assert udp_across(pair) == "timeout"
     finally:
         netns.set_link(pair, up=True)
@@ -143,7 +144,7 @@ def test_split_flight_discovers_across_the_link_and_flies(pair, tmp_path):
     # the vehicle disarmed; afterwards the runner stops the ground nodes) is at most brief.
     # Brief episodes happen without the split too: the graph keeps ~1.9 of this machine's 2
     # cores busy (measured per process), and a 0.10-0.14 s stall of the position controller
-    # (seen in 2 of 5 split runs and in a normal `make demo`) passes its 0.1 s timeout. A
+    # (seen in 2 of 7 split flights checked and in a normal `make demo`) passes its 0.1 s timeout. A
     # link whose latency reached the timeout would keep it there for most of the flight.
     (t_disarm, _), = sim_events(out, r"^Disarmed")
     att = log(out, "attitude_controller")

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import ipaddress
+import json
 import os
 import re
 import shutil
@@ -125,14 +126,20 @@ def set_link(pair: SplitPair, up: bool) -> None:
     _ip("-n", pair.onboard, "link", "set", pair.onboard_dev, "up" if up else "down")
 
 
+def _link(ns: str, dev: str) -> dict:
+    return json.loads(_ip("-n", ns, "-s", "-j", "link", "show", "dev", dev).stdout)[0]
+
+
 def link_counters(ns: str, dev: str) -> dict:
     """{'rx_bytes', 'tx_bytes', 'rx_packets', 'tx_packets'} of ``dev`` in namespace ``ns``."""
-    r = _ip("-n", ns, "-s", "-j", "link", "show", "dev", dev)
-    import json
-
-    stats = json.loads(r.stdout)[0]["stats64"]
+    stats = _link(ns, dev)["stats64"]
     return {"rx_bytes": stats["rx"]["bytes"], "tx_bytes": stats["tx"]["bytes"],
             "rx_packets": stats["rx"]["packets"], "tx_packets": stats["tx"]["packets"]}
+
+
+def link_is_up(ns: str, dev: str) -> bool:
+    """Is ``dev`` in namespace ``ns`` administratively up (not cut)?"""
+    return "UP" in _link(ns, dev).get("flags", [])
 
 
 def ipv4_addresses(ns: str | None = None) -> list[str]:
@@ -202,9 +209,9 @@ def main(argv: list[str] | None = None) -> int:
             check_usable()
             if args.action in ("cut", "restore"):
                 set_link(pair, up=args.action == "restore")
-            state = _ip("-n", pair.onboard, "-o", "link", "show", "dev", pair.onboard_dev).stdout
             c = link_counters(pair.onboard, pair.onboard_dev)
-            print(f"{pair.onboard}/{pair.onboard_dev}: {'UP' if ',UP' in state or '<UP' in state else 'DOWN'}, "
+            up = link_is_up(pair.onboard, pair.onboard_dev)
+            print(f"{pair.onboard}/{pair.onboard_dev}: {'UP' if up else 'DOWN'}, "
                   f"rx {c['rx_bytes']} B, tx {c['tx_bytes']} B")
     except NetnsError as exc:
         print(f"morpho netns: {exc}", file=sys.stderr)

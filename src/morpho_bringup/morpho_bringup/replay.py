@@ -673,8 +673,8 @@ class AttitudeModel(TimerModel):
 
         try:
             if topic == IMU:
-                _, q, w, a = convert.imu_from_msg(msg)
-                return (q, w, a)
+                stamp, q, w, a = convert.imu_from_msg(msg)
+                return (q, w, a, stamp)
             if topic == ATT_SP:
                 sp = convert.attitude_setpoint_from_msg(msg)
                 return (sp.R_des, sp.f_des_over_m_ned)
@@ -688,7 +688,8 @@ class AttitudeModel(TimerModel):
         if item is None:
             return
         if topic == IMU:
-            core.on_imu(rx_t, *item)
+            q, w, a, stamp = item
+            core.on_imu(rx_t, q, w, a, stamp_s=stamp)     # as the node: the safe output integrates by stamp
         elif topic == ATT_SP:
             core.on_setpoint(rx_t, *item)
         elif topic == FOLD_STATE:

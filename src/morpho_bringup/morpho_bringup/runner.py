@@ -346,11 +346,11 @@ class Runner:
                 cause = ""
                 silent = self.onboard_unreachable() if p.spec.host == "onboard" else None
                 if silent is not None:
+                    onboard = ", ".join(q.spec.name for q in self.procs if q.spec.host == "onboard")
                     raise RunFailure(
-                        f"onboard side unreachable: nothing from any onboard node ({', '.join(q.spec.name for q in self.procs if q.spec.host == 'onboard')}) "
-                        f"for {silent:.1f} s while their processes run: the link between the ground station and "
-                        f"network namespace '{self.args.onboard_netns}' is down (node '{p.spec.name}' stopped "
-                        f"publishing {topic})")
+                        f"onboard side unreachable: nothing from any onboard node ({onboard}) for {silent:.1f} s "
+                        f"while their processes run: the link between the ground station and network namespace "
+                        f"'{self.args.onboard_netns}' is down (node '{p.spec.name}' stopped publishing {topic})")
                 px4 = self.state["px4"]
                 if p.spec.name == "px4_bridge" and px4.get("link") in ("lost", "never") or (
                         p.spec.name == "px4_bridge" and float(px4.get("heartbeat_age_s", 0.0) or 0.0) > 1.0):
@@ -417,23 +417,17 @@ class Runner:
         raise RunFailure(f"node '{p.spec.name}' did not start in network namespace "
                          f"'{self.args.onboard_netns}'; last lines of {p.log_path}:\n{p.tail()}")
 
-    def onboard_silent_s(self) -> float | None:
-        """Split deployment: seconds since the ground last heard any onboard node (None: not
-        split, or nothing heard yet)."""
+    def onboard_unreachable(self) -> float | None:
+        """Split deployment: seconds since the ground last heard any onboard node, if that is
+        long enough to call the onboard side unreachable as a whole; else (or not split) None.
+        All onboard topics stop together when the link goes; the first one to pass
+        ``silence_s`` is checked while the others are a few ms behind it, hence the 0.5 s of
+        slack (one node that still publishes means it is not the link)."""
         if not self.split:
             return None
         topics = [p.spec.watch_topic for p in self.procs if p.spec.host == "onboard" and p.spec.watch_topic]
-        topics.append("/morpho/px4/status")
-        last = [self.recorder.last_rx_wall.get(t) for t in topics]
-        last = [t for t in last if t is not None]
-        return time.monotonic() - max(last) if last else None
-
-    def onboard_unreachable(self) -> float | None:
-        """Split deployment: the onboard side's silence [s] if it is unreachable as a whole,
-        else None. All onboard topics stop together when the link goes; the first one to
-        pass ``silence_s`` is checked while the others are a few ms behind it, hence the
-        0.5 s of slack (one node that still publishes means it is not the link)."""
-        silent = self.onboard_silent_s()
+        last = [t for t in map(self.recorder.last_rx_wall.get, topics + ["/morpho/px4/status"]) if t is not None]
+        silent = time.monotonic() - max(last) if last else None
         return silent if silent is not None and silent > self.silence_s - 0.5 else None
 
     # --- the flight ----------------------------------------------------------------------

@@ -292,7 +292,7 @@ class Plant:
         self.on_ground = bool(self.ground and p[2] >= 0.0)
         self.max_impact_speed = 0.0
         self.last_impact_speed = 0.0
-        self._contact_dv_ned = np.zeros(3)     # velocity the ground took away since the last read
+        self._contact_dv_ned = None            # velocity the ground took away since the last read
         self._sf_read_t = self.t
         self._ext_cache = None
 
@@ -363,14 +363,15 @@ class Plant:
         if self.drag is not None:
             F_ext += self.drag.force_ned(v, total_wind(self.disturbances, self.t, self.y[0:3]))
         F_ext += total_force_torque(self.disturbances, self.t, self.y[0:3], R)[0]
-        shock = np.zeros(3)
-        if np.any(self._contact_dv_ned):   # a touchdown since the last read: its impulse / interval
-            shock = R.T @ (self._contact_dv_ned / max(self.t - self._sf_read_t, 1e-6))
-            self._contact_dv_ned = np.zeros(3)
-        self._sf_read_t = self.t
         if self.on_ground:      # resting on the ground: the contact force holds the weight
-            return R.T @ np.array([0.0, 0.0, -self.g]) + shock
-        return (f_body + R.T @ F_ext) / self.mass + shock
+            f = R.T @ np.array([0.0, 0.0, -self.g])
+        else:
+            f = (f_body + R.T @ F_ext) / self.mass
+        if self._contact_dv_ned is not None:   # a touchdown since the last read: its impulse / interval
+            f = f + R.T @ (self._contact_dv_ned / max(self.t - self._sf_read_t, 1e-6))
+            self._contact_dv_ned = None
+        self._sf_read_t = self.t
+        return f
 
     def imu_sample(self, imu=None):
         """One sample of the flight controller's IMU (attitude estimate, gyro, accel in the
@@ -521,7 +522,8 @@ class Plant:
                 self.crash_reason = (f"ground impact at {speed:.2f} m/s, tilt "
                                      f"{math.degrees(tilt):.0f} deg")
         if not self.on_ground:      # the impact (resting contact is the weight branch of specific_force_frd)
-            self._contact_dv_ned -= np.array([y[3], y[4], max(y[5], 0.0)])
+            dv = -np.array([y[3], y[4], max(y[5], 0.0)])
+            self._contact_dv_ned = dv if self._contact_dv_ned is None else self._contact_dv_ned + dv
         self.on_ground = True
         # unilateral contact: no penetration, no sliding, no spinning
         y[2] = 0.0

@@ -604,6 +604,14 @@ def _heading_path(cand, allowed, start_yaw, lam, dmax):
     return choice, K
 
 
+
+def _false_runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """(first, last) index of every run of False in a boolean array."""
+    bad = ~np.asarray(mask, bool)
+    edges = np.diff(np.concatenate(([False], bad, [False])).astype(np.int8))
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
+    return list(zip(starts.tolist(), ends.tolist()))
+
 def _heading_and_passages(world, curve, z, vehicle, margin, start_yaw, settings):
     """Choose the heading along the curve and the fold each passage needs.
 
@@ -642,19 +650,10 @@ def _heading_and_passages(world, curve, z, vehicle, margin, start_yaw, settings)
         return (f"at ({xy[k, 0]:.2f}, {xy[k, 1]:.2f}) m (gap {_gap_width(world, xy[k], z, float(c[0])) * 1000:.0f} mm "
                 f"between {' and '.join(_nearest_obstacles(world, xy[k], z))})"), 2 * float(c[0])
 
-    allowed = clears(0, K - 1, fold.alpha_min_rad)
+    free_min = clears(0, K - 1, fold.alpha_min_rad)    # (K, C): heading clears unfolded
+    allowed = free_min.copy()
     level = np.zeros(K)
-    cores, k = [], 0
-    free0 = allowed.any(axis=1)
-    while k < K:
-        if free0[k]:
-            k += 1
-            continue
-        j = k
-        while j + 1 < K and not free0[j + 1]:
-            j += 1
-        cores.append((k, j))
-        k = j + 1
+    cores = _false_runs(allowed.any(axis=1))
     ext = int(round(0.4 / step))
     for k0, k1 in cores:
         a, b = max(0, k0 - ext), min(K - 1, k1 + ext)
@@ -684,17 +683,7 @@ def _heading_and_passages(world, curve, z, vehicle, margin, start_yaw, settings)
         prev = prev + math.remainder(raw[k] - prev, math.pi)
         yaw[k] = prev
     # passages: where the chosen heading does not clear unfolded
-    chosen_free0 = clears(0, K - 1, fold.alpha_min_rad)[np.arange(K), choice]
-    runs, k = [], 0
-    while k < K:
-        if chosen_free0[k]:
-            k += 1
-            continue
-        j = k
-        while j + 1 < K and not chosen_free0[j + 1]:
-            j += 1
-        runs.append((k, j))
-        k = j + 1
+    runs = _false_runs(free_min[np.arange(K), choice])
     passages = [_make_passage(world, s, xy, yaw, z, vehicle, need, alphas, k, j) for k, j in runs]
     return s, xy, yaw, passages
 

@@ -51,10 +51,6 @@ class MissionClock:
         self.paused_s = 0.0
         self.last_jump_s: float | None = None
 
-    @property
-    def started(self) -> bool:
-        return self._last is not None
-
     def start(self, now: float) -> None:
         self.t, self._last, self.paused_s, self.last_jump_s = 0.0, float(now), 0.0, None
 

@@ -92,7 +92,7 @@ class TrajectoryGeneratorNode(Node):
         _, alphas = resolved_yaw_alpha(self.mission, self.vehicle.fold.alpha_min_rad)
         self.alpha0 = float(alphas[0])
         self.state = WAITING
-        self.t_start = None
+        self.clock: MissionClock | None = None     # trajectory time, from the start
         self.odom = None
         self.px4 = {}
         self.dt = 1.0 / rate
@@ -150,9 +150,8 @@ class TrajectoryGeneratorNode(Node):
                 self.get_logger().error(msg)
                 return False, msg
         self.trajectory = trajectory
-        self.t_start = self.now_s()
         self.clock = MissionClock(self.dt, self.max_clock_step_s)
-        self.clock.start(self.t_start)
+        self.clock.start(self.now_s())
         self.state = RUNNING
         msg = f"started: {self.trajectory.duration_s:.1f} s including take-off"
         self.get_logger().info(msg)
@@ -185,7 +184,7 @@ class TrajectoryGeneratorNode(Node):
         if not clock_ready(self):
             return
         now = self.now_s()
-        t = 0.0 if self.t_start is None else self.clock.t
+        t = 0.0 if self.clock is None else self.clock.t
         dur = self.trajectory.duration_s
         self.status_pub.publish(status_msg(now, "trajectory_generator", "ok", self.state, {
             "state": self.state, "t_s": f"{min(t, dur):.3f}", "duration_s": f"{dur:.3f}",

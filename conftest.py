@@ -17,6 +17,11 @@ os.environ.setdefault("ROS_DOMAIN_ID", str(60 + os.getpid() % 40))
 os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="morpho_ros_log_"))
 os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
 os.environ.setdefault("MPLBACKEND", "Agg")
+# the stack's Fast DDS profile (20 ms reliable heartbeats), as `morpho run` gives its nodes;
+# Fast DDS reads it once per process, at the first participant, so it is set before any test
+from morpho_bringup.dds_profile import apply_to_this_process  # noqa: E402
+
+apply_to_this_process()
 
 REPO = Path(__file__).resolve().parent
 _DOMAINS = iter(d for n in range(100) if (d := 1 + (os.getpid() + 7 * n) % 100) != int(os.environ["ROS_DOMAIN_ID"]))

@@ -16,7 +16,7 @@ setup(
         # The workspace-level config/ tree is installed into this package's share directory
         # so that `ros2 run` in a colcon install finds vehicles, params, missions and worlds.
         (os.path.join("share", package_name, os.path.dirname(os.path.relpath(path, "../.."))), [path])
-        for path in glob("../../config/**/*.yaml", recursive=True)
+        for path in glob("../../config/**/*.yaml", recursive=True) + glob("../../config/**/*.xml", recursive=True)
     ],
     install_requires=["setuptools"],
     zip_safe=True,

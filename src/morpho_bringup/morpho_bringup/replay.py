@@ -1389,7 +1389,8 @@ MAX_SILENT_TICKS = 25
 
 def replay_dds(bag: str | Path, node: str, *, params_file=None, overrides: dict | None = None,
                tolerances: dict | None = None, t_range=None, timeout_s: float = 60.0,
-               tick_timeout_s: float = 0.5, log_path: str | Path | None = None) -> ReplayReport:
+               tick_timeout_s: float = 0.5, ack_timeout_s: float = 1.0,
+               log_path: str | Path | None = None) -> ReplayReport:
     """Run the real ``node`` process on the bag's inputs over DDS and compare its outputs.
 
     Supported for the timer-driven nodes (position_controller, attitude_controller). The pure
@@ -1398,6 +1399,13 @@ def replay_dds(bag: str | Path, node: str, *, params_file=None, overrides: dict 
     output's stamp, and waits for the node's output before the next tick ("as fast as the
     node keeps up"). Integrators start at zero (a fresh process): use bags that start on the
     ground, before arming (the golden ``hover_a0`` bag does).
+
+    Lock-step needs the inputs in the node's DDS reader queues before ``/clock`` releases its
+    timer: the harness waits, up to ``ack_timeout_s``, until the node has acknowledged them
+    (reliable QoS). Acknowledgements follow the writer's heartbeats, so this process and the
+    node use the stack's Fast DDS profile (20 ms heartbeats, ``config/dds``); with Fast DDS's
+    3 s default a lost sample would hold back the inputs for seconds. Ticks whose inputs were
+    not acknowledged in time are counted in the report's notes.
     """
     if node not in ("position_controller", "attitude_controller"):
         raise ConfigError("<command line>", "--node", node,
@@ -1444,7 +1452,10 @@ def replay_dds(bag: str | Path, node: str, *, params_file=None, overrides: dict 
         args += ["--params-file", str(pfile)]
     for k, v in {**overrides, "use_sim_time": True}.items():
         args += ["-p", f"{k}:={_param_arg(v)}"]
-    env = dict(os.environ)
+    from .dds_profile import apply_to_this_process, with_profile
+
+    apply_to_this_process()   # effective if this process has no DDS participant yet
+    env = with_profile(os.environ)
     # a private DDS domain: no other test's (or a leftover) node on these topics
     import random
 
@@ -1496,6 +1507,8 @@ def replay_dds(bag: str | Path, node: str, *, params_file=None, overrides: dict 
         from rclpy.duration import Duration
 
         silent = 0
+        unacked: list[float] = []       # stamps of ticks whose inputs the node had not acknowledged
+        ack_waits: list[float] = []
         for n, rec in enumerate(outs):
             sent = []
             for t, newest in zip(model.input_topics, alignment.used[n]):
@@ -1503,13 +1516,18 @@ def replay_dds(bag: str | Path, node: str, *, params_file=None, overrides: dict 
                     pubs[t].publish(streams[t][i].raw)
                     sent.append(t)
                 ptrs[t] = max(ptrs[t], newest + 1)
-            # reliable delivery acknowledged (or 10 ms): the inputs sit in the node's reader
-            # queues before the clock does, and its executor takes them before the timer the
-            # clock releases
-            acked_by = time.monotonic() + 0.01
-            while time.monotonic() < acked_by and not all(
-                    pubs[t].wait_for_all_acked(Duration(seconds=0)) for t in set(sent)):
-                executor.spin_once(timeout_sec=0.0005)
+            # reliable delivery acknowledged: the inputs sit in the node's reader queues before
+            # the clock does, and its executor takes them before the timer the clock releases
+            t_sent = time.monotonic()
+            pending = set(sent)
+            while pending and time.monotonic() < t_sent + ack_timeout_s:
+                pending = {t for t in pending if not pubs[t].wait_for_all_acked(Duration(seconds=0))}
+                if pending:
+                    executor.spin_once(timeout_sec=0.0005)
+            if sent:
+                ack_waits.append(time.monotonic() - t_sent)
+            if pending:
+                unacked.append(rec.stamp)
             before = len(got)
             clock_pub.publish(Clock(clock=sec_to_stamp(rec.stamp)))
             end = time.monotonic() + tick_timeout_s
@@ -1544,6 +1562,14 @@ def replay_dds(bag: str | Path, node: str, *, params_file=None, overrides: dict 
         expected = model.decode_output(rec.msg)
         report.add(compare_output(model.output_topic, rec.stamp, expected, by_stamp.get(round(rec.stamp * 1e9)), tol))
     report.alignment = dict(plan.alignment)
+    if ack_waits:
+        report.notes.append(f"input acknowledgement: median {1e3 * float(np.median(ack_waits)):.1f} ms, "
+                            f"max {1e3 * max(ack_waits):.1f} ms over {len(ack_waits)} ticks")
+    if unacked:
+        report.notes.append(f"inputs of {len(unacked)} ticks were not acknowledged by the node within "
+                            f"{ack_timeout_s:g} s (first at t = {unacked[0]:.3f} s): the node may have "
+                            "computed those ticks without them; is a Fast DDS profile with a 3 s "
+                            f"heartbeat in use ({os.environ.get('FASTRTPS_DEFAULT_PROFILES_FILE', 'none')})?")
     report.notes.append(f"node process: {' '.join(args[2:])}")
     return report
 

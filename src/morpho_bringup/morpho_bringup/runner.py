@@ -30,6 +30,8 @@ from pathlib import Path
 from morpho_model.config import ConfigError
 from morpho_model.paths import config_dir
 
+from .dds_profile import USER_VARS, with_profile
+
 EXIT_OK, EXIT_FAIL, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
@@ -291,7 +293,9 @@ class Runner:
         env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
         env["PYTHONUNBUFFERED"] = "1"
         env["MORPHO_CONFIG_DIR"] = str(self.cfg)
+        env = with_profile(env, self.cfg)   # 20 ms reliable heartbeats (config/dds), unless the user has a profile
         keys = ["ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "ROS_LOG_DIR", "AMENT_PREFIX_PATH"]
+        keys += [k for k in USER_VARS if k in env]
         if self.split:
             from .netns import dds_env
 

@@ -144,15 +144,22 @@ def test_split_flight_discovers_across_the_link_and_flies(pair, tmp_path):
     # the vehicle disarmed; afterwards the runner stops the ground nodes) is at most brief.
     # Brief episodes happen without the split too: the graph keeps ~1.9 of this machine's 2
     # cores busy (measured per process), and a 0.10-0.14 s stall of the position controller
-    # (seen in 2 of 7 split flights checked and in a normal `make demo`) passes its 0.1 s timeout. A
-    # link whose latency reached the timeout would keep it there for most of the flight.
+    # (seen in 2 of 7 split flights checked and in a normal `make demo`) passes its 0.1 s timeout;
+    # how many such stalls a flight has depends on the machine's load (a fresh-clone run had
+    # four, 4-44 ms each). A link whose latency reached the timeout would keep the safe output
+    # on for most of the flight, so the bound is on each episode's length and on the share of
+    # the flight spent in them, not on their number.
     (t_disarm, _), = sim_events(out, r"^Disarmed")
+    (t_armed, _), = sim_events(out, r"^Armed")
     att = log(out, "attitude_controller")
     starts = [float(t) for t in re.findall(r"\]: ([0-9.]+): attitude setpoint stale", att)]
     ends = [float(t) for t in re.findall(r"\]: ([0-9.]+): setpoints back", att)]
     episodes = [(a, min([b for b in ends if b > a], default=t_disarm)) for a in starts if a < t_disarm]
     print("safe-output episodes in flight [s]:", episodes)
-    assert len(episodes) <= 3 and all(b - a < 0.5 for a, b in episodes), episodes   # seen: 0.06-0.23 s
+    in_safe_output = sum(b - a for a, b in episodes)
+    print(f"in safe output {in_safe_output:.3f} s of {t_disarm - t_armed:.1f} s armed")
+    assert all(b - a < 0.5 for a, b in episodes), episodes      # seen: 0.004-0.23 s
+    assert in_safe_output < 0.05 * (t_disarm - t_armed), episodes
     assert "stale" not in log(out, "px4_bridge")
     m = json.loads((out / "metrics.json").read_text())
     assert m["mission"]["completed"] and m["failure"] is None
@@ -191,9 +198,10 @@ def test_link_cut_the_onboard_side_fails_safe(pair, tmp_path):
 
     # the onboard side: the attitude controller's damped descent, a soft touchdown, down for good
     att = log(out, "attitude_controller")
-    fs = re.search(r"\]: ([0-9.]+): attitude setpoint stale, safe output \(damped descent\)", att)
+    # the last episode is the cut's (it never ends); brief CPU-stall episodes may come before
+    fs = re.findall(r"\]: ([0-9.]+): attitude setpoint stale, safe output \(damped descent\)", att)
     assert fs, att[-2000:]
-    t_fs = float(fs.group(1))
+    t_fs = float(fs[-1])
     touchdowns = [(t, float(s.split()[2])) for t, s in sim_events(out, "^touchdown at") if t > t_fs]
     assert len(touchdowns) == 1, touchdowns           # and no lift-off afterwards
     t_td, speed = touchdowns[0]

@@ -24,6 +24,16 @@ from morpho_bringup.dds_profile import apply_to_this_process  # noqa: E402
 apply_to_this_process()
 
 REPO = Path(__file__).resolve().parent
+
+#: simulated seconds per wall second for the tests that fly the whole graph (`morpho run
+#: --speed`). At speed 1 the graph keeps about 1.9 of a 2-core machine's cores busy, so a
+#: busy neighbour (another process, or the host of a virtual machine) starves it. On a
+#: starved run of this machine the gap course crashed on take-off: IMU gaps up to 96 ms,
+#: wrench setpoints at 119-128 Hz instead of 250. At 0.7 the same machine, minutes later,
+#: flew it with wrench setpoints at 220 Hz. Every node runs on the simulated clock, so the
+#: graph's CPU demand scales with the speed. MORPHO_TEST_SPEED overrides it (e.g. 1 on a
+#: machine with cores to spare).
+GRAPH_SPEED = os.environ.get("MORPHO_TEST_SPEED", "0.7")
 _DOMAINS = iter(d for n in range(100) if (d := 1 + (os.getpid() + 7 * n) % 100) != int(os.environ["ROS_DOMAIN_ID"]))
 
 

@@ -1,4 +1,4 @@
-"""Fault injection through the real node graph: `morpho run --fault/--kill` (speed 1).
+"""Fault injection through the real node graph: `morpho run --fault/--kill` (at conftest.GRAPH_SPEED).
 
 Three runs (~35 s each), one per failsafe chain that only the processes can show:
 
@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import fresh_domain_env, sim_events
+from conftest import GRAPH_SPEED, fresh_domain_env, sim_events
 from conftest import node_log as log
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -40,7 +40,7 @@ def morpho_run(tmp_path, *args, timeout=240):
     mission = tmp_path / "hover.yaml"
     mission.write_text(MISSION)
     out = tmp_path / "run"
-    r = subprocess.run(MORPHO + ["run", "--mission", str(mission), "--out", str(out), "--speed", "1",
+    r = subprocess.run(MORPHO + ["run", "--mission", str(mission), "--out", str(out), "--speed", GRAPH_SPEED,
                                  "--no-plots", "--quiet", *args],
                        cwd=REPO, capture_output=True, text=True, timeout=timeout, env=fresh_domain_env())
     if "SIGKILL" in r.stdout:          # a SIGKILLed Fast DDS participant leaves shared memory

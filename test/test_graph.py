@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import fresh_domain_env
+from conftest import GRAPH_SPEED, fresh_domain_env
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -44,7 +44,7 @@ def children_of(pid: int) -> list[tuple[int, str]]:
 def test_hover_with_fold_and_unfold(tmp_path):
     out = tmp_path / "run"
     r = run_morpho(["run", "--mission", str(REPO / "test/missions/hover_fold.yaml"), "--out", str(out),
-                    "--quiet", "--no-plots"], timeout=240)
+                    "--speed", GRAPH_SPEED, "--quiet", "--no-plots"], timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
     m = json.loads((out / "metrics.json").read_text())
     assert m["mission"]["completed"]
@@ -66,7 +66,7 @@ def test_hover_with_fold_and_unfold(tmp_path):
 
 def test_main_job_flies_the_gap_course(tmp_path):
     out = tmp_path / "gap"
-    r = run_morpho(["run", "--out", str(out), "--quiet"], timeout=400)
+    r = run_morpho(["run", "--out", str(out), "--speed", GRAPH_SPEED, "--quiet"], timeout=500)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     m = json.loads((out / "metrics.json").read_text())
     assert m["mission"]["completed"]

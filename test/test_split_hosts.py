@@ -26,7 +26,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import fresh_domain_env, sim_events
+from conftest import GRAPH_SPEED, fresh_domain_env, sim_events
 from conftest import node_log as log
 
 from morpho_bringup import netns
@@ -63,7 +63,7 @@ def run_cmd(pair, tmp_path, *extra):
     out = tmp_path / "run"
     cmd = netns.exec_prefix(pair.ground) + [
         sys.executable, "-m", "morpho_bringup.cli", "run", "--onboard-netns", pair.onboard,
-        "--mission", str(mission), "--out", str(out), "--speed", "1", "--no-plots", *extra]
+        "--mission", str(mission), "--out", str(out), "--speed", GRAPH_SPEED, "--no-plots", *extra]
     return cmd, out
 
 
@@ -179,7 +179,7 @@ def test_link_cut_the_onboard_side_fails_safe(pair, tmp_path):
             assert proc.poll() is None, stdout.read_text()[-3000:]
             time.sleep(0.2)
         assert "armed (mode" in stdout.read_text(), stdout.read_text()[-3000:]
-        time.sleep(6.0)                                   # climbed to the 1 m hover
+        time.sleep(6.0 / float(GRAPH_SPEED))              # climbed to the 1 m hover (6 s simulated)
         netns.set_link(pair, up=False)                    # pull the cable
         rc = proc.wait(timeout=120)
     finally:

@@ -129,3 +129,4 @@ def test_fast_dds_applies_the_profile(tmp_path):
                     'fastRTPS_Profiles"><profiles><data_writer profile_name="unused"/></profiles></dds>\n')
     default = _acks(tmp_path, str(bare), 20, 0.3)
     assert not all(default), "Fast DDS defaults acknowledged every sample within 0.3 s: is the 3 s heartbeat gone?"
+

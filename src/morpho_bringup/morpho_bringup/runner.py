@@ -257,6 +257,18 @@ def _split_peers(args) -> dict:
     return {"onboard": onboard, "ground": ground}
 
 
+def starvation_hint(rates: dict, min_ratio: float = 0.57) -> str | None:
+    """A hint for a failed simulated run whose graph could not keep up with the simulated
+    clock: wrench setpoints recorded at under ``min_ratio`` of the IMU's rate. The attitude
+    controller runs at the IMU's 250 Hz; measured here, runs that flew well recorded 0.61-0.88
+    of it, starved runs that crashed 0.44-0.53."""
+    imu, wrench = (rates.get(t, {}).get("rate_hz") for t in ("/morpho/imu", "/morpho/wrench/setpoint"))
+    if not imu or wrench is None or not math.isfinite(wrench) or wrench >= min_ratio * imu:
+        return None
+    return (f"hint: the graph did not keep up with the simulated clock (wrench setpoints at {wrench:.0f} Hz, "
+            f"IMU at {imu:.0f} Hz): on a busy or small machine, fly slower, e.g. --speed 0.7")
+
+
 class Runner:
     def __init__(self, args, cfg, vehicle, world, mission, traj, save_mission):
         self.args, self.cfg, self.vehicle, self.world = args, cfg, vehicle, world
@@ -625,6 +637,9 @@ class Runner:
             worst = "no tracking data" if not tr.get("samples") else f"{tr['max_err_m']:.3f} m"
             lines.append(f"TRACKING: max error {worst} exceeds --max-error {self.args.max_error} m")
             self.failure = self.failure or f"tracking error {worst} above {self.args.max_error} m"
+        hint = starvation_hint(rates) if code != EXIT_OK and not self.args.bench else None
+        if hint:
+            lines.append(hint)
         lines.append("result: " + ("OK" if code == EXIT_OK else f"FAILED (exit {code})"
                                    + (f": {self.failure.splitlines()[0]}" if self.failure else "")))
         text = "\n".join(lines)

@@ -33,8 +33,11 @@ $(STAMP): requirements.lock $(PKGS)
 	    $(foreach p,$(PKGS),-e $(dir $(p)))
 	touch $(STAMP)
 
+# The simulation at 0.7 of real time: at speed 1 the node graph needs ~1.9 of a 2-core
+# machine's cores and a busy host starves it (README, "The main job"). DEMO_SPEED=1 for real time.
+DEMO_SPEED ?= 0.7
 demo: $(STAMP)
-	$(BIN)/morpho run
+	$(BIN)/morpho run --speed $(DEMO_SPEED)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest

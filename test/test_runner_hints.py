@@ -14,3 +14,4 @@ def test_a_starved_failed_run_gets_a_hint_to_fly_slower():
         hint = starvation_hint(rates(w, i))
         assert hint and "--speed 0.7" in hint and f"{w} Hz" in hint
     assert starvation_hint({}) is None and starvation_hint(rates(0.0, 0.0)) is None
+    assert starvation_hint(rates(0.0, 287.0)) is None                # a node died: not load

@@ -263,7 +263,8 @@ def starvation_hint(rates: dict, min_ratio: float = 0.57) -> str | None:
     controller runs at the IMU's 250 Hz; measured here, runs that flew well recorded 0.61-0.88
     of it, starved runs that crashed 0.44-0.53."""
     imu, wrench = (rates.get(t, {}).get("rate_hz") for t in ("/morpho/imu", "/morpho/wrench/setpoint"))
-    if not imu or wrench is None or not math.isfinite(wrench) or wrench >= min_ratio * imu:
+    # no wrench at all: a node failed, which the summary names; not a matter of load
+    if not imu or not wrench or not math.isfinite(wrench) or wrench >= min_ratio * imu:
         return None
     return (f"hint: the graph did not keep up with the simulated clock (wrench setpoints at {wrench:.0f} Hz, "
             f"IMU at {imu:.0f} Hz): on a busy or small machine, fly slower, e.g. --speed 0.7")

@@ -34,7 +34,7 @@ import numpy as np
 from .frames import R_body_from_imu, R_to_quat_xyzw, quat_xyzw_to_R
 
 __all__ = ["STATUS_UNINITIALISED", "STATUS_OK", "STATUS_PREDICTING", "STATUS_STALE",
-           "STATUS_FROZEN", "EstimatorParams", "Estimate", "MocapEstimator"]
+           "STATUS_FROZEN", "EstimatorParams", "Estimate", "MocapEstimator", "StatusLog"]
 
 STATUS_UNINITIALISED = "uninitialised"
 STATUS_OK = "ok"
@@ -233,3 +233,41 @@ class MocapEstimator:
         pos = self.pos + self.vel * age
         return Estimate(float(t), status, pos, self.vel.copy(), R_to_quat_xyzw(self.R_body),
                         self.omega.copy(), float(P[0, 0]), float(P[1, 1]), age)
+
+
+class StatusLog:
+    """Which status changes of the estimator are worth a log line.
+
+    ``ok`` <-> ``predicting`` flips all the time in normal tracking: a 120 Hz tracker with
+    10 ms latency delivers samples 10-18 ms old, and scheduling jitter pushes some past
+    ``predict_s`` (0.02 s). A gap-course run logged about 900 such lines. So a prediction
+    is logged only when it ends after at least ``bridged_log_s`` ("a gap bridged"), or
+    when it turns into something worse. Every change into or out of ``stale``, ``frozen``
+    or ``uninitialised`` is logged, as before.
+    """
+
+    TRACKING = (STATUS_OK, STATUS_PREDICTING)
+
+    def __init__(self, bridged_log_s: float = 0.1):
+        self.bridged_log_s = bridged_log_s
+        self.status: str | None = None
+        self.predicting_since: float | None = None
+
+    def update(self, t: float, status: str, age_s: float) -> tuple[str, str] | None:
+        """(level 'info' | 'warn', text) to log for this status at time ``t``, or None."""
+        prev, self.status = self.status, status
+        if status == prev:
+            return None
+        if status == STATUS_PREDICTING:
+            self.predicting_since = t
+            if prev in self.TRACKING:
+                return None                      # a late sample, most likely; decided when it ends
+            return "warn", f"mocap status: {status} (age {age_s:.3f} s)"
+        since, self.predicting_since = self.predicting_since, None
+        if status == STATUS_OK:
+            if prev == STATUS_PREDICTING:
+                if since is not None and t - since >= self.bridged_log_s:
+                    return "info", f"mocap status: ok after {t - since:.3f} s bridged by prediction"
+                return None
+            return "info", f"mocap status: {status} (age {age_s:.3f} s)"
+        return "warn", f"mocap status: {status} (age {age_s:.3f} s)"

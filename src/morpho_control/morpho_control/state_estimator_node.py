@@ -21,7 +21,7 @@ from morpho_msgs_py.diagnostics import status_msg
 from morpho_msgs_py.node_params import clock_ready, declare, run_node
 from morpho_msgs_py.qos import qos_for
 
-from .estimator import (STATUS_OK, STATUS_PREDICTING, EstimatorParams, MocapEstimator)
+from .estimator import STATUS_OK, STATUS_PREDICTING, EstimatorParams, MocapEstimator, StatusLog
 
 
 class StateEstimatorNode(Node):
@@ -59,7 +59,7 @@ class StateEstimatorNode(Node):
         self.create_subscription(JointState, "/morpho/fold/state", self.on_fold, qos_for("/morpho/fold/state"))
         self.create_timer(1.0 / watchdog_hz, self.on_watchdog)
         self.create_timer(0.5, self.on_status)
-        self.last_status = None
+        self.status_log = StatusLog()
         self.get_logger().info(f"mocap {mocap_topic} ({self.convention}) -> /morpho/odometry")
 
     def now_s(self) -> float:
@@ -103,13 +103,14 @@ class StateEstimatorNode(Node):
         if not clock_ready(self):   # use_sim_time before the first /clock
             return
         e = self.est.estimate(self.now_s())
-        if e.status != self.last_status:
-            text = f"mocap status: {e.status} (age {e.age_s:.3f} s)"
-            if e.status == STATUS_OK:
+        line = self.status_log.update(e.t, e.status, e.age_s)
+        if line is not None:
+            level, text = line
+            # two call sites: rclpy refuses one call site logging at two severities
+            if level == "info":
                 self.get_logger().info(text)
             else:
                 self.get_logger().warn(text)
-            self.last_status = e.status
         if e.status == STATUS_PREDICTING:
             self.publish(e)
 

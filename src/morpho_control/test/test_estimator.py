@@ -95,3 +95,27 @@ def test_angular_rate_from_attitude_differences():
 def test_bad_parameters(kw):
     with pytest.raises(ValueError):
         EstimatorParams(**kw)
+
+
+def test_status_log_keeps_quiet_about_late_samples_and_reports_what_matters():
+    from morpho_control.estimator import STATUS_UNINITIALISED, StatusLog
+
+    log = StatusLog(bridged_log_s=0.1)
+    assert log.update(0.00, STATUS_UNINITIALISED, math.inf) == ("warn", "mocap status: uninitialised (age inf s)")
+    assert log.update(0.01, STATUS_OK, 0.01)[0] == "info"             # tracking starts
+    # late samples: ok -> predicting -> ok within 30 ms, again and again: nothing logged
+    for k in range(50):
+        t = 0.1 + 0.05 * k
+        assert log.update(t, STATUS_PREDICTING, 0.021) is None
+        assert log.update(t + 0.03, STATUS_OK, 0.012) is None
+    # a 0.2 s dropout bridged by prediction: one line when it ends
+    assert log.update(3.00, STATUS_PREDICTING, 0.021) is None
+    level, text = log.update(3.20, STATUS_OK, 0.01)
+    assert level == "info" and "0.200 s bridged by prediction" in text
+    # a longer one goes stale: stale and the return are logged
+    assert log.update(4.00, STATUS_PREDICTING, 0.021) is None
+    assert log.update(4.23, STATUS_STALE, 0.25) == ("warn", "mocap status: stale (age 0.250 s)")
+    assert log.update(5.00, STATUS_OK, 0.01) == ("info", "mocap status: ok (age 0.010 s)")
+    assert log.update(5.00, STATUS_OK, 0.01) is None                  # no change, no line
+    assert log.update(6.00, STATUS_FROZEN, 0.0)[0] == "warn"
+    assert log.update(6.50, STATUS_PREDICTING, 0.03) == ("warn", "mocap status: predicting (age 0.030 s)")

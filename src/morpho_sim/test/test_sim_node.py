@@ -95,8 +95,10 @@ def test_sim_node_speaks_mavlink_and_publishes_mocap_and_clock(processes, ros):
     assert yaw_enu == pytest.approx(math.pi / 2 - 0.5, abs=0.01)       # NED heading 0.5 -> ENU
     assert poses[-1].header.frame_id == "mocap"
     stamps = np.array([convert.stamp_to_sec(p.header.stamp) for p in poses])
-    rate = (len(stamps) - 1) / (stamps[-1] - stamps[0])
-    assert rate == pytest.approx(120.0, rel=0.05)                      # in simulated time
+    # in simulated time; the median period, because the mocap model drops bursts of samples
+    # (dropout_prob 0.005, mean 50 ms): a fresh-clone run counted 111 Hz over its window
+    rate = 1.0 / float(np.median(np.diff(stamps)))
+    assert rate == pytest.approx(120.0, rel=0.05)
     clock_t = [convert.stamp_to_sec(c.clock) for c in clocks]
     assert all(b >= a for a, b in zip(clock_t, clock_t[1:])) and clock_t[-1] > clock_t[0]
     assert stamps[-1] <= clock_t[-1] + 0.05

@@ -27,20 +27,12 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 REPO = Path(__file__).resolve().parents[1]
 MORPHO = [sys.executable, "-m", "morpho_bringup.cli"]
-MISSION = """order: snap
-description: "fault tests: hover at 1.0 m"
-alpha: 0.0
-waypoints:
-  - {t: 0.0, pos: [0.0, 0.0, -1.0], yaw: 0.0}
-  - {t: 10.0, pos: [0.0, 0.0, -1.0]}
-"""
+MISSION = REPO / "test" / "missions" / "hover_1m.yaml"
 
 
 def morpho_run(tmp_path, *args, timeout=240):
-    mission = tmp_path / "hover.yaml"
-    mission.write_text(MISSION)
     out = tmp_path / "run"
-    r = subprocess.run(MORPHO + ["run", "--mission", str(mission), "--out", str(out), "--speed", GRAPH_SPEED,
+    r = subprocess.run(MORPHO + ["run", "--mission", str(MISSION), "--out", str(out), "--speed", GRAPH_SPEED,
                                  "--no-plots", "--quiet", *args],
                        cwd=REPO, capture_output=True, text=True, timeout=timeout, env=fresh_domain_env())
     if "SIGKILL" in r.stdout:          # a SIGKILLed Fast DDS participant leaves shared memory

@@ -35,13 +35,7 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow,
               pytest.mark.skipif(os.geteuid() != 0, reason="network namespaces need root")]
 
 REPO = Path(__file__).resolve().parents[1]
-MISSION = """order: snap
-description: "split test: hover at 1.0 m"
-alpha: 0.0
-waypoints:
-  - {t: 0.0, pos: [0.0, 0.0, -1.0], yaw: 0.0}
-  - {t: 10.0, pos: [0.0, 0.0, -1.0]}
-"""
+MISSION = REPO / "test" / "missions" / "hover_1m.yaml"
 ONBOARD_NODES = ("sim", "px4_bridge", "attitude_controller")
 GROUND_NODES = ("state_estimator", "position_controller", "trajectory_generator")
 
@@ -58,12 +52,10 @@ def pair():
 
 
 def run_cmd(pair, tmp_path, *extra):
-    mission = tmp_path / "hover.yaml"
-    mission.write_text(MISSION)
     out = tmp_path / "run"
     cmd = netns.exec_prefix(pair.ground) + [
         sys.executable, "-m", "morpho_bringup.cli", "run", "--onboard-netns", pair.onboard,
-        "--mission", str(mission), "--out", str(out), "--speed", GRAPH_SPEED, "--no-plots", *extra]
+        "--mission", str(MISSION), "--out", str(out), "--speed", GRAPH_SPEED, "--no-plots", *extra]
     return cmd, out
 
 

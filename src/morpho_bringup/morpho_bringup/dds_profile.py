@@ -41,8 +41,6 @@ def with_profile(env: dict, cfg_dir: str | Path | None = None) -> dict:
     return env
 
 
-def apply_to_this_process() -> str | None:
-    """Set the profile for DDS participants this process will create; returns the file in use
-    (None when the user's own profile is kept under the Fast DDS 3 name only)."""
+def apply_to_this_process() -> None:
+    """Set the profile for DDS participants this process (and its children) will create."""
     os.environ.update(with_profile(os.environ))
-    return os.environ.get(ENV_VAR)

@@ -1452,10 +1452,10 @@ def replay_dds(bag: str | Path, node: str, *, params_file=None, overrides: dict 
         args += ["--params-file", str(pfile)]
     for k, v in {**overrides, "use_sim_time": True}.items():
         args += ["-p", f"{k}:={_param_arg(v)}"]
-    from .dds_profile import apply_to_this_process, with_profile
+    from .dds_profile import apply_to_this_process
 
-    apply_to_this_process()   # effective if this process has no DDS participant yet
-    env = with_profile(os.environ)
+    apply_to_this_process()   # this harness (if it has no DDS participant yet) and the node below
+    env = dict(os.environ)
     # a private DDS domain: no other test's (or a leftover) node on these topics
     import random
 

@@ -260,7 +260,7 @@ def _split_peers(args) -> dict:
 def starvation_hint(rates: dict, min_ratio: float = 0.57) -> str | None:
     """A hint for a failed simulated run whose graph could not keep up with the simulated
     clock: wrench setpoints recorded at under ``min_ratio`` of the IMU's rate. The attitude
-    controller runs at the IMU's 250 Hz; measured here, runs that flew well recorded 0.61-0.88
+    controller runs at the IMU's 250 Hz; measured here, runs that flew well recorded 0.61-0.87
     of it, starved runs that crashed 0.44-0.53."""
     imu, wrench = (rates.get(t, {}).get("rate_hz") for t in ("/morpho/imu", "/morpho/wrench/setpoint"))
     # no wrench at all: a node failed, which the summary names; not a matter of load

@@ -265,8 +265,8 @@ class StatusLog:
             return "warn", f"mocap status: {status} (age {age_s:.3f} s)"
         since, self.predicting_since = self.predicting_since, None
         if status == STATUS_OK:
-            if prev == STATUS_PREDICTING:
-                if since is not None and t - since >= self.bridged_log_s:
+            if prev == STATUS_PREDICTING:      # (entering predicting set ``since``)
+                if t - since >= self.bridged_log_s:
                     return "info", f"mocap status: ok after {t - since:.3f} s bridged by prediction"
                 return None
             return "info", f"mocap status: {status} (age {age_s:.3f} s)"

@@ -16,12 +16,19 @@ pytestmark = pytest.mark.ros
 NODE = [sys.executable, "-m", "morpho_control.state_estimator_node"]
 
 
-def test_enu_pose_becomes_ned_odometry_and_nan_is_dropped(processes, ros_probe):
+def _start_matched(processes, ros_probe):
+    """The node (marker on the body, no alpha/2), a list collecting its odometry, and a
+    /mocap/pose publisher the node has matched."""
     node = processes.start(NODE + ["--ros-args", "-p", "marker_on_lower_arm:=false"], "state_estimator")
     got = []
     ros_probe.node.create_subscription(Odometry, "/morpho/odometry", got.append, qos_for("/morpho/odometry"))
     pub = ros_probe.node.create_publisher(PoseStamped, "/mocap/pose", qos_for("/mocap/pose"))
     assert ros_probe.spin_until(lambda: pub.get_subscription_count() > 0, 30.0), processes.log_text(node)
+    return node, got, pub
+
+
+def test_enu_pose_becomes_ned_odometry_and_nan_is_dropped(processes, ros_probe):
+    node, got, pub = _start_matched(processes, ros_probe)
     # ENU: 1 m east, 2 m north, 1.2 m up; body facing east (FLU x = east)
     t0 = ros_probe.node.get_clock().now().nanoseconds * 1e-9
     for k in range(40):
@@ -52,11 +59,7 @@ def test_enu_pose_becomes_ned_odometry_and_nan_is_dropped(processes, ros_probe):
 def test_samples_older_than_stale_s_are_not_published(processes, ros_probe):
     # a mocap whose samples arrive 0.5 s late (> stale_s 0.25): the node must not keep
     # odometry flowing with them; it reports the mocap stale instead
-    node = processes.start(NODE + ["--ros-args", "-p", "marker_on_lower_arm:=false"], "state_estimator")
-    got = []
-    ros_probe.node.create_subscription(Odometry, "/morpho/odometry", got.append, qos_for("/morpho/odometry"))
-    pub = ros_probe.node.create_publisher(PoseStamped, "/mocap/pose", qos_for("/mocap/pose"))
-    assert ros_probe.spin_until(lambda: pub.get_subscription_count() > 0, 30.0), processes.log_text(node)
+    node, got, pub = _start_matched(processes, ros_probe)
     now = lambda: ros_probe.node.get_clock().now().nanoseconds * 1e-9  # noqa: E731
     for k in range(60):                                   # 0.5 s of fresh samples: published
         pub.publish(convert.pose_to_msg(now(), [1e-4 * k, 0.0, 1.0], [0, 0, 0, 1], "world"))   # moving: not frozen

@@ -1501,10 +1501,17 @@ def replay_dds(bag: str | Path, node: str, *, params_file=None, overrides: dict 
         streams = {t: messages.get(t, []) for t in model.input_topics}
         # the node starts with the newest input of each topic the first output was computed from
         ptrs = {t: max(0, i) for t, i in zip(model.input_topics, alignment.used[0])} if outs else {}
+        from rclpy.duration import Duration
+
         if outs:   # a clock just before the first tick: inputs are received "now", not at time 0
             clock_pub.publish(Clock(clock=sec_to_stamp(outs[0].stamp - 0.001)))
+            # acknowledged before the first inputs go out: a setpoint the node took before its
+            # first /clock would carry receive time 0 and be stale at once (seen twice: the
+            # attitude controller's safe output at t = 8.508 s, 8 ms into the window)
+            acked_by = time.monotonic() + ack_timeout_s
+            while not clock_pub.wait_for_all_acked(Duration(seconds=0)) and time.monotonic() < acked_by:
+                executor.spin_once(timeout_sec=0.0005)
             spin(0.05)
-        from rclpy.duration import Duration
 
         silent = 0
         unacked: list[float] = []       # stamps of ticks whose inputs the node had not acknowledged

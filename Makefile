@@ -33,9 +33,9 @@ $(STAMP): requirements.lock $(PKGS)
 	    $(foreach p,$(PKGS),-e $(dir $(p)))
 	touch $(STAMP)
 
-# The simulation at 0.7 of real time: at speed 1 the node graph needs ~1.9 of a 2-core
-# machine's cores and a busy host starves it (README, "The main job"). DEMO_SPEED=1 for real time.
-DEMO_SPEED ?= 0.7
+# The simulation in real time (speed 1 is an upper bound: the simulator is in lockstep with the
+# stack and slows down when the machine cannot keep up). DEMO_SPEED sets another bound.
+DEMO_SPEED ?= 1
 demo: $(STAMP)
 	$(BIN)/morpho run --speed $(DEMO_SPEED)
 

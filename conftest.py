@@ -33,7 +33,7 @@ REPO = Path(__file__).resolve().parent
 #: flew it with wrench setpoints at 220 Hz. Every node runs on the simulated clock, so the
 #: graph's CPU demand scales with the speed. MORPHO_TEST_SPEED overrides it (e.g. 1 on a
 #: machine with cores to spare).
-GRAPH_SPEED = os.environ.get("MORPHO_TEST_SPEED", "0.7")
+GRAPH_SPEED = os.environ.get("MORPHO_TEST_SPEED", "1")
 _DOMAINS = iter(d for n in range(100) if (d := 1 + (os.getpid() + 7 * n) % 100) != int(os.environ["ROS_DOMAIN_ID"]))
 
 

@@ -3,7 +3,7 @@
   ros__parameters:
     vehicle_file: ""
     controller: adaptive           # adaptive | fixed | allocation
-    rate_hz: 250.0
+    rate_hz: 250.0                 # nominal IMU rate (runs on every sample)
     setpoint_timeout_s: 0.1
     imu_timeout_s: 0.05
     failsafe_thrust_fraction: 0.9

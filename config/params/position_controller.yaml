@@ -3,6 +3,6 @@
 /**:
   ros__parameters:
     vehicle_file: ""               # "" = config/vehicles/morphocopter_4_2.yaml
-    rate_hz: 100.0
+    rate_hz: 120.0                  # nominal odometry rate (runs on every sample)
     odometry_timeout_s: 0.1
     setpoint_timeout_s: 0.2

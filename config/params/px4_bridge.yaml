@@ -9,11 +9,11 @@
     target_system: 1                      # PX4 (MAV_SYS_ID)
     target_component: 1                   # MAV_COMP_ID_AUTOPILOT1
     link_timeout_s: 3.0                   # no vehicle HEARTBEAT (1 Hz) this long = link lost
-    receive_rate_hz: 400.0                # MAVLink receive poll (setpoint, fold, odometry tasks run on it)
+    imu_stamp: "auto"                     # fcu: FCU clock is the ROS clock (simulation) | arrival (real PX4) | auto: fcu with use_sim_time
     vehicle_file: ""                      # '' = config/vehicles/morphocopter_4_2.yaml
     # setpoints and the offboard sequence
     setpoint_mode: "actuator_control"     # actuator_control (PX4 <= 1.13) | attitude_rates | attitude
-    setpoint_rate_hz: 100.0               # >= 50 Hz, steady
+    watchdog_rate_hz: 50.0                # offboard sequence / setpoint-loss checks; setpoints go out on arrival
     setpoint_max_age_s: 0.1               # older setpoints are never forwarded
     setpoint_timeout_s: 0.5               # in OFFBOARD without setpoints this long -> NAV_LAND (< COM_OF_LOSS_T)
     pre_stream_s: 1.0                     # stream this long before asking for OFFBOARD

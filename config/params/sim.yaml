@@ -6,9 +6,12 @@
     host: "127.0.0.1"
     listen_port: 14580                    # PX4 SITL listens here ...
     remote_port: 14540                    # ... and sends here (px4_bridge fcu_url udpin:127.0.0.1:14540)
-    speed: 1.0                            # simulated s per wall s (other nodes: use_sim_time true)
-    tick_rate_hz: 250.0
-    max_lag_s: 0.1                        # beyond this, simulated time slows instead of skipping
+    speed: 1.0                            # upper bound: simulated s per wall s (other nodes: use_sim_time true)
+    lockstep: true                        # step only once the stack answered the previous sample
+    lockstep_timeout_s: 0.5               # longest wall-clock wait for an answer (counted)
+    clock_rate_hz: 50.0                   # /clock (the nodes' watchdog timers)
+    max_lag_s: 0.1                        # beyond this, simulated time slows instead of catching up
+    stats_file: ""                        # JSON figures at exit (morpho run: <run>/sim_stats.json)
     seed: 0
     system_id: 1
     component_id: 1

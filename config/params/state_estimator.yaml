@@ -12,4 +12,4 @@
     freeze_samples: 25
     predict_s: 0.02
     stale_s: 0.25
-    watchdog_rate_hz: 100.0
+    watchdog_rate_hz: 50.0         # dropout prediction and staleness checks

@@ -6,7 +6,7 @@
     world_file: ""
     margin_m: 0.03
     alpha_rad: -1.0                # -1 = the mission's own fold angle
-    rate_hz: 100.0
+    rate_hz: 50.0                  # setpoint rate (the position loop holds them to second order)
     auto_start: true               # start once PX4 reports armed + OFFBOARD
     takeoff_speed_mps: 0.5
     takeoff_min_time_s: 3.0

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import StoragePlugin, Writer
@@ -95,6 +96,7 @@ class BagRecorder:
         self.closed = False
         self.last_rx_ns: dict[str, int] = {}
         self.last_rx_wall: dict[str, float] = {}
+        self.taps: dict[str, tuple] = {}
         self.subscribe_contract()
         self.discover()
         self.timer = self.node.create_timer(0.5, self.discover)
@@ -139,10 +141,17 @@ class BagRecorder:
         self.subs.append(self.node.create_subscription(
             message_class(type_name), topic, lambda data, t=topic: self.on_message(t, data), qos, raw=True))
 
+    def tap(self, topic: str, msg_type, callback, every: int = 1) -> None:
+        """Also hand every ``every``-th message of ``topic``, deserialised, to ``callback``."""
+        self.taps[topic] = (msg_type, callback, max(1, int(every)))
+
     def on_message(self, topic: str, data: bytes) -> None:
         now_ns = self.node.get_clock().now().nanoseconds
         count = self.counts[topic]
         count.received += 1
+        tap = self.taps.get(topic)
+        if tap is not None and count.received % tap[2] == 0:
+            tap[1](deserialize_message(data, tap[0]))
         self.last_rx_ns[topic] = now_ns
         self.last_rx_wall[topic] = time.monotonic()
         with self.lock:

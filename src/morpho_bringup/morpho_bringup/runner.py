@@ -119,7 +119,8 @@ def build_specs(args, run_dir: Path, cfg: Path, mission_path: Path, ports: dict)
     if not args.bench:
         specs.append(NodeSpec("sim", "morpho_sim.sim_node", p("sim"), dict(
             vehicle, listen_port=ports["px4"], remote_port=ports["onboard"], speed=args.speed,
-            seed=args.seed, initial_pos_ned=list(args.start_ned), use_sim_time=False),
+            seed=args.seed, initial_pos_ned=list(args.start_ned), use_sim_time=False,
+            stats_file=str((run_dir / "sim_stats.json").resolve())),
             ready_topic="/clock", watch_topic="/mocap/pose", sim_only=True, host="onboard"))
         if getattr(args, "faults_file", None):          # fault injection: <run>/faults.yaml
             specs[-1].overrides["fault_file"] = str(args.faults_file)
@@ -165,7 +166,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--controller", default="adaptive", choices=("adaptive", "fixed", "allocation"))
     ap.add_argument("--setpoint-mode", default="actuator_control",
                     choices=("actuator_control", "attitude_rates", "attitude"))
-    ap.add_argument("--speed", type=float, default=1.0, help="simulated time per wall second (sim only)")
+    ap.add_argument("--speed", type=float, default=1.0,
+                    help="upper bound on simulated seconds per wall second (sim only); the simulator runs in "
+                         "lockstep with the stack, so a machine that cannot keep up flies slower, never worse")
     ap.add_argument("--seed", type=int, default=0, help="simulator noise seed")
     ap.add_argument("--margin", type=float, default=0.03, help="planner clearance margin [m]")
     ap.add_argument("--timeout", type=float, default=None, help="wall-clock limit [s] (default from the mission)")
@@ -257,19 +260,6 @@ def _split_peers(args) -> dict:
     return {"onboard": onboard, "ground": ground}
 
 
-def starvation_hint(rates: dict, min_ratio: float = 0.57) -> str | None:
-    """A hint for a failed simulated run whose graph could not keep up with the simulated
-    clock: wrench setpoints recorded at under ``min_ratio`` of the IMU's rate. The attitude
-    controller runs at the IMU's 250 Hz; measured here, runs that flew well recorded 0.61-0.87
-    of it, starved runs that crashed 0.44-0.53."""
-    imu, wrench = (rates.get(t, {}).get("rate_hz") for t in ("/morpho/imu", "/morpho/wrench/setpoint"))
-    # no wrench at all: a node failed, which the summary names; not a matter of load
-    if not imu or not wrench or not math.isfinite(wrench) or wrench >= min_ratio * imu:
-        return None
-    return (f"hint: the graph did not keep up with the simulated clock (wrench setpoints at {wrench:.0f} Hz, "
-            f"IMU at {imu:.0f} Hz): on a busy or small machine, fly slower, e.g. --speed 0.7")
-
-
 class Runner:
     def __init__(self, args, cfg, vehicle, world, mission, traj, save_mission):
         self.args, self.cfg, self.vehicle, self.world = args, cfg, vehicle, world
@@ -283,7 +273,8 @@ class Runner:
                                          header=f"flown by morpho run ({mission.source})")
         self.procs: list[Process] = []
         self.events: list[str] = []
-        self.state = {"px4": {}, "traj": {}, "odom": None, "alpha": 0.0}
+        self.state = {"px4": {}, "traj": {}, "sim": {}, "odom": None, "alpha": 0.0}
+        self.crashed: str | None = None
         self.flying = False
         self.failure: str | None = None
         self.interrupted = False
@@ -338,7 +329,10 @@ class Runner:
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
         self.recorder = BagRecorder(self.node, self.run_dir / "bag")
-        self.watch = GraphWatch(self.node, self.state)
+        self.watch = GraphWatch(self.node, self.state, self.recorder)
+        from .flight_checks import AttitudeWatch
+
+        self.attitude_watch = AttitudeWatch()
 
     def spin(self, seconds: float) -> None:
         deadline = time.monotonic() + seconds
@@ -449,24 +443,43 @@ class Runner:
 
     # --- the flight ----------------------------------------------------------------------
 
+    def clock_s(self) -> float:
+        """The runner's ROS time: simulated time in simulation, wall time on the bench."""
+        return self.node.get_clock().now().nanoseconds * 1e-9
+
+    def check_vehicle(self) -> None:
+        """A crash (reported by the simulator) or an upside-down vehicle ends the run at once."""
+        from .flight_checks import sim_crash
+
+        why = sim_crash(self.state["sim"])
+        o = self.state["odom"]
+        if why is None and o is not None:
+            why = self.attitude_watch.update(o.t, o.quat_xyzw, self.state["px4"].get("armed") == "true")
+        if why is not None:
+            self.crashed = why
+            raise RunFailure(why)
+
     def fly(self) -> None:
         duration = self.traj.duration_s + 10.0
-        wall_limit = self.args.timeout or (duration / self.args.speed * 3.0 + 120.0)
+        # lockstep: a slow machine slows simulated time, so the wall limit is generous; the
+        # runner's own checks (crash, node silence) end a failed run long before it
+        wall_limit = self.args.timeout or (duration / self.args.speed * 6.0 + 120.0)
         t0 = time.monotonic()
         last_print = 0.0
         complete_at = None
         while True:
             self.spin(0.05)
             self.check_processes()
+            self.check_vehicle()
             self.kill_due()
             px4, traj = self.state["px4"], self.state["traj"]
             if px4.get("armed") == "true" and not self.flying:
                 self.flying = True
                 self.log(f"armed (mode {px4.get('mode', '?')})")
             if traj.get("state") == "complete" and complete_at is None:
-                complete_at = time.monotonic()
+                complete_at = self.clock_s()
                 self.log("mission complete")
-            if complete_at is not None and time.monotonic() - complete_at > 1.0 / self.args.speed:
+            if complete_at is not None and self.clock_s() - complete_at > 1.0:   # 1 s of hold, recorded
                 return
             if not self.args.quiet and time.monotonic() - last_print > 2.0:
                 last_print = time.monotonic()
@@ -504,9 +517,11 @@ class Runner:
         pos = "(no odometry)" if o is None else "pos_ned (%.2f, %.2f, %.2f)" % tuple(o.pos_ned)
         prog = traj.get("progress")
         prog = f"{100 * float(prog):5.1f} %" if prog else "  -   "
+        rtf = self.state["sim"].get("rtf_recent")
+        rtf = f"  x{float(rtf):.2f} real time" if rtf not in (None, "", "nan") else ""
         print(f"  t {self.node.get_clock().now().nanoseconds * 1e-9:7.2f} s  {traj.get('state', 'waiting'):9s} "
               f"{prog}  {pos}  alpha {self.state['alpha']:.2f}  {px4.get('mode', '?')}"
-              f"{' armed' if px4.get('armed') == 'True' else ''}", flush=True)
+              f"{' armed' if px4.get('armed') == 'true' else ''}{rtf}", flush=True)
 
     def land(self) -> None:
         if not self.flying:
@@ -531,8 +546,10 @@ class Runner:
                 self.spin(0.05)
             if future.done() and future.result() is not None:
                 self.log(f"land: {future.result().message}")
-        deadline = time.monotonic() + 20.0 / self.args.speed + 5.0
-        while self.state["px4"].get("armed") == "true" and time.monotonic() < deadline:
+        # 20 s of (simulated) time to land, and at most 120 s of wall time however slow
+        deadline, wall_deadline = self.clock_s() + 20.0, time.monotonic() + 120.0
+        while (self.state["px4"].get("armed") == "true" and self.clock_s() < deadline
+               and time.monotonic() < wall_deadline):
             self.spin(0.1)
             if any(not p.alive() for p in self.procs if p.spec.name in ("sim", "px4_bridge")):
                 break
@@ -561,7 +578,14 @@ class Runner:
         metrics = compute_metrics(flight, self.vehicle, self.world)
         metrics["recorder"] = {t: {"received": c.received, "written": c.written} for t, c in sorted(counts.items())}
         metrics["mission"] = {"source": str(self.mission.source), "duration_s": self.traj.duration_s,
-                              "completed": self.state["traj"].get("state") == "complete"}
+                              "completed": self.state["traj"].get("state") == "complete" and not self.crashed}
+        metrics["crash"] = self.crashed
+        stats = self.run_dir / "sim_stats.json"
+        if stats.exists():
+            try:
+                metrics["sim"] = json.loads(stats.read_text())
+            except ValueError as exc:
+                metrics["sim"] = {"error": f"unreadable {stats}: {exc}"}
         metrics["controller"] = self.args.controller
         metrics["setpoint_mode"] = self.args.setpoint_mode
         metrics["failure"] = self.failure
@@ -601,6 +625,8 @@ class Runner:
         return self.summarize(metrics, code)
 
     def land_quietly(self) -> None:
+        if self.crashed:          # nothing left to land: stop at once
+            return
         try:
             if all(p.alive() for p in self.procs if p.spec.name in ("sim", "px4_bridge")):
                 self.land()
@@ -638,9 +664,14 @@ class Runner:
             worst = "no tracking data" if not tr.get("samples") else f"{tr['max_err_m']:.3f} m"
             lines.append(f"TRACKING: max error {worst} exceeds --max-error {self.args.max_error} m")
             self.failure = self.failure or f"tracking error {worst} above {self.args.max_error} m"
-        hint = starvation_hint(rates) if code != EXIT_OK and not self.args.bench else None
-        if hint:
-            lines.append(hint)
+        sim = m.get("sim") or {}
+        if sim.get("rtf") is not None:
+            lock = sim.get("lockstep")
+            lock_text = ("lockstep off" if not isinstance(lock, dict) else
+                         f"lockstep on {lock['engaged']} samples, {lock['timeouts']} timeout(s) of "
+                         f"{lock['timeout_s']:g} s, {sum(lock['unanswered'].values())} sample(s) unanswered")
+            lines.append(f"real-time factor: {sim.get('rtf_since_arming', float('nan')):.2f} since arming, "
+                         f"{sim['rtf']:.2f} overall (speed bound {sim.get('speed', '?')}); {lock_text}")
         lines.append("result: " + ("OK" if code == EXIT_OK else f"FAILED (exit {code})"
                                    + (f": {self.failure.splitlines()[0]}" if self.failure else "")))
         text = "\n".join(lines)

@@ -1,4 +1,4 @@
-"""ROS 2 node `attitude_controller`: attitude setpoint + IMU + fold -> wrench setpoint, 250 Hz.
+"""ROS 2 node `attitude_controller`: attitude setpoint + IMU + fold -> wrench setpoint, one per IMU sample.
 
 Thin shell over :class:`morpho_control.attitude.AttitudeController` (paper eq. 17-25).
 ``controller``: adaptive (the paper's eq. 25 gain scaling, default) | fixed (no scaling)
@@ -12,6 +12,10 @@ level attitude at the current yaw, with the thrust that holds a ``failsafe_desce
 descent estimated from the integrated accelerometer (``failsafe_thrust_fraction`` of hover
 thrust only when the IMU carries no acceleration), idle after ``failsafe_idle_after_s``;
 when the IMU is stale it publishes nothing (the bridge then stops forwarding and lands).
+
+Compute on arrival: each IMU sample is answered at once with a wrench stamped with the
+sample's stamp; setpoint freshness compares stamps. The only timer is a 10 Hz watchdog that
+reports a stale IMU (no output then).
 """
 from __future__ import annotations
 
@@ -45,7 +49,8 @@ class AttitudeControllerNode(Node):
         except ConfigError as exc:
             raise ParameterError(self.get_name(), "vehicle_file", vehicle_file, str(exc)) from None
         self.mode = declare(self, "controller", "adaptive", "attitude law: adaptive | fixed | allocation", choices=CONTROLLERS)
-        rate = declare(self, "rate_hz", 250.0, "control rate [Hz]", lo=50.0, hi=2000.0)
+        rate = declare(self, "rate_hz", 250.0, "nominal IMU rate: the controller runs on every IMU sample; "
+                       "its integration step is the sample interval, at most 2 / rate_hz [Hz]", lo=50.0, hi=2000.0)
         self.sp_timeout = declare(self, "setpoint_timeout_s", 0.1, "attitude setpoint older than this: safe output [s]", lo=0.005, hi=5.0)
         self.imu_timeout = declare(self, "imu_timeout_s", 0.05, "IMU older than this: no output [s]", lo=0.002, hi=5.0)
         self.failsafe_thrust = declare(self, "failsafe_thrust_fraction", 0.9, "safe output thrust without accelerometer data, fraction of the weight", lo=0.0, hi=1.0)
@@ -65,7 +70,8 @@ class AttitudeControllerNode(Node):
         self.create_subscription(Imu, "/morpho/imu", self.on_imu, qos_for("/morpho/imu"))
         self.create_subscription(JointState, "/morpho/fold/state", self.on_fold, qos_for("/morpho/fold/state"))
         self.create_subscription(DiagnosticArray, "/morpho/px4/status", self.on_status, qos_for("/morpho/px4/status"))
-        self.create_timer(1.0 / rate, self.on_timer)
+        self.imu_stale_reported = False
+        self.create_timer(0.1, self.on_watchdog)
         if self.mode == "allocation":
             self.get_logger().info("allocation: publishing B(0) T_alloc, the wrench PX4's fixed mixer turns into T_alloc")
 
@@ -91,7 +97,7 @@ class AttitudeControllerNode(Node):
         except convert.NonFiniteMessage as exc:
             self.get_logger().warn(f"attitude setpoint rejected: {exc}", throttle_duration_sec=1.0)
             return
-        self.loop.on_setpoint(self.now_s(), sp.R_des, sp.f_des_over_m_ned)
+        self.loop.on_setpoint(sp.t, sp.R_des, sp.f_des_over_m_ned)
 
     def on_imu(self, msg) -> None:
         try:
@@ -99,7 +105,20 @@ class AttitudeControllerNode(Node):
         except convert.NonFiniteMessage as exc:
             self.get_logger().warn(f"IMU rejected: {exc}", throttle_duration_sec=1.0)
             return
-        self.loop.on_imu(self.now_s(), q, w, a, stamp_s=stamp)
+        try:
+            cmd = self.loop.on_imu(stamp, q, w, a)
+        except ValueError as exc:
+            self.get_logger().error(f"attitude controller rejected its input: {exc}", throttle_duration_sec=1.0)
+            return
+        if self.loop.events:
+            for event in self.loop.events:
+                self.get_logger().warn(event)
+            self.loop.events.clear()
+        if cmd is not None:
+            self.pub.publish(convert.wrench_to_msg(stamp, cmd.thrust_n, cmd.torque_frd))
+        if self.imu_stale_reported:
+            self.imu_stale_reported = False
+            self.get_logger().info("IMU back")
 
     def on_fold(self, msg) -> None:
         try:
@@ -112,20 +131,14 @@ class AttitudeControllerNode(Node):
         if armed is not None:
             self.loop.on_armed(armed == "true")
 
-    def on_timer(self) -> None:
-        if not clock_ready(self):   # use_sim_time before the first /clock
+    def on_watchdog(self) -> None:
+        """Report an IMU gone stale (there is no output without one)."""
+        if not clock_ready(self) or self.loop.imu is None or self.imu_stale_reported:
             return
-        now = self.now_s()
-        try:
-            cmd = self.loop.tick(now)
-        except ValueError as exc:
-            self.get_logger().error(f"attitude controller rejected its input: {exc}", throttle_duration_sec=1.0)
-            return
-        for event in self.loop.events:
-            self.get_logger().warn(event)
-        self.loop.events.clear()
-        if cmd is not None:
-            self.pub.publish(convert.wrench_to_msg(now, cmd.thrust_n, cmd.torque_frd))
+        age = self.now_s() - self.loop.imu[0]
+        if age > self.imu_timeout:
+            self.imu_stale_reported = True
+            self.get_logger().error(f"IMU stale ({age:.2f} s): no wrench output")
 
 
 def main(args=None) -> int:

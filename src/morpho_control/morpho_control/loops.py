@@ -1,9 +1,13 @@
-"""The decision logic of the control nodes, without ROS: what to output at each tick.
+"""The decision logic of the control nodes, without ROS: what to output for each input.
 
-:class:`PositionLoop` and :class:`AttitudeLoop` hold the newest inputs with their receive
-times and produce the node's output for a timer tick. The ROS nodes only convert messages
-and call these; the rosbag replay harness calls them with the recorded inputs, so a
-replay runs exactly the code that flew.
+The cascade computes on arrival: :class:`PositionLoop` runs once per odometry sample,
+:class:`AttitudeLoop` once per IMU sample (:meth:`PositionLoop.on_odometry`,
+:meth:`AttitudeLoop.on_imu` return the output). Time is the triggering sample's stamp, and
+each output carries that stamp, so a setpoint says which measurement it answers (the
+simulator's lockstep and the replay harness both rely on it) and every freshness rule
+compares stamps, not the moments a process happened to run. The ROS nodes only convert
+messages and call these; the rosbag replay harness calls them with the recorded inputs,
+so a replay runs exactly the code that flew.
 """
 from __future__ import annotations
 
@@ -41,19 +45,25 @@ def _yaw_of_quat(q_xyzw) -> float:
 
 
 class PositionLoop:
-    """Position controller node logic at a fixed rate (paper eq. 11-16 inside).
+    """Position controller node logic, one step per odometry sample (paper eq. 11-16 inside).
 
     * no odometry newer than ``odometry_timeout_s``: no output (the attitude loop's own
       timeout then gives the safe output);
+    * the trajectory setpoint is taken to the odometry's time along its own velocity and
+      acceleration (a second-order hold over at most ``setpoint_timeout_s``), so the
+      setpoint stream's rate and phase do not matter to the tracking;
     * no trajectory setpoint newer than ``setpoint_timeout_s``: hold the last setpoint's
       position (or the first odometry position), zero velocity and acceleration;
-    * not armed: the integral is reset every tick, so nothing winds up on the ground.
+    * not armed: the integral is reset every step, so nothing winds up on the ground;
+    * the integration step is the odometry interval, at most ``2 / rate_hz`` (``rate_hz``:
+      the nominal odometry rate; also the first step).
     """
 
     def __init__(self, controller: PositionController, rate_hz: float,
                  odometry_timeout_s: float = 0.1, setpoint_timeout_s: float = 0.2):
         self.ctrl = controller
         self.dt = 1.0 / rate_hz
+        self._t_last: float | None = None
         self.odometry_timeout_s = odometry_timeout_s
         self.setpoint_timeout_s = setpoint_timeout_s
         self.odom = None            # (rx_t, pos_ned, vel_ned, quat_xyzw)
@@ -62,8 +72,10 @@ class PositionLoop:
         self.armed: bool | None = None
         self.events: list[str] = []
 
-    def on_odometry(self, t: float, pos_ned, vel_ned, quat_xyzw) -> None:
+    def on_odometry(self, t: float, pos_ned, vel_ned, quat_xyzw) -> AttitudeCommand | None:
+        """One odometry sample stamped ``t``: the attitude command for it (see :meth:`tick`)."""
         self.odom = (t, np.asarray(pos_ned, float), np.asarray(vel_ned, float), np.asarray(quat_xyzw, float))
+        return self.tick(t)
 
     def on_setpoint(self, t: float, targets: PositionTargets) -> None:
         self.setpoint = (t, targets)
@@ -74,12 +86,21 @@ class PositionLoop:
     def odometry_fresh(self, t: float) -> bool:
         return self.odom is not None and t - self.odom[0] <= self.odometry_timeout_s
 
+    def step_s(self, t: float) -> float:
+        """Integration step at ``t``: the interval since the previous step, clamped to
+        (0, 2 / rate_hz]; the nominal period for the first step or a repeated stamp."""
+        last, self._t_last = self._t_last, t
+        if last is None or not t > last:
+            return self.dt
+        return min(t - last, 2.0 * self.dt)
+
     def tick(self, t: float) -> AttitudeCommand | None:
+        """The output at time ``t`` from the newest inputs (None: no fresh odometry)."""
         if not self.odometry_fresh(t):
             return None
         _, pos, vel, quat = self.odom
-        if self.setpoint is not None and t - self.setpoint[0] <= self.setpoint_timeout_s:
-            target = self.setpoint[1]
+        if self.setpoint is not None and abs(t - self.setpoint[0]) <= self.setpoint_timeout_s:
+            target = _extrapolated(self.setpoint[1], t - self.setpoint[0])
             if self.hold is not None:
                 self.events.append(f"{t:.3f}: setpoints back")
             self.hold = None
@@ -94,8 +115,17 @@ class PositionLoop:
             target = self.hold
         if self.armed is False:
             self.ctrl.reset()
-        out = self.ctrl.update(self.dt, pos, vel, target.pos_ned, target.vel_ned, target.acc_ned, target.yaw_rad)
+        out = self.ctrl.update(self.step_s(t), pos, vel, target.pos_ned, target.vel_ned, target.acc_ned,
+                               target.yaw_rad)
         return AttitudeCommand(out.R_des, out.f_des_ned / self.ctrl.mass_kg)
+
+
+def _extrapolated(sp: PositionTargets, dt: float) -> PositionTargets:
+    """The setpoint ``dt`` seconds on, at constant acceleration: p + v dt + a dt^2 / 2, v + a dt."""
+    if dt == 0.0:
+        return sp
+    return PositionTargets(sp.pos_ned + sp.vel_ned * dt + 0.5 * dt * dt * sp.acc_ned,
+                           sp.vel_ned + sp.acc_ned * dt, sp.acc_ned, sp.yaw_rad)
 
 
 @dataclass
@@ -106,9 +136,10 @@ class WrenchCommand:
 
 
 class AttitudeLoop:
-    """Attitude controller node logic at a fixed rate (paper eq. 17-25 inside).
+    """Attitude controller node logic, one step per IMU sample (paper eq. 17-25 inside).
 
-    * no IMU newer than ``imu_timeout_s``: no output;
+    * no IMU newer than ``imu_timeout_s``: no output (only :meth:`tick` at a later time can
+      see that; each IMU sample is fresh when it arrives);
     * no attitude setpoint yet: no output; one older than ``setpoint_timeout_s``: the safe
       output, a damped descent: level at the current body yaw, with the thrust that brings
       the vertical speed to ``failsafe_descent_mps`` (estimated by integrating the IMU's
@@ -117,7 +148,9 @@ class AttitudeLoop:
       ``failsafe_thrust_fraction`` of the weight), and idle thrust after
       ``failsafe_idle_after_s`` (on the ground by then; PX4's land detector disarms);
     * ``allocation`` mode outputs B(0) T_alloc, the wrench PX4's fixed alpha = 0 mixer
-      turns into the allocated rotor thrusts T_alloc.
+      turns into the allocated rotor thrusts T_alloc;
+    * the integration step is the IMU interval, at most ``2 / rate_hz`` (``rate_hz``: the
+      nominal IMU rate; also the first step).
     """
 
     def __init__(self, controller: AttitudeController, rate_hz: float, B0: np.ndarray,
@@ -126,6 +159,7 @@ class AttitudeLoop:
                  failsafe_gain_1_s: float = 2.0, failsafe_idle_after_s: float = 10.0):
         self.ctrl = controller
         self.dt = 1.0 / rate_hz
+        self._t_last: float | None = None
         self.B0 = np.asarray(B0, float)
         self.setpoint_timeout_s = setpoint_timeout_s
         self.imu_timeout_s = imu_timeout_s
@@ -143,13 +177,13 @@ class AttitudeLoop:
         self.in_failsafe = False
         self.events: list[str] = []
 
-    def on_imu(self, t: float, quat_fc_xyzw, omega_fc_frd, accel_fc_frd=None,
-               stamp_s: float | None = None) -> None:
-        """One IMU sample received at ``t``; ``stamp_s`` its measurement time (default ``t``)."""
+    def on_imu(self, t: float, quat_fc_xyzw, omega_fc_frd, accel_fc_frd=None) -> WrenchCommand | None:
+        """One IMU sample stamped ``t``: the wrench for it (see :meth:`tick`)."""
         accel = None if accel_fc_frd is None else np.asarray(accel_fc_frd, float)
         self.imu = (t, np.asarray(quat_fc_xyzw, float), np.asarray(omega_fc_frd, float), accel)
         if self.in_failsafe and accel is not None:
-            self._integrate_vz(t if stamp_s is None else float(stamp_s), quat_xyzw_to_R(self.imu[1]), accel)
+            self._integrate_vz(t, quat_xyzw_to_R(self.imu[1]), accel)
+        return self.tick(t)
 
     def _integrate_vz(self, t_sample: float, R_fc: np.ndarray, accel_fc_frd: np.ndarray) -> None:
         """vz_est += a_down dt over the interval since the previous sample (at most 50 ms: a
@@ -187,7 +221,15 @@ class AttitudeLoop:
         up = min(max(up, 0.5 * v.weight_n), 1.3 * v.weight_n)
         return R_des, np.array([0.0, 0.0, -up])
 
+    def step_s(self, t: float) -> float:
+        """Integration step at ``t`` (as :meth:`PositionLoop.step_s`)."""
+        last, self._t_last = self._t_last, t
+        if last is None or not t > last:
+            return self.dt
+        return min(t - last, 2.0 * self.dt)
+
     def tick(self, t: float) -> WrenchCommand | None:
+        """The output at time ``t`` from the newest inputs (None: no fresh IMU or no setpoint yet)."""
         if self.imu is None or t - self.imu[0] > self.imu_timeout_s or self.setpoint is None:
             return None
         _, q_fc, w_fc, accel = self.imu
@@ -207,7 +249,7 @@ class AttitudeLoop:
             R_des, f_des = self.safe_setpoint(t, R_fc, accel)
         if self.armed is False:
             self.ctrl.reset()
-        out = self.ctrl.update(self.dt, R_fc, w_fc, self.alpha_rad, R_des, f_des)
+        out = self.ctrl.update(self.step_s(t), R_fc, w_fc, self.alpha_rad, R_des, f_des)
         if out.rotor_thrusts_n is not None:
             w = self.B0 @ out.rotor_thrusts_n
             return WrenchCommand(float(w[0]), w[1:], self.in_failsafe)

@@ -1,10 +1,15 @@
-"""ROS 2 node `position_controller`: odometry + trajectory setpoint -> attitude setpoint, 100 Hz.
+"""ROS 2 node `position_controller`: odometry + trajectory setpoint -> attitude setpoint, one per odometry sample.
 
 Thin shell over :class:`morpho_control.position.PositionController` (paper eq. 11-16).
 Without a fresh trajectory setpoint it holds the position where the setpoint stream was
 last seen (or the first odometry); without fresh odometry it publishes nothing, so the
 attitude controller's timeout takes over. Integrators are reset while the vehicle is not
 armed (PX4 status from the bridge), so nothing winds up on the ground.
+
+Compute on arrival: each odometry sample is answered at once with an attitude setpoint
+stamped with the sample's stamp (the trajectory setpoint is taken to that time along its
+velocity and acceleration, :class:`morpho_control.loops.PositionLoop`). The only timer is a
+10 Hz watchdog that reports odometry gone stale.
 """
 from __future__ import annotations
 
@@ -35,7 +40,9 @@ class PositionControllerNode(Node):
             self.vehicle = load_vehicle(vehicle_file or None)
         except ConfigError as exc:
             raise ParameterError(self.get_name(), "vehicle_file", vehicle_file, str(exc)) from None
-        rate = declare(self, "rate_hz", 100.0, "control rate [Hz]", lo=10.0, hi=1000.0)
+        rate = declare(self, "rate_hz", 120.0, "nominal odometry rate: the controller runs on every odometry "
+                       "sample; its integration step is the sample interval, at most 2 / rate_hz [Hz]",
+                       lo=10.0, hi=1000.0)
         self.odom_timeout = declare(self, "odometry_timeout_s", 0.1, "odometry older than this stops the output [s]", lo=0.005, hi=5.0)
         self.sp_timeout = declare(self, "setpoint_timeout_s", 0.2, "trajectory setpoint older than this: hold position [s]", lo=0.005, hi=5.0)
         g = self.vehicle.gains
@@ -53,7 +60,7 @@ class PositionControllerNode(Node):
         self.create_subscription(MultiDOFJointTrajectory, "/morpho/trajectory/setpoint", self.on_sp,
                                  qos_for("/morpho/trajectory/setpoint"))
         self.create_subscription(DiagnosticArray, "/morpho/px4/status", self.on_status, qos_for("/morpho/px4/status"))
-        self.create_timer(1.0 / rate, self.on_timer)
+        self.create_timer(0.1, self.on_watchdog)
 
     def _gains(self) -> PositionGains:
         G = self.gains
@@ -76,7 +83,21 @@ class PositionControllerNode(Node):
         except convert.NonFiniteMessage as exc:
             self.get_logger().warn(f"odometry rejected: {exc}", throttle_duration_sec=1.0)
             return
-        self.loop.on_odometry(self.now_s(), o.pos_ned, o.vel_ned, o.quat_xyzw)
+        try:
+            cmd = self.loop.on_odometry(o.t, o.pos_ned, o.vel_ned, o.quat_xyzw)
+        except ValueError as exc:
+            self.get_logger().error(f"position controller rejected its input: {exc}", throttle_duration_sec=1.0)
+            return
+        if self.loop.events:
+            for event in self.loop.events:
+                self.get_logger().info(event)
+            self.loop.events.clear()
+        if cmd is not None:
+            self.pub.publish(convert.attitude_setpoint_to_msg(
+                convert.AttitudeSetpoint(o.t, cmd.R_des, cmd.f_des_over_m_ned)))
+            if not self.was_publishing:
+                self.was_publishing = True
+                self.get_logger().info("attitude setpoints flowing")
 
     def on_sp(self, msg: MultiDOFJointTrajectory) -> None:
         try:
@@ -84,32 +105,20 @@ class PositionControllerNode(Node):
         except convert.NonFiniteMessage as exc:
             self.get_logger().warn(f"trajectory setpoint rejected: {exc}", throttle_duration_sec=1.0)
             return
-        self.loop.on_setpoint(self.now_s(), PositionTargets(sp.pos_ned, sp.vel_ned, sp.acc_ned, sp.yaw_rad))
+        self.loop.on_setpoint(sp.t, PositionTargets(sp.pos_ned, sp.vel_ned, sp.acc_ned, sp.yaw_rad))
 
     def on_status(self, msg: DiagnosticArray) -> None:
         armed = status_values(msg).get("armed")
         if armed is not None:
             self.loop.on_armed(armed == "true")
 
-    def on_timer(self) -> None:
-        if not clock_ready(self):   # use_sim_time before the first /clock
+    def on_watchdog(self) -> None:
+        """Report odometry gone stale (no output then: the attitude controller's safe output)."""
+        if not clock_ready(self) or not self.was_publishing:
             return
-        now = self.now_s()
-        try:
-            cmd = self.loop.tick(now)
-        except ValueError as exc:
-            self.get_logger().error(f"position controller rejected its input: {exc}", throttle_duration_sec=1.0)
-            return
-        for event in self.loop.events:
-            self.get_logger().info(event)
-        self.loop.events.clear()
-        if cmd is None:
-            if self.was_publishing:
-                self.get_logger().error("odometry stale: attitude setpoints stopped")
-                self.was_publishing = False
-            return
-        self.pub.publish(convert.attitude_setpoint_to_msg(convert.AttitudeSetpoint(now, cmd.R_des, cmd.f_des_over_m_ned)))
-        self.was_publishing = True
+        if not self.loop.odometry_fresh(self.now_s()):
+            self.get_logger().error("odometry stale: attitude setpoints stopped")
+            self.was_publishing = False
 
 
 def main(args=None) -> int:

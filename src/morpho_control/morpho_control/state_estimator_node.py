@@ -50,7 +50,7 @@ class StateEstimatorNode(Node):
             from morpho_msgs_py.node_params import ParameterError
 
             raise ParameterError(self.get_name(), "stale_s/predict_s", None, str(exc)) from None
-        watchdog_hz = declare(self, "watchdog_rate_hz", 100.0, "rate of dropout prediction and staleness checks [Hz]", lo=5.0, hi=1000.0)
+        watchdog_hz = declare(self, "watchdog_rate_hz", 50.0, "rate of dropout prediction and staleness checks [Hz]", lo=5.0, hi=1000.0)
 
         self.pub = self.create_publisher(Odometry, "/morpho/odometry", qos_for("/morpho/odometry"))
         self.status_pub = self.create_publisher(DiagnosticArray, "/morpho/estimator/status",

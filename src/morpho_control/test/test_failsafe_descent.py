@@ -32,8 +32,7 @@ def fly_failsafe(alpha, with_accel=True, seconds=6.0):
     thrusts = plant.state.rotor_thrusts_n
     while t < seconds:
         s = plant.imu_sample()
-        loop.on_imu(t, s.quat_fc_xyzw, s.gyro_frd, s.accel_frd if with_accel else None)
-        cmd = loop.tick(t)
+        cmd = loop.on_imu(t, s.quat_fc_xyzw, s.gyro_frd, s.accel_frd if with_accel else None)
         thrusts = mixer.mix(mixer.normalize(cmd.thrust_n, cmd.torque_frd))
         z_before, vz = plant.state.pos_ned[2], plant.state.vel_ned[2]
         plant.step(thrusts, alpha, 1.0 / 250)

@@ -4,14 +4,21 @@ Pure (no rclpy, no sockets): the node feeds it the time, decoded ROS messages an
 MAVLink messages, and sends what it returns. Everything PX4-facing is decided here, so the
 byte-level behaviour is testable with a fake clock (``msg.pack(core.enc)`` gives the bytes).
 
-Per tick (the setpoint timer, ``setpoint_rate_hz`` >= 50 Hz):
+Setpoints are forwarded on arrival (:meth:`BridgeCore.on_wrench`, :meth:`BridgeCore.on_attitude_setpoint`
+return the MAVLink message at once), while the offboard stream is on; a stale or
+non-finite one never. Per watchdog tick (:meth:`BridgeCore.tick`, ``watchdog_rate_hz``):
 
 1. link monitor (vehicle HEARTBEAT) -> found/lost transitions; on 'found' the telemetry
    rates are requested with SET_MESSAGE_INTERVAL; on 'lost' the stream stops and pending
    commands are abandoned;
-2. offboard manager -> commands (mode, arm, land) -> command tracker -> COMMAND_LONGs with
-   retries;
-3. the setpoint of ``setpoint_mode`` if it is fresh (never a stale or non-finite one).
+2. offboard manager -> stream on/off, commands (mode, arm, land, the LAND on setpoint loss)
+   -> command tracker -> COMMAND_LONGs with retries.
+
+Time stamps (``fcu_clock_is_ros_time``): with a real PX4, whose clock is its boot time, an
+IMU sample is stamped with the ROS time it arrived and setpoints carry the bridge's time
+since start. In simulation (the simulated PX4's clock is /clock, as PX4 SITL's is the
+simulator's) an IMU sample keeps its measurement time and each setpoint carries the stamp
+of the sample it answers, which the simulator's lockstep waits for.
 """
 from __future__ import annotations
 
@@ -46,7 +53,8 @@ class BridgeConfig:
     target_system: int = 1
     target_component: int = P.MAV_COMP_ID_AUTOPILOT1
     link_timeout_s: float = 3.0
-    setpoint_rate_hz: float = 100.0
+    watchdog_rate_hz: float = 50.0
+    fcu_clock_is_ros_time: bool = False
     setpoint_max_age_s: float = 0.1
     setpoint_timeout_s: float = 0.5
     pre_stream_s: float = 1.0
@@ -86,8 +94,8 @@ class BridgeConfig:
             raise ValueError(f"odometry_frame must be one of {tuple(ODOMETRY_FRAMES)}")
         if not 1 <= self.fold_actuator_set <= 6:
             raise ValueError("fold_actuator_set must be 1..6 (Peripheral via Actuator Set 1..6)")
-        if self.setpoint_rate_hz < 50.0:
-            raise ValueError("setpoint_rate_hz must be >= 50 Hz (steady offboard stream)")
+        if self.watchdog_rate_hz < 10.0:
+            raise ValueError("watchdog_rate_hz must be >= 10 Hz (offboard sequence and setpoint-loss checks)")
         if not 0 < self.setpoint_max_age_s < self.setpoint_timeout_s:
             raise ValueError("setpoint_max_age_s must be > 0 and below setpoint_timeout_s")
 
@@ -150,28 +158,38 @@ class BridgeCore:
         return max(0, int(round((t - self.t0) * 1e3))) & 0xFFFFFFFF
 
     # --- ROS-side inputs ------------------------------------------------------------------------
-    def on_wrench(self, t: float, stamp_t: float, thrust_n: float, torque_frd) -> bool:
+    def on_wrench(self, t: float, stamp_t: float, thrust_n: float, torque_frd) -> list | None:
+        """A wrench setpoint received at ``t``: the messages to send now (None: rejected or stale)."""
         tq = np.asarray(torque_frd, dtype=float).reshape(-1)
         if tq.shape != (3,) or not (np.all(np.isfinite(tq)) and math.isfinite(thrust_n)):
             self.counts["rejected_setpoints"] += 1
-            return False
+            return None
         if t - stamp_t > self.cfg.setpoint_max_age_s:
             self.counts["stale_setpoints"] += 1
-            return False
+            return None
         self.wrench = Setpoint(t, stamp_t, (max(0.0, float(thrust_n)), tq.copy()))
-        return True
+        return self._forward(t) if self.cfg.setpoint_mode == "actuator_control" else []
 
-    def on_attitude_setpoint(self, t: float, stamp_t: float, R_des: np.ndarray, f_over_m_ned) -> bool:
+    def on_attitude_setpoint(self, t: float, stamp_t: float, R_des: np.ndarray, f_over_m_ned) -> list | None:
+        """An attitude setpoint received at ``t``: the messages to send now (None: rejected or stale)."""
         R = np.asarray(R_des, dtype=float)
         f = np.asarray(f_over_m_ned, dtype=float).reshape(-1)
         if R.shape != (3, 3) or f.shape != (3,) or not (np.all(np.isfinite(R)) and np.all(np.isfinite(f))):
             self.counts["rejected_setpoints"] += 1
-            return False
+            return None
         if t - stamp_t > self.cfg.setpoint_max_age_s:
             self.counts["stale_setpoints"] += 1
-            return False
+            return None
         self.attitude_sp = Setpoint(t, stamp_t, (R.copy(), f.copy()))
-        return True
+        return self._forward(t) if self.cfg.setpoint_mode != "actuator_control" else []
+
+    def _forward(self, t: float) -> list:
+        """The setpoint just received, on the wire if the stream is on (compute on arrival)."""
+        if not (self.offboard.streaming and self.setpoint_fresh(t)):
+            return []
+        self.last_setpoint_t = t
+        self.counts["sent_setpoints"] += 1
+        return [self._setpoint_message(t)]
 
     def on_fold_setpoint(self, t: float, alpha_rad: float) -> bool:
         if not math.isfinite(alpha_rad):
@@ -195,7 +213,7 @@ class BridgeCore:
     # --- MAVLink input -------------------------------------------------------------------------------
     def on_mavlink(self, t: float, msg) -> list[tuple]:
         """Handle one received message; returns telemetry events for ROS:
-        ('imu', (quat_fc_xyzw, omega_fc, accel_fc)), ('battery', fields dict)."""
+        ('imu', (quat_fc_xyzw, omega_fc, accel_fc, stamp_s)), ('battery', fields dict)."""
         mtype = msg.get_type()
         if mtype == "BAD_DATA":
             self.counts["bad_mavlink"] += 1
@@ -232,7 +250,8 @@ class BridgeCore:
                 if not (np.all(np.isfinite(gyro)) and np.all(np.isfinite(acc))):
                     self.counts["bad_mavlink"] += 1
                     return []
-                return [("imu", (R_to_quat_xyzw(self.att_fc[1]), gyro, acc))]
+                stamp = msg.time_usec * 1e-6 if self.cfg.fcu_clock_is_ros_time else t
+                return [("imu", (R_to_quat_xyzw(self.att_fc[1]), gyro, acc, stamp))]
             elif mtype == "BATTERY_STATUS":
                 return [("battery", battery_fields(msg))]
         except (AttributeError, TypeError, ValueError) as exc:   # malformed content
@@ -276,6 +295,11 @@ class BridgeCore:
     def _setpoint_message(self, t: float):
         cfg = self.cfg
         alpha = self.fold.alpha_rad
+        if cfg.fcu_clock_is_ros_time:       # the stamp of the sample this setpoint answers
+            stamp = self.setpoint_source().stamp_t
+            usec, ms = int(round(stamp * 1e6)), int(round(stamp * 1e3)) & 0xFFFFFFFF
+        else:
+            usec, ms = self._usec(t), self._ms(t)
         if cfg.setpoint_mode == "actuator_control":
             thrust, torque = self.wrench.value
             c, sat = self.scaling.controls(thrust, torque)
@@ -284,36 +308,31 @@ class BridgeCore:
             if cfg.invert_yaw_control:
                 controls[2] = -controls[2]
             self.last_controls = controls
-            return self.enc.set_actuator_control_target_encode(self._usec(t), 0, cfg.target_system,
+            return self.enc.set_actuator_control_target_encode(usec, 0, cfg.target_system,
                                                                cfg.target_component, controls)
         R_des, f_over_m = self.attitude_sp.value
         R_fc = self.att_fc[1]
         if cfg.setpoint_mode == "attitude":
             q, thrust = attitude_target(R_des, f_over_m, R_fc, alpha, self.scaling)
             self.last_controls = q + [thrust]
-            return self.enc.set_attitude_target_encode(self._ms(t), cfg.target_system, cfg.target_component,
+            return self.enc.set_attitude_target_encode(ms, cfg.target_system, cfg.target_component,
                                                        TYPE_MASK_ATTITUDE, q, 0.0, 0.0, 0.0, thrust)
         rates, thrust = rates_target(R_des, f_over_m, R_fc, alpha, self.scaling, self.rate_gains)
         self.last_controls = rates + [thrust]
-        return self.enc.set_attitude_target_encode(self._ms(t), cfg.target_system, cfg.target_component,
+        return self.enc.set_attitude_target_encode(ms, cfg.target_system, cfg.target_component,
                                                    TYPE_MASK_RATES, [1.0, 0.0, 0.0, 0.0],
                                                    rates[0], rates[1], rates[2], thrust)
 
     def tick(self, t: float) -> list:
-        """The setpoint-rate step: link, offboard sequence, commands, setpoint. Messages to send."""
-        out = []
+        """The watchdog step: link, offboard sequence (stream on/off, setpoint loss), commands.
+        Messages to send (setpoints go out on arrival, not here)."""
         for ev in self.link.update(t):
             self._on_link_event(t, ev)
         fresh = self.setpoint_fresh(t)
         for cmd in self.offboard.update(t, self.link.up, self.link.vehicle, self.link.last_heartbeat_t,
                                         fresh, self.setpoint_age(t)):
             self.tracker.submit(cmd, t)
-        if self.offboard.streaming:
-            out.append(self._setpoint_message(t))
-            self.last_setpoint_t = t
-            self.counts["sent_setpoints"] += 1
-        out.extend(self._commands(t))
-        return out
+        return self._commands(t)
 
     def _commands(self, t: float) -> list:
         if not self.link.up:

@@ -9,11 +9,19 @@ Services (std_srvs/Trigger; they answer with PX4's COMMAND_ACK, or why nothing w
 ``/morpho/px4/arm``, ``/morpho/px4/disarm``, ``/morpho/px4/offboard``, ``/morpho/px4/land``.
 The response is deferred until PX4 has answered, without blocking the setpoint stream
 (see :meth:`Px4BridgeNode._start_services`).
+
+Compute on arrival: a thread blocks on the MAVLink link and handles each message as it
+comes (an IMU sample is on /morpho/imu at once); a wrench (or attitude) setpoint is on the
+wire as soon as it is received. One watchdog timer runs the offboard sequence, the fold
+servo, ODOMETRY to EKF2, the heartbeat, the status and the services. The core is guarded
+by one lock shared by the thread and the executor.
 """
 from __future__ import annotations
 
+import select
 import socket
 import sys
+import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -71,8 +79,10 @@ def _declare_config(node: Node, d: BridgeConfig):
                                  "PX4's component id (1 = autopilot)", lo=1, hi=255),
         link_timeout_s=declare(node, "link_timeout_s", d.link_timeout_s,
                                "no vehicle HEARTBEAT for this long = link lost [s]", lo=1.1, hi=60.0),
-        setpoint_rate_hz=declare(node, "setpoint_rate_hz", d.setpoint_rate_hz,
-                                 "offboard setpoint stream rate [Hz]", lo=50.0, hi=500.0),
+        watchdog_rate_hz=declare(node, "watchdog_rate_hz", d.watchdog_rate_hz,
+                                 "offboard sequence, setpoint-loss and command-retry checks [Hz] "
+                                 "(setpoints themselves are forwarded on arrival)", lo=10.0, hi=500.0),
+        fcu_clock_is_ros_time=_declare_stamps(node),
         setpoint_max_age_s=declare(node, "setpoint_max_age_s", d.setpoint_max_age_s,
                                    "older setpoints are stale and never forwarded [s]", lo=0.005, hi=0.4),
         setpoint_timeout_s=declare(node, "setpoint_timeout_s", d.setpoint_timeout_s,
@@ -140,15 +150,9 @@ def _declare_config(node: Node, d: BridgeConfig):
     )
     extra = dict(
         url=url,
-        receive_rate_hz=declare(node, "receive_rate_hz", 400.0, "MAVLink receive poll rate [Hz]; the "
-                                "setpoint, fold and odometry tasks run on this timer", lo=100.0, hi=2000.0),
         fold_rate_hz=declare(node, "fold_rate_hz", 50.0, "fold command / fold state rate [Hz]", lo=5.0, hi=200.0),
         status_rate_hz=declare(node, "status_rate_hz", 2.0, "/morpho/px4/status rate [Hz]", lo=0.2, hi=20.0),
     )
-    fastest = max(c.setpoint_rate_hz, c.odometry_rate_hz, extra["fold_rate_hz"])
-    if extra["receive_rate_hz"] < fastest:
-        raise ParameterError(node.get_name(), "receive_rate_hz", extra["receive_rate_hz"],
-                             f"must be >= the fastest periodic task ({fastest:g} Hz): they run on its timer")
     if c.auto_arm and not url.is_loopback:
         raise ParameterError(node.get_name(), "auto_arm", True,
                              f"automatic arming is for simulation only; fcu_url {fcu_url!r} is not a "
@@ -163,6 +167,22 @@ def _declare_config(node: Node, d: BridgeConfig):
         raise ParameterError(node.get_name(), "fold_pwm_at_alpha_max_us", c.fold_pwm_at_alpha_max_us,
                              "must differ from fold_pwm_at_alpha_min_us")
     return c, fcu_url, vehicle_file, extra
+
+
+STAMP_SOURCES = ("auto", "fcu", "arrival")
+
+
+def _declare_stamps(node: Node) -> bool:
+    """``imu_stamp``: whether the FCU's clock is the ROS clock (True: stamp by FCU time)."""
+    choice = declare(node, "imu_stamp", "auto",
+                     "IMU stamps and setpoint times: fcu = the flight controller's clock is the ROS "
+                     "clock (a simulated PX4 on /clock, PX4 SITL in lockstep): samples keep their "
+                     "measurement time and setpoints carry the sample they answer; arrival = a real "
+                     "PX4 (boot-time clock): stamp on arrival; auto = fcu with use_sim_time, else arrival",
+                     choices=STAMP_SOURCES)
+    if choice == "auto":
+        return bool(node.get_parameter("use_sim_time").value)
+    return choice == "fcu"
 
 
 class Px4BridgeNode(Node):
@@ -204,20 +224,27 @@ class Px4BridgeNode(Node):
         self.create_subscription(JointState, "/morpho/fold/setpoint", self.on_fold, qos_for("/morpho/fold/setpoint"))
         self.create_subscription(Odometry, "/morpho/odometry", self.on_odometry, qos_for("/morpho/odometry"))
 
-        # One fast timer receives and runs the periodic tasks when due: every rclpy timer
-        # wake-up rebuilds the wait set (~0.5 ms here), so fewer timers cost less CPU.
-        self._periodic = [[1.0 / cfg.setpoint_rate_hz, 0.0, self.on_tick],
-                          [1.0 / extra["fold_rate_hz"], 0.0, self.on_fold_tick],
-                          [1.0 / cfg.odometry_rate_hz, 0.0, self.on_odometry_tick]]
-        self.create_timer(1.0 / extra["receive_rate_hz"], self.on_fast)
-        self.create_timer(1.0, self.on_heartbeat)
-        self.create_timer(1.0 / extra["status_rate_hz"], self.on_status)
+        # One watchdog timer runs every periodic task when due: every rclpy timer wake-up
+        # costs a wait-set rebuild, so fewer timers cost less CPU.
         self._service_wait_s = (cfg.offboard_request_timeout_s
                                 + (cfg.command_retries + 1) * cfg.ack_timeout_s + 2.0)
         self._start_services()
+        self._periodic = [[1.0 / cfg.watchdog_rate_hz, 0.0, self.on_tick],
+                          [1.0 / extra["fold_rate_hz"], 0.0, self.on_fold_tick],
+                          [1.0 / cfg.odometry_rate_hz, 0.0, self.on_odometry_tick],
+                          [1.0, 0.0, self.on_heartbeat],
+                          [1.0 / extra["status_rate_hz"], 0.0, self.on_status],
+                          [0.05, 0.0, self._poll_services]]
+        fastest = max(cfg.watchdog_rate_hz, extra["fold_rate_hz"], cfg.odometry_rate_hz, 20.0)
+        self.create_timer(1.0 / fastest, self.on_periodic)
+        self.lock = threading.Lock()
+        self._stop = threading.Event()
+        self._reader = threading.Thread(target=self._receive_loop, name="mavlink_rx", daemon=True)
+        self._reader.start()
         self.get_logger().info(f"px4_bridge: {self.fcu_url}, setpoint_mode={cfg.setpoint_mode}, "
                                f"sys/comp {cfg.system_id}/{cfg.component_id} -> "
-                               f"{cfg.target_system}/{cfg.target_component}")
+                               f"{cfg.target_system}/{cfg.target_component}, "
+                               f"stamps {'FCU clock' if cfg.fcu_clock_is_ros_time else 'on arrival'}")
 
     # --- helpers -----------------------------------------------------------------------------
     def now_s(self) -> float:
@@ -243,18 +270,17 @@ class Px4BridgeNode(Node):
     def _start_services(self) -> None:
         """std_srvs/Trigger services whose response is sent once the COMMAND_ACK is in.
 
-        The services live on a helper node that no executor spins: a 20 Hz timer takes the
-        requests (``service_take_request``, what the executor itself would do) and the
+        The services live on a helper node that no executor spins: the watchdog timer takes
+        the requests (``service_take_request``, what the executor itself would do) and the
         response goes out from the protocol's completion callback via ``send_response``.
-        So a pending arm/offboard request never blocks the setpoint stream, without threads
-        (an ``async`` rclpy callback would make the executor busy-poll instead).
+        So a pending arm/offboard request never blocks the setpoint stream, without an
+        ``async`` rclpy callback (which would make the executor busy-poll).
         """
         self._srv_node = Node("px4_bridge_services", context=self.context)
         self._px4_services = {
             kind: self._srv_node.create_service(Trigger, f"/morpho/px4/{kind}", lambda req, resp: resp)
             for kind in SERVICES}
         self._open_requests: list = []
-        self.create_timer(0.05, self._poll_services)
 
     def _poll_services(self) -> None:
         now = self.now_s()
@@ -289,10 +315,15 @@ class Px4BridgeNode(Node):
             entry["srv"].send_response(resp, entry["header"])
         except Exception as exc:  # noqa: BLE001 - client gone
             self.get_logger().warn(f"service {entry['kind']}: reply failed: {exc!r}")
-        log = self.get_logger().info if success else self.get_logger().warn
-        log(f"service {entry['kind']}: {'ok' if success else 'FAILED'}: {message}")
+        # one call site per severity: rclpy refuses a call site that logs at two
+        if success:
+            self.get_logger().info(f"service {entry['kind']}: ok: {message}")
+        else:
+            self.get_logger().warn(f"service {entry['kind']}: FAILED: {message}")
 
     def on_shutdown(self) -> None:
+        self._stop.set()
+        self._reader.join(timeout=2.0)
         try:
             self._srv_node.destroy_node()
         finally:
@@ -306,7 +337,11 @@ class Px4BridgeNode(Node):
             self.core.counts["rejected_setpoints"] += 1
             self.get_logger().warn(f"wrench setpoint rejected: {exc}", throttle_duration_sec=1.0)
             return
-        if not self.core.on_wrench(self.now_s(), stamp, thrust, torque):
+        with self.lock:
+            out = self.core.on_wrench(self.now_s(), stamp, thrust, torque)
+            if out:
+                self._send(out)
+        if out is None:
             self.get_logger().warn("stale wrench setpoint dropped", throttle_duration_sec=1.0)
 
     def on_attitude(self, msg: MultiDOFJointTrajectory) -> None:
@@ -316,7 +351,11 @@ class Px4BridgeNode(Node):
             self.core.counts["rejected_setpoints"] += 1
             self.get_logger().warn(f"attitude setpoint rejected: {exc}", throttle_duration_sec=1.0)
             return
-        if not self.core.on_attitude_setpoint(self.now_s(), sp.t, sp.R_des, sp.f_des_over_m_ned):
+        with self.lock:
+            out = self.core.on_attitude_setpoint(self.now_s(), sp.t, sp.R_des, sp.f_des_over_m_ned)
+            if out:
+                self._send(out)
+        if out is None:
             self.get_logger().warn("stale attitude setpoint dropped", throttle_duration_sec=1.0)
 
     def on_fold(self, msg: JointState) -> None:
@@ -325,7 +364,8 @@ class Px4BridgeNode(Node):
         except convert.NonFiniteMessage as exc:
             self.get_logger().warn(f"fold setpoint rejected: {exc}", throttle_duration_sec=1.0)
             return
-        self.core.on_fold_setpoint(self.now_s(), alpha)
+        with self.lock:
+            self.core.on_fold_setpoint(self.now_s(), alpha)
 
     def on_odometry(self, msg: Odometry) -> None:
         try:
@@ -333,20 +373,26 @@ class Px4BridgeNode(Node):
         except convert.NonFiniteMessage as exc:
             self.get_logger().warn(f"odometry rejected: {exc}", throttle_duration_sec=1.0)
             return
-        self.core.on_odometry(self.now_s(), od.t, od.pos_ned, od.quat_xyzw, od.vel_ned, od.omega_frd,
-                              list(msg.pose.covariance), list(msg.twist.covariance))
+        with self.lock:
+            self.core.on_odometry(self.now_s(), od.t, od.pos_ned, od.quat_xyzw, od.vel_ned, od.omega_frd,
+                                  list(msg.pose.covariance), list(msg.twist.covariance))
 
-    # --- timers ----------------------------------------------------------------------------------
-    def on_fast(self) -> None:
-        """Receive, then each periodic task whose time has come (average rate exact, jitter
-        below one fast period)."""
-        self.on_receive()
-        t = self.now_s()
-        for task in self._periodic:
-            period, due, fn = task
-            if t >= due:
-                task[1] = t + period if t - due > period else due + period
-                fn()
+    # --- MAVLink in: a thread that waits on the link -------------------------------------------
+    def _receive_loop(self) -> None:
+        """Block until the link has data, then handle all of it (under the lock)."""
+        while not self._stop.is_set():
+            fd = getattr(self.conn, "fd", None)
+            if fd is None or fd < 0:                  # reconnecting (TCP, serial)
+                self._stop.wait(0.05)
+                continue
+            try:
+                ready, _, _ = select.select([fd], [], [], 0.2)
+            except (OSError, ValueError):              # fd closed under us (shutdown, reconnect)
+                self._stop.wait(0.05)
+                continue
+            if ready and not self._stop.is_set():
+                with self.lock:
+                    self.on_receive()
 
     def on_receive(self) -> None:
         events = []
@@ -368,14 +414,25 @@ class Px4BridgeNode(Node):
                                        throttle_duration_sec=2.0)
         for kind, payload in events:
             if kind == "imu":
-                q, w, a = payload
-                self.imu_pub.publish(convert.imu_to_msg(t, q, w, a))
+                q, w, a, stamp = payload
+                self.imu_pub.publish(convert.imu_to_msg(stamp, q, w, a))
             elif kind == "battery":
                 self.battery_pub.publish(battery_msg(t, payload))
 
+    # --- the watchdog timer ----------------------------------------------------------------------
+    def on_periodic(self) -> None:
+        """Each periodic task whose time has come (average rates exact, jitter below one
+        timer period)."""
+        t = self.now_s()
+        with self.lock:
+            for task in self._periodic:
+                period, due, fn = task
+                if t >= due:
+                    task[1] = t + period if t - due > period else due + period
+                    fn()
+
     def on_tick(self) -> None:
-        msgs = self.core.tick(self.now_s())
-        self._send(msgs)
+        self._send(self.core.tick(self.now_s()))
 
     def on_heartbeat(self) -> None:
         self._send([self.core.heartbeat()])
@@ -387,8 +444,7 @@ class Px4BridgeNode(Node):
         self.fold_pub.publish(convert.fold_to_msg(t, alpha, rate))
 
     def on_odometry_tick(self) -> None:
-        msgs = self.core.odometry_tick(self.now_s())
-        self._send(msgs)
+        self._send(self.core.odometry_tick(self.now_s()))
 
     def on_status(self) -> None:
         t = self.now_s()

@@ -84,6 +84,19 @@ class FakePx4:
                     if m.get_type() == "COMMAND_LONG":
                         self.ack(m.command, 0)
 
+    def wrench(self, t, thrust, torque):
+        """A wrench setpoint reaches the core; whatever it forwards at once goes on the wire."""
+        out = self.core.on_wrench(t, t, thrust, torque)
+        if out:
+            self.receive(out)
+        return out
+
+    def attitude(self, t, R_des, f_over_m):
+        out = self.core.on_attitude_setpoint(t, t, R_des, f_over_m)
+        if out:
+            self.receive(out)
+        return out
+
     def of_type(self, name, since=0.0):
         return [(t, m) for t, m in self.rx if m.get_type() == name and t >= since]
 
@@ -124,23 +137,49 @@ def test_setpoints_only_from_fresh_finite_wrenches(vehicle):
     core, px4 = make(vehicle)
     px4.run(0.2)
     assert px4.of_type("SET_ACTUATOR_CONTROL_TARGET") == []
-    assert not core.on_wrench(0.2, 0.2, float("nan"), [0, 0, 0])             # non-finite
-    assert not core.on_wrench(0.2, 0.0, vehicle.weight_n, [0, 0, 0])         # stamp 0.2 s old
+    assert px4.wrench(0.2, float("nan"), [0, 0, 0]) is None                  # non-finite
+    assert core.on_wrench(0.2, 0.0, vehicle.weight_n, [0, 0, 0]) is None      # stamp 0.2 s old
     assert core.counts["rejected_setpoints"] == 1 and core.counts["stale_setpoints"] == 1
     px4.run(0.1)
     assert px4.of_type("SET_ACTUATOR_CONTROL_TARGET") == []
     torque = [0.2, -0.3, 0.05]
-    core.on_wrench(px4.t, px4.t, 0.8 * vehicle.weight_n, torque)
-    px4.run(0.3)
+    sent_at = []
+
+    def stream(t):
+        if px4.wrench(t, 0.8 * vehicle.weight_n, torque):
+            sent_at.append(t)
+    px4.run(0.3, each=stream)
     sp = px4.of_type("SET_ACTUATOR_CONTROL_TARGET")
-    # streamed at every tick while fresh (max age 0.1 s), then it stops: never a stale one
-    assert 9 <= len(sp) <= 11
+    # forwarded on arrival, one per wrench, from the first watchdog tick that saw the stream
+    assert len(sp) == len(sent_at) == 29 and sent_at[0] == pytest.approx(0.32)
+    assert [t for t, _ in sp] == sent_at
     expected, _ = ActuatorScaling(vehicle).controls(0.8 * vehicle.weight_n, torque)
     for _, m in sp:
         assert m.group_mlx == 0 and (m.target_system, m.target_component) == (1, 1)
         np.testing.assert_allclose(m.controls[:4], expected, atol=1e-6)       # float32 on the wire
         assert list(m.controls[4:]) == [0.0] * 4
-    assert 0.08 - 1e-9 <= sp[-1][0] - sp[0][0] <= 0.1 + 1e-9
+    # the wrenches stop: nothing more, never a stale one from the watchdog
+    px4.run(0.3)
+    assert len(px4.of_type("SET_ACTUATOR_CONTROL_TARGET")) == len(sp)
+
+
+def test_setpoints_carry_the_answered_sample_time_when_the_fcu_clock_is_ros_time(vehicle):
+    """Simulation lockstep: the setpoint's time field is the stamp of the IMU sample (or
+    pose) it answers; with a real PX4 it is the bridge's own time since start."""
+    core, px4 = make(vehicle, fcu_clock_is_ros_time=True)
+    px4.run(0.2, each=lambda t: px4.wrench(t, vehicle.weight_n, [0, 0, 0]))
+    core.on_wrench(px4.t, px4.t - 0.0123, vehicle.weight_n, [0, 0, 0])
+    out = core.on_wrench(px4.t, px4.t - 0.004, vehicle.weight_n, [0, 0, 0])
+    assert out[0].time_usec == int(round((px4.t - 0.004) * 1e6))
+    # an IMU sample is stamped with its own time, not the arrival time
+    px4.feed(px4.enc.attitude_quaternion_encode(1, 1.0, 0, 0, 0, 0, 0, 0, [0] * 4))
+    (kind, (_, _, _, stamp)), = px4.feed(px4.enc.highres_imu_encode(123456, 0, 0, -9.8, 0, 0, 0, 0, 0, 0, 0,
+                                                                    0, 0, 0, 0, 0))
+    assert kind == "imu" and stamp == pytest.approx(0.123456)
+    core2, px42 = make(vehicle)
+    px42.run(0.2, each=lambda t: px42.wrench(t, vehicle.weight_n, [0, 0, 0]))
+    out = core2.on_wrench(px42.t, px42.t - 0.004, vehicle.weight_n, [0, 0, 0])
+    assert out[0].time_usec == int(round(px42.t * 1e6))
 
 
 def test_offboard_sequence_bytes(vehicle):
@@ -149,7 +188,7 @@ def test_offboard_sequence_bytes(vehicle):
     answers = []
     core.request("offboard", px4.t, on_done=answers.append)
     t_stream = px4.t
-    px4.run(2.0, each=lambda t: core.on_wrench(t, t, vehicle.weight_n, [0, 0, 0]))
+    px4.run(2.0, each=lambda t: px4.wrench(t, vehicle.weight_n, [0, 0, 0]))
     modes = [(t, m) for t, m in px4.of_type("COMMAND_LONG") if m.command == P.MAV_CMD_DO_SET_MODE]
     assert len(modes) == 1
     t_mode, m = modes[0]
@@ -157,7 +196,7 @@ def test_offboard_sequence_bytes(vehicle):
     assert (m.param1, m.param2, m.param3) == (1.0, 6.0, 0.0)
     assert (m.target_system, m.target_component, m.confirmation) == (1, 1, 0)
     sp_before = [t for t, _ in px4.of_type("SET_ACTUATOR_CONTROL_TARGET") if t < t_mode]
-    assert sp_before and min(sp_before) <= t_stream + DT + 1e-9
+    assert sp_before and min(sp_before) <= t_stream + 2 * DT + 1e-9
     gaps = np.diff([t for t, _ in px4.of_type("SET_ACTUATOR_CONTROL_TARGET")])
     assert gaps.max() <= DT + 1e-9                               # steady 100 Hz, no gap
     assert answers and answers[0].success and "ACCEPTED" in answers[0].message
@@ -205,20 +244,20 @@ def test_nacked_commands_bounded_retry_and_final_denial(vehicle):
 def test_setpoint_loss_in_offboard_lands(vehicle):
     core, px4 = make(vehicle)
     px4.main, px4.sub, px4.armed = 6, 0, True
-    px4.run(1.0, each=lambda t: core.on_wrench(t, t, vehicle.weight_n, [0, 0, 0]))
+    px4.run(1.0, each=lambda t: px4.wrench(t, vehicle.weight_n, [0, 0, 0]))
     assert not [m for _, m in px4.of_type("COMMAND_LONG") if m.command == P.MAV_CMD_NAV_LAND]
     t_stop = px4.t
     px4.run(1.0)
     lands = [(t, m) for t, m in px4.of_type("COMMAND_LONG") if m.command == P.MAV_CMD_NAV_LAND]
     assert len(lands) == 1 and 0.5 <= lands[0][0] - t_stop <= 0.52
     last_sp = max(t for t, _ in px4.of_type("SET_ACTUATOR_CONTROL_TARGET"))
-    assert last_sp - t_stop <= 0.1 + 1e-9                         # nothing stale after the stop
+    assert last_sp <= t_stop + 1e-9                                 # nothing after the stop
 
 
 def test_link_loss_and_return(vehicle):
     core, px4 = make(vehicle, link_timeout_s=1.5)
     px4.main, px4.sub, px4.armed = 6, 0, True
-    wrench = lambda t: core.on_wrench(t, t, vehicle.weight_n, [0.0, 0.0, 0.0])  # noqa: E731
+    wrench = lambda t: px4.wrench(t, vehicle.weight_n, [0.0, 0.0, 0.0])  # noqa: E731
     px4.run(1.0, each=wrench)
     t_silent = px4.t
     last_hb = core.link.last_heartbeat_t
@@ -257,8 +296,7 @@ def test_garbage_unknown_and_malformed_messages_do_not_break_the_core(vehicle):
     assert core.counts["bad_mavlink"] > 0 and core.counts["unknown_mavlink"] >= 1
     assert core.att_fc is None                                   # the NaN attitude was not taken
     px4.rx.clear()
-    core.on_wrench(px4.t, px4.t, vehicle.weight_n, [0, 0, 0])
-    px4.run(0.05)
+    px4.run(0.05, each=lambda t: px4.wrench(t, vehicle.weight_n, [0, 0, 0]))
     assert px4.of_type("SET_ACTUATOR_CONTROL_TARGET") and core.link.up
 
 
@@ -268,9 +306,9 @@ def test_telemetry_becomes_imu_and_battery_events(vehicle):
     q = Rotation.from_euler("ZYX", [0.4, 0.1, -0.05]).as_quat()
     assert px4.feed(px4.enc.highres_imu_encode(1, 0, 0, -9.8, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)) == []
     px4.feed(px4.enc.attitude_quaternion_encode(1, q[3], q[0], q[1], q[2], 0.1, 0.2, 0.3, [0] * 4))
-    (kind, (q_out, gyro, acc)), = px4.feed(px4.enc.highres_imu_encode(2, 0.1, 0.2, -9.8, 0.01, 0.02, 0.03,
+    (kind, (q_out, gyro, acc, stamp)), = px4.feed(px4.enc.highres_imu_encode(2, 0.1, 0.2, -9.8, 0.01, 0.02, 0.03,
                                                                      0, 0, 0, 0, 0, 0, 0, 0, 0))
-    assert kind == "imu"
+    assert kind == "imu" and stamp == px4.t                       # a real PX4: stamped on arrival
     assert abs(abs(np.dot(q_out, q)) - 1.0) < 1e-6
     np.testing.assert_allclose(gyro, [0.01, 0.02, 0.03], atol=1e-6)
     np.testing.assert_allclose(acc, [0.1, 0.2, -9.8], atol=1e-5)
@@ -359,14 +397,12 @@ def test_attitude_modes_send_set_attitude_target(vehicle, mode, mask):
     px4.run(0.1)
     yaw = 0.5
     R_des = Rotation.from_euler("z", yaw).as_matrix()
-    core.on_attitude_setpoint(px4.t, px4.t, R_des, [0.0, 0.0, -vehicle.gravity_mps2])
-    px4.run(0.05)
+    px4.run(0.05, each=lambda t: px4.attitude(t, R_des, [0.0, 0.0, -vehicle.gravity_mps2]))
     assert px4.of_type("SET_ATTITUDE_TARGET") == []                # no FC attitude yet
     q_fc = Rotation.from_euler("z", yaw + math.pi / 4 + 0.1).as_quat()     # 0.1 rad yaw error
     for k in range(5):
         px4.feed(px4.enc.attitude_quaternion_encode(k, q_fc[3], q_fc[0], q_fc[1], q_fc[2], 0, 0, 0, [0] * 4))
-        core.on_attitude_setpoint(px4.t, px4.t, R_des, [0.0, 0.0, -vehicle.gravity_mps2])
-        px4.run(0.01)
+        px4.run(0.01, each=lambda t: px4.attitude(t, R_des, [0.0, 0.0, -vehicle.gravity_mps2]))
     sp = px4.of_type("SET_ATTITUDE_TARGET")
     assert sp and all(m.type_mask == mask for _, m in sp)
     m = sp[-1][1]
@@ -382,8 +418,7 @@ def test_attitude_modes_send_set_attitude_target(vehicle, mode, mask):
 def test_invert_yaw_control_for_the_stock_quad_x_mixer(vehicle):
     core, px4 = make(vehicle, invert_yaw_control=True)
     px4.run(0.1)
-    core.on_wrench(px4.t, px4.t, vehicle.weight_n, [0.1, 0.0, 0.05])
-    px4.run(0.02)
+    px4.run(0.03, each=lambda t: px4.wrench(t, vehicle.weight_n, [0.1, 0.0, 0.05]))
     expected, _ = ActuatorScaling(vehicle).controls(vehicle.weight_n, [0.1, 0.0, 0.05])
     (_, m), = px4.of_type("SET_ACTUATOR_CONTROL_TARGET")[-1:]
     np.testing.assert_allclose(m.controls[:4], [expected[0], expected[1], -expected[2], expected[3]], atol=1e-6)

@@ -385,8 +385,8 @@ def test_link_loss_return_and_garbage(processes, ros):
     (["fcu_url:=bogus"], "fcu_url"),
     (["fcu_url:=udpout:10.0.0.2:14540", "auto_arm:=true"], "simulation only"),
     (["setpoint_mode:=torque"], "setpoint_mode"),
-    (["setpoint_rate_hz:=20.0"], "setpoint_rate_hz"),
-    (["setpoint_rate_hz:=300.0", "receive_rate_hz:=200.0"], "receive_rate_hz"),
+    (["watchdog_rate_hz:=5.0"], "watchdog_rate_hz"),
+    (["imu_stamp:=gps"], "imu_stamp"),
     (["setpoint_max_age_s:=0.3", "setpoint_timeout_s:=0.2"], "setpoint_max_age_s"),
     (["fold_value_at_alpha_min:=0.5", "fold_value_at_alpha_max:=0.5"], "fold_value"),
 ])

@@ -125,8 +125,32 @@ def declare_tunable(node: Node, params: dict, on_change: Callable[[str, Any], No
     return values
 
 
-def run_node(factory: Callable[[], Node], args=None) -> int:
+#: The executors a node can be spun with (``MORPHO_EXECUTOR``; default :data:`DEFAULT_EXECUTOR`).
+EXECUTORS = ("events", "single")
+DEFAULT_EXECUTOR = "single"
+
+
+def make_executor(context=None):
+    """The executor our nodes spin with: rclpy's EventsExecutor by default (measured in
+    bench/bench_executors.py: about half the CPU of the SingleThreadedExecutor per message
+    on these machines); ``MORPHO_EXECUTOR=single`` for the SingleThreadedExecutor."""
+    import os
+
+    kind = os.environ.get("MORPHO_EXECUTOR", DEFAULT_EXECUTOR)
+    if kind not in EXECUTORS:
+        raise ParameterError("(process)", "MORPHO_EXECUTOR", kind, f"must be one of {list(EXECUTORS)}")
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
+
+
+def run_node(factory: Callable[[], Node], args=None, spin: Callable | None = None) -> int:
     """Create a node with ``factory`` and spin it; clean exit on Ctrl-C or SIGTERM.
+
+    ``spin(node, executor)``, if given, runs instead of ``executor.spin()`` (a node with a
+    loop of its own, e.g. the simulator waiting on its socket).
 
     Returns the process exit code: 0 normal shutdown, 2 bad parameter (a bad value, a
     parameter the node does not know, an unreadable parameter file), 1 other failure.
@@ -141,9 +165,12 @@ def run_node(factory: Callable[[], Node], args=None) -> int:
     try:
         node = factory()
         reject_undeclared(node)
-        executor = SingleThreadedExecutor()
+        executor = make_executor()
         executor.add_node(node)
-        executor.spin()
+        if spin is None:
+            executor.spin()
+        else:
+            spin(node, executor)
     except ParameterError as exc:
         print(f"[FATAL] {exc}", file=sys.stderr, flush=True)
         code = 2

@@ -25,7 +25,8 @@ def subscriptions(node: str) -> set[str]:
     topics = set()
     for rel in NODES[node]:
         text = (SRC / rel).read_text()
-        for m in re.finditer(r"create_subscription\(\s*\w+\s*,\s*([^,]+),", text):
+        # a subscription of its own, or a tap on the recorder's raw subscription (the runner)
+        for m in re.finditer(r"(?:create_subscription\(\s*\w+\s*,|recorder\.tap\()\s*([^,]+),", text):
             arg = m.group(1).strip()
             if arg[0] in "\"'":
                 topics.add(arg.strip("\"'"))

@@ -333,10 +333,10 @@ def run_closed_loop(vehicle, reference, duration_s: float | None = None, *,
             ref = refs[k // n_pos]
             e = est.estimate(t)
             odo_ok = e.status in (STATUS_OK, STATUS_PREDICTING)
-            if odo_ok:      # the state estimator node publishes odometry only then
-                pos_loop.on_odometry(t, e.pos_ned, e.vel_ned, e.quat_xyzw)
             pos_loop.on_setpoint(t, PositionTargets(ref.pos_ned, ref.vel_ned, ref.acc_ned, ref.yaw_rad))
-            att_sp = pos_loop.tick(t)
+            # the state estimator node publishes odometry only when ok or predicting, and the
+            # position controller computes on each odometry sample
+            att_sp = pos_loop.on_odometry(t, e.pos_ned, e.vel_ned, e.quat_xyzw) if odo_ok else None
             if att_sp is not None:
                 att_loop.on_setpoint(t, att_sp.R_des, att_sp.f_des_over_m_ned)
             alpha_cmd = ref.alpha_rad
@@ -345,9 +345,8 @@ def run_closed_loop(vehicle, reference, duration_s: float | None = None, *,
         # -- attitude controller + mixer --------------------------------------------------
         if k % n_att == 0:
             sample = imu.sample(t, plant.R_fc, plant.omega_fc, plant.specific_force_fc())
-            att_loop.on_imu(t, R_to_quat_xyzw(sample.R_fc), sample.gyro_frd, sample.accel_frd)
             att_loop.on_fold(fold_est.alpha_rad)
-            out = att_loop.tick(t)
+            out = att_loop.on_imu(t, R_to_quat_xyzw(sample.R_fc), sample.gyro_frd, sample.accel_frd)
             if out is not None:
                 safe = out.failsafe
                 if controller == "allocation":

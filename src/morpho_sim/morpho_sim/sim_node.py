@@ -9,10 +9,20 @@ Thin shell over :class:`morpho_sim.px4_sitl.Px4Sitl` (simulated PX4 flying the p
 * ``/mocap/pose`` (geometry_msgs/PoseStamped) at ``mocap_rate_hz`` with noise, latency and
   dropouts, in the convention a mocap driver would use (``mocap_convention``: ENU z-up by
   default, NED, Y-up); the rigid body is on the lower arm with the flight controller;
-* ``/clock``: the simulated time. The simulation runs in lockstep on its own clock,
-  ``speed`` = simulated seconds per wall second. ``/mocap/pose`` is stamped in simulated
-  time, so every other node runs with ``use_sim_time:=true``. If the machine cannot keep
-  up, simulated time slows down; it never skips physics.
+* ``/clock``: the simulated time, at ``clock_rate_hz`` (only the nodes' watchdog timers run
+  on it; the control loops take their time from the samples' stamps). ``/mocap/pose`` is
+  stamped in simulated time, so every other node runs with ``use_sim_time:=true``.
+* lockstep with the stack (:mod:`morpho_sim.lockstep`, like PX4 SITL with Gazebo): once
+  the stack answers samples (setpoints carrying the sample's time; px4_bridge does so with
+  ``imu_stamp`` fcu, the default under use_sim_time), physics advances only after the
+  answer to the previous sample is in, or after ``lockstep_timeout_s`` of wall time
+  (counted). ``speed`` is an upper bound: simulated seconds per wall second. A slow or
+  busy machine slows simulated time instead of starving the controllers; it never skips
+  physics. The real-time factor achieved is logged and reported.
+* ``/morpho/sim/status`` (diagnostic_msgs/DiagnosticArray, 2 Hz and at once on a crash):
+  simulated time, real-time factor, lockstep state and timeouts, a crash with its cause
+  and time. ``stats_file``: the same figures plus the stack's latencies, written as JSON
+  when the node stops.
 
 Fault injection (:mod:`morpho_sim.faults`): ``fault_file`` (a fault file; ``morpho run``
 writes ``<run>/faults.yaml`` from its ``--fault``/``--fault-file`` options) and ``faults``
@@ -22,10 +32,15 @@ time). Fault starts and ends, touchdowns (with their speed) and a crash are logg
 """
 from __future__ import annotations
 
+import json
 import math
+import select
 import sys
 import time
+from pathlib import Path
 
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -33,10 +48,12 @@ from rosgraph_msgs.msg import Clock
 from morpho_model.config import ConfigError
 from morpho_model.vehicle import load_vehicle
 from morpho_msgs_py import convert, frames
+from morpho_msgs_py.diagnostics import status_msg
 from morpho_msgs_py.node_params import ParameterError, declare, run_node
 from morpho_msgs_py.qos import qos_for
 
 from .faults import FaultInjector, FaultSchedule, load_fault_file, parse_fault_spec
+from .lockstep import Lockstep, Pace
 from .mavlink_link import UdpMavlinkLink
 from .px4_sitl import FAULT_CLOCKS, LOSS_ACTIONS, PX4_VERSIONS, Px4Sitl, SitlConfig
 from .sensors import Mocap
@@ -128,9 +145,18 @@ class SimNode(Node):
             noise=cfg.sensor_noise, seed=seed + 2)
         self.faults = self._declare_faults(seed)
         self.mocap.faults = self.faults
-        tick_hz = declare(self, "tick_rate_hz", 250.0, "wall-clock rate of the simulation loop [Hz]", lo=20.0, hi=1000.0)
-        self.max_lag_s = declare(self, "max_lag_s", 0.1, "simulated time may fall behind by this much before "
-                                 "the simulation slows down [s]", lo=0.01, hi=5.0)
+        self.max_lag_s = declare(self, "max_lag_s", 0.1, "simulated time may fall behind its pace by this much "
+                                 "(wall) before the simulation slows down instead of catching up [s]",
+                                 lo=0.01, hi=5.0)
+        self.clock_period_s = 1.0 / declare(self, "clock_rate_hz", 50.0, "/clock rate in simulated time [Hz] "
+                                            "(the nodes' watchdog timers run on it)", lo=10.0, hi=1000.0)
+        use_lockstep = declare(self, "lockstep", True, "step physics only once the stack answered the previous "
+                               "sample (bounded by lockstep_timeout_s)")
+        self.lockstep = Lockstep(declare(self, "lockstep_timeout_s", 0.5, "longest wall-clock wait for the "
+                                         "stack's answer before stepping anyway (counted) [s]", lo=0.01, hi=10.0))
+        self.lockstep_on = use_lockstep
+        self.stats_file = declare(self, "stats_file", "", "write the run's figures (real-time factor, lockstep, "
+                                  "latencies) as JSON here when the node stops ('' = no file)")
 
         self.sitl = Px4Sitl(vehicle, cfg, seed=seed, faults=self.faults)
         impair = None
@@ -143,12 +169,15 @@ class SimNode(Node):
             raise ParameterError(self.get_name(), "listen_port", listen_port, f"cannot bind UDP: {exc}") from None
         self.clock_pub = self.create_publisher(Clock, "/clock", qos_for("/clock"))
         self.pose_pub = self.create_publisher(PoseStamped, mocap_topic, qos_for("/mocap/pose"))
-        self.wall0 = time.monotonic()
-        self.sim_wall_offset = 0.0
-        self.create_timer(1.0 / tick_hz, self.on_tick)
+        self.status_pub = self.create_publisher(DiagnosticArray, "/morpho/sim/status", qos_for("/morpho/sim/status"))
+        self.pace = Pace(self.speed, self.max_lag_s, time.monotonic())
+        self._next_clock_t = 0.0
         self._n_events = 0
+        self._crash: tuple[float, str] | None = None
+        self._armed_at: tuple[float, float] | None = None      # (wall, sim) at the first arming
         self.get_logger().info(f"simulated PX4 {cfg.px4_version}: UDP {host}:{listen_port} -> {remote_port}, "
-                               f"speed {self.speed}, mocap {mocap_topic} ({self.convention})")
+                               f"speed {self.speed} (upper bound), lockstep {'on' if use_lockstep else 'off'}, "
+                               f"mocap {mocap_topic} ({self.convention})")
 
     def _declare_faults(self, seed: int) -> FaultInjector:
         fault_file = declare(self, "fault_file", "", "fault file to inject ('' = none; see morpho_sim.faults)")
@@ -168,39 +197,132 @@ class SimNode(Node):
             self.get_logger().info(f"fault scheduled: {f.spec}")
         return FaultInjector(schedule, seed=seed + 3, epoch_s=None)
 
-    def on_tick(self) -> None:
-        sitl = self.sitl
-        for msg in self.link.receive():
+    # --- the simulation loop (no executor timers: it waits on the MAVLink socket) ----------
+    def run(self, executor) -> None:
+        """Step, publish, wait for the stack's answer (lockstep) or the pace, repeat."""
+        sitl, lock, pace = self.sitl, self.lockstep, self.pace
+        next_housekeeping = 0.0
+        while rclpy.ok(context=self.context):
+            self._receive()
+            now = time.monotonic()
+            if self.lockstep_on and lock.blocked(now):
+                wait = lock.deadline() - now
+            else:
+                wait = pace.due(sitl.t + sitl.dt) - now
+            if now >= next_housekeeping:
+                next_housekeeping = now + 0.5
+                self._housekeeping(executor, now)
+            if wait > 0.0:
+                select.select([self.link.sock], [], [], min(wait, 0.05))
+                continue
+            self._step()
+
+    def _receive(self) -> None:
+        sitl, lock = self.sitl, self.lockstep
+        msgs = self.link.receive()
+        if not msgs:
+            return
+        wall = time.monotonic()
+        for msg in msgs:
+            before = sitl.counts["setpoints"]
             sitl.handle(msg)
-        target = self.speed * (time.monotonic() - self.wall0) - self.sim_wall_offset
-        if target - sitl.t > self.max_lag_s:          # cannot keep up: slow the simulated clock
-            self.sim_wall_offset += target - sitl.t - self.max_lag_s
-            target = sitl.t + self.max_lag_s
-        pl = sitl.plant
-        while sitl.t + 0.5 * sitl.dt <= target:
-            sitl.step(1)
-            if self.mocap.due(sitl.t):
-                self.mocap.measure(sitl.t, pl.pivot_pos_ned, pl.R_fc)
-        for msg in sitl.drain():
-            self.link.send(msg)
+            if sitl.counts["setpoints"] == before:        # not an accepted setpoint
+                continue
+            mtype = msg.get_type()
+            if mtype == "SET_ACTUATOR_CONTROL_TARGET":
+                lock.answered("imu", msg.time_usec, wall)
+            elif mtype == "SET_ATTITUDE_TARGET":
+                lock.answered("mocap", msg.time_boot_ms, wall)
+
+    def _step(self) -> None:
+        sitl, pl = self.sitl, self.sitl.plant
+        sitl.step(1)
+        if self.mocap.due(sitl.t):
+            self.mocap.measure(sitl.t, pl.pivot_pos_ned, pl.R_fc)
+        if sitl.t + 1e-9 >= self._next_clock_t:     # the clock first: nodes then see the samples' time
+            self.clock_pub.publish(Clock(clock=convert.sec_to_stamp(sitl.t)))
+            self._next_clock_t = max(self._next_clock_t + self.clock_period_s, sitl.t)
         for s in self.mocap.poll(sitl.t):
             pos = frames.position_from_ned(s.pos_ned, self.convention)
             q = frames.quat_from_ned_frd(s.quat_xyzw, self.convention)
             self.pose_pub.publish(convert.pose_to_msg(s.stamp_s, pos, q, self.mocap_frame))
-        self.clock_pub.publish(Clock(clock=convert.sec_to_stamp(sitl.t)))
+            self.lockstep.sent("mocap", int(round(s.stamp_s * 1e3)), time.monotonic())
+        for msg in sitl.drain():
+            self.link.send(msg)
+            if msg.get_msgId() == _HIGHRES_IMU:
+                self.lockstep.sent("imu", msg.time_usec, time.monotonic())
+        wall = time.monotonic()
+        self.pace.stepped(wall, sitl.t)
+        if sitl.armed and self._armed_at is None:
+            self._armed_at = (wall, sitl.t)
+        if len(sitl.events) > self._n_events:
+            self._log_events()
+
+    def _log_events(self) -> None:
+        sitl = self.sitl
         for t, text in sitl.events[self._n_events:]:
             self.get_logger().info(f"[t={t:.3f}] {text}")
+            if text.startswith("CRASH") and self._crash is None:
+                self._crash = (t, text)
+                self.publish_status()
         self._n_events = len(sitl.events)
         if self._n_events > 1000:
             del sitl.events[:]
             self._n_events = 0
 
+    def _housekeeping(self, executor, now: float) -> None:
+        executor.spin_once(timeout_sec=0.0)            # parameter services
+        for text in self.lockstep.events:
+            self.get_logger().warn(text) if "timeout" in text else self.get_logger().info(text)
+        self.lockstep.events.clear()
+        self.publish_status()
+
+    def figures(self) -> dict:
+        """Real-time factor, lockstep state and latencies, crash: the run's figures."""
+        wall, t = time.monotonic(), self.sitl.t
+        out = {"t_sim_s": t, "rtf": self.pace.rtf(wall, t), "rtf_recent": self.pace.rtf_recent(wall, t),
+               "rtf_since_arming": self.pace.rtf(wall, t, self._armed_at) if self._armed_at else math.nan,
+               "speed": self.speed, "lockstep": self.lockstep.summary() if self.lockstep_on else "off",
+               "crashed": self._crash is not None}
+        if self._crash is not None:
+            out["crash_t_s"], out["crash"] = self._crash
+        return out
+
+    def publish_status(self) -> None:
+        f = self.figures()
+        lock = f["lockstep"]
+        if self._crash is not None:
+            level, text = "error", f"{self._crash[1]} at t = {self._crash[0]:.3f} s"
+        else:
+            level, text = "ok", f"t = {f['t_sim_s']:.2f} s, real-time factor {f['rtf_recent']:.2f}"
+        values = {"t_s": f"{f['t_sim_s']:.3f}", "rtf": f"{f['rtf']:.3f}", "rtf_recent": f"{f['rtf_recent']:.3f}",
+                  "rtf_since_arming": f"{f['rtf_since_arming']:.3f}", "crashed": str(f["crashed"]).lower(),
+                  "crash": self._crash[1] if self._crash else "", "crash_t_s":
+                  f"{self._crash[0]:.3f}" if self._crash else "",
+                  "lockstep": lock if isinstance(lock, str) else lock["engaged"],
+                  "lockstep_timeouts": 0 if isinstance(lock, str) else lock["timeouts"],
+                  "armed": str(self.sitl.armed).lower(), "mode": self.sitl.mode_name}
+        self.status_pub.publish(status_msg(f["t_sim_s"], "sim", level, text, values))
+
     def on_shutdown(self) -> None:
-        self.link.close()
+        try:
+            f = self.figures()
+            lock = f["lockstep"]
+            self.get_logger().info(
+                f"real-time factor {f['rtf']:.3f} overall, {f['rtf_since_arming']:.3f} since arming; lockstep "
+                + ("off" if isinstance(lock, str) else
+                   f"timeouts {lock['timeouts']}, answered {lock['answered']}, unanswered {lock['unanswered']}"))
+            if self.stats_file:
+                Path(self.stats_file).write_text(json.dumps(f, indent=2, default=float))
+        finally:
+            self.link.close()
+
+
+_HIGHRES_IMU = 105      # MAVLINK_MSG_ID_HIGHRES_IMU
 
 
 def main(args=None) -> int:
-    return run_node(SimNode, args)
+    return run_node(SimNode, args, spin=lambda node, executor: node.run(executor))
 
 
 if __name__ == "__main__":

@@ -8,6 +8,12 @@ or, with ``auto_start``, once the PX4 status reports armed and OFFBOARD. At the 
 prepends a take-off segment from the current odometry position to the first waypoint,
 streams ``/morpho/trajectory/setpoint`` and ``/morpho/fold/setpoint`` at ``rate_hz``,
 holds the final point at the end and reports ``complete`` on ``/morpho/trajectory/status``.
+
+The trajectory is sampled once at the start (:class:`morpho_trajectory.table.SetpointTable`,
+vectorised) and read back per tick. ``rate_hz`` only has to be what the position loop
+needs: it takes each setpoint to its odometry's time along the setpoint's velocity and
+acceleration. Odometry is needed only until the start (the take-off begins where the
+vehicle is), so the subscription is dropped then.
 """
 from __future__ import annotations
 
@@ -31,6 +37,7 @@ from morpho_msgs_py.qos import qos_for
 
 from .mission import load_mission, resolved_yaw_alpha
 from .safety import check_clearance
+from .table import SetpointTable
 from .takeoff import MissionClock, with_takeoff
 from .trajectory import solve_mission
 
@@ -46,7 +53,8 @@ class TrajectoryGeneratorNode(Node):
                              "and refuse any trajectory whose footprint comes closer than margin_m to its walls")
         margin = declare(self, "margin_m", 0.03, "planner safety margin around the real footprint [m]", lo=0.0, hi=1.0)
         alpha = declare(self, "alpha_rad", -1.0, "mission-level fold angle override (-1 = use the file's)", lo=-1.0, hi=math.pi / 2 + 1e-4)
-        rate = declare(self, "rate_hz", 100.0, "setpoint rate [Hz]", lo=10.0, hi=1000.0)
+        rate = declare(self, "rate_hz", 50.0, "setpoint rate [Hz] (the position loop holds each setpoint to "
+                       "second order until the next)", lo=10.0, hi=1000.0)
         self.auto_start = declare(self, "auto_start", True, "start once PX4 reports armed + OFFBOARD")
         self.takeoff_speed = declare(self, "takeoff_speed_mps", 0.5, "average speed of the take-off segment [m/s]", lo=0.05, hi=5.0)
         self.takeoff_min_s = declare(self, "takeoff_min_time_s", 3.0, "shortest take-off segment [s]", lo=0.5, hi=60.0)
@@ -101,7 +109,9 @@ class TrajectoryGeneratorNode(Node):
         self.fold_pub = self.create_publisher(JointState, "/morpho/fold/setpoint", qos_for("/morpho/fold/setpoint"))
         self.status_pub = self.create_publisher(DiagnosticArray, "/morpho/trajectory/status",
                                                 qos_for("/morpho/trajectory/status"))
-        self.create_subscription(Odometry, "/morpho/odometry", self.on_odom, qos_for("/morpho/odometry"))
+        self.odom_sub = self.create_subscription(Odometry, "/morpho/odometry", self.on_odom,
+                                                 qos_for("/morpho/odometry"))
+        self.table: SetpointTable | None = None
         self.create_subscription(DiagnosticArray, "/morpho/px4/status", self.on_px4, qos_for("/morpho/px4/status"))
         self.create_service(Trigger, "/morpho/trajectory/start", self.on_start_srv)
         self.create_timer(self.dt, self.on_timer)
@@ -150,6 +160,10 @@ class TrajectoryGeneratorNode(Node):
                 self.get_logger().error(msg)
                 return False, msg
         self.trajectory = trajectory
+        self.table = SetpointTable(trajectory, self.dt)
+        if self.odom_sub is not None:         # needed only for the take-off's start point
+            self.destroy_subscription(self.odom_sub)
+            self.odom_sub = None
         self.clock = MissionClock(self.dt, self.max_clock_step_s)
         self.clock.start(self.now_s())
         self.state = RUNNING
@@ -173,7 +187,7 @@ class TrajectoryGeneratorNode(Node):
             self.state = COMPLETE
             self.get_logger().info("trajectory complete: holding the final point")
             self.publish_status()
-        s = self.trajectory.sample(min(t, self.trajectory.duration_s))
+        s = self.table.at(min(t, self.trajectory.duration_s))
         hold = self.state == COMPLETE
         self.sp_pub.publish(convert.trajectory_setpoint_to_msg(convert.TrajectorySetpoint(
             now, s.pos_ned, np.zeros(3) if hold else s.vel_ned, np.zeros(3) if hold else s.acc_ned,

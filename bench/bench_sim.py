@@ -11,19 +11,29 @@ timed on a shorter hover (``--rotorpy-seconds``) and reported per step, because 
 at 1 kHz takes minutes; the per-physics-step ratio is the fair comparison.
 
     .venv/bin/python bench/bench_sim.py [--physics-hz 500 1000] [--seconds 60] [--rotorpy-seconds 3]
+    .venv/bin/python bench/bench_sim.py --quick       # 1 s hover, 0.1 s RotorPy, one run each
 
 Both simulators run at each physics rate given (default 500 Hz -- the closed loop's
-default -- and 1000 Hz).
+default -- and 1000 Hz). Without RotorPy installed (``make bench`` installs it from
+requirements-bench.lock) the anchor lines say so and only ours is measured.
 """
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import os
 import time
 
 import numpy as np
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+ANCHOR_MISSING = "anchor not installed (make bench installs it)"
+
+
+def rotorpy_installed() -> bool:
+    """RotorPy importable? (a broken install still fails loudly when it is imported)"""
+    return importlib.util.find_spec("rotorpy") is not None
 
 
 def bench_ours(seconds: float, physics_hz: float) -> tuple[float, float, dict]:
@@ -65,12 +75,18 @@ def bench_rotorpy(seconds: float, physics_hz: float) -> tuple[float, float, floa
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--physics-hz", type=float, nargs="+", default=[500.0, 1000.0])
-    ap.add_argument("--seconds", type=float, default=60.0)
-    ap.add_argument("--rotorpy-seconds", type=float, default=3.0)
-    ap.add_argument("--repeat", type=int, default=3,
-                    help="runs per simulator and rate; the fastest is reported (load noise)")
+    ap.add_argument("--seconds", type=float, default=None, help="our hover, simulated s (default 60)")
+    ap.add_argument("--rotorpy-seconds", type=float, default=None, help="RotorPy's hover (default 3)")
+    ap.add_argument("--repeat", type=int, default=None,
+                    help="runs per simulator and rate; the fastest is reported (load noise; default 3)")
+    ap.add_argument("--quick", action="store_true",
+                    help="smoke run: 1 s hover (RotorPy 0.1 s), one run each; every line, rough figures")
     a = ap.parse_args()
-    print(f"hover, single thread; ours {a.seconds:.0f} s simulated, RotorPy {a.rotorpy_seconds:.0f} s; "
+    for name, full, quick in (("seconds", 60.0, 1.0), ("rotorpy_seconds", 3.0, 0.1), ("repeat", 3, 1)):
+        if getattr(a, name) is None:
+            setattr(a, name, quick if a.quick else full)
+    anchor = rotorpy_installed()
+    print(f"hover, single thread; ours {a.seconds:g} s simulated, RotorPy {a.rotorpy_seconds:g} s; "
           f"fastest of {a.repeat} runs each; load average {os.getloadavg()[0]:.2f}")
     print(f"{'physics':>8}  {'simulator':<44} {'wall s':>7} {'x real time':>12} {'us/step':>9}")
     for hz in a.physics_hz:
@@ -78,17 +94,23 @@ def main() -> int:
                              key=lambda r: r[0])
         ours_rt = a.seconds / wall
         ours_step_us = wall / steps * 1e6
-        r_wall, r_steps, r_err = min((bench_rotorpy(a.rotorpy_seconds, hz)
-                                      for _ in range(a.repeat)), key=lambda r: r[0])
-        rp_rt = a.rotorpy_seconds / r_wall
-        rp_step_us = r_wall / r_steps * 1e6
         print(f"{hz:6.0f}Hz  {'morpho_sim closed loop (full stack, noise)':<44} {wall:7.2f} "
               f"{ours_rt:12.1f} {ours_step_us:9.1f}")
-        print(f"{hz:6.0f}Hz  {'RotorPy Multirotor + SE3Control (RK45)':<44} {r_wall:7.2f} "
-              f"{rp_rt:12.2f} {rp_step_us:9.1f}")
-        print(f"{'':8}  per-physics-step ratio RotorPy / ours: {rp_step_us / ours_step_us:.1f}x;  "
+        if anchor:
+            r_wall, r_steps, r_err = min((bench_rotorpy(a.rotorpy_seconds, hz)
+                                          for _ in range(a.repeat)), key=lambda r: r[0])
+            rp_rt = a.rotorpy_seconds / r_wall
+            rp_step_us = r_wall / r_steps * 1e6
+            print(f"{hz:6.0f}Hz  {'RotorPy Multirotor + SE3Control (RK45)':<44} {r_wall:7.2f} "
+                  f"{rp_rt:12.2f} {rp_step_us:9.1f}")
+            ratio = f"{rp_step_us / ours_step_us:.1f}x"
+            rp_err = f"{r_err * 1000:.2f} mm"
+        else:
+            print(f"{hz:6.0f}Hz  {'RotorPy Multirotor + SE3Control (RK45)':<44} {ANCHOR_MISSING}")
+            ratio = rp_err = "n/a"
+        print(f"{'':8}  per-physics-step ratio RotorPy / ours: {ratio};  "
               f"target >= 20x real time {'met' if ours_rt >= 20 else 'NOT met'}; "
-              f"hover rmse_xy ours {m['rmse_xy_m'] * 1000:.1f} mm, RotorPy end error {r_err * 1000:.2f} mm")
+              f"hover rmse_xy ours {m['rmse_xy_m'] * 1000:.1f} mm, RotorPy end error {rp_err}")
     return 0
 
 

@@ -10,6 +10,7 @@ peers, UDPv4 only). Measured in the same run:
 
 Printed: time from the pinger's start to its first answer (discovery), round trip p50 /
 p99 / max, and the one-way figure (round trip / 2). Nothing is asserted. Needs root.
+``--quick``: 200 round trips per configuration (1 s at 200 Hz) instead of 4000.
 """
 from __future__ import annotations
 
@@ -97,7 +98,11 @@ def measure(pinger_ns: str, echo_ns: str, peers_pinger: list[str], peers_echo: l
                            text=True, timeout=300)
     finally:
         echo.terminate()
-        echo.wait(timeout=10)
+        try:
+            echo.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            echo.kill()             # only this benchmark's own child
+            echo.wait(timeout=10)
     if r.returncode != 0:
         raise RuntimeError(f"pinger failed: {r.stderr[-2000:]}")
     return json.loads(r.stdout.strip().splitlines()[-1])
@@ -115,8 +120,11 @@ def row(name: str, res: dict) -> str:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--pings", type=int, default=4000, help="round trips per configuration (200 Hz)")
+    ap.add_argument("--pings", type=int, default=None, help="round trips per configuration (200 Hz; default 4000)")
+    ap.add_argument("--quick", action="store_true", help="smoke run: 200 round trips per configuration")
     args = ap.parse_args()
+    if args.pings is None:
+        args.pings = 200 if args.quick else 4000
     if os.geteuid() != 0:
         print("not measured: network namespaces need root")
         return 0

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import sys
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
@@ -29,42 +28,31 @@ from sensor_msgs.msg import Imu, JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from morpho_model.config import ConfigError
-from morpho_model.geometry import effectiveness_matrix
 from morpho_model.vehicle import load_vehicle
 from morpho_msgs_py import convert
 from morpho_msgs_py.diagnostics import status_values
-from morpho_msgs_py.node_params import clock_ready, ParameterError, declare, declare_tunable, run_node
+from morpho_msgs_py.node_params import clock_ready, ParameterError, declare, declare_specs, on_set, run_node
 from morpho_msgs_py.qos import qos_for
 
-from .attitude import CONTROLLERS, AttitudeController, AttitudeGains
-from .loops import AttitudeLoop
+from .params import VEHICLE_FILE, attitude_gains, attitude_specs, build_attitude_loop
 
 
 class AttitudeControllerNode(Node):
     def __init__(self):
         super().__init__("attitude_controller")
-        vehicle_file = declare(self, "vehicle_file", "", "vehicle YAML ('' = the shipped MorphoCopter 4-2)")
+        vehicle_file = declare(self, VEHICLE_FILE.name, VEHICLE_FILE.default, VEHICLE_FILE.description)
         try:
             self.vehicle = load_vehicle(vehicle_file or None)
         except ConfigError as exc:
             raise ParameterError(self.get_name(), "vehicle_file", vehicle_file, str(exc)) from None
-        self.mode = declare(self, "controller", "adaptive", "attitude law: adaptive | fixed | allocation", choices=CONTROLLERS)
-        rate = declare(self, "rate_hz", 250.0, "nominal IMU rate: the controller runs on every IMU sample; "
-                       "its integration step is the sample interval, at most 2 / rate_hz [Hz]", lo=50.0, hi=2000.0)
-        self.sp_timeout = declare(self, "setpoint_timeout_s", 0.1, "attitude setpoint older than this: safe output [s]", lo=0.005, hi=5.0)
-        self.imu_timeout = declare(self, "imu_timeout_s", 0.05, "IMU older than this: no output [s]", lo=0.002, hi=5.0)
-        self.failsafe_thrust = declare(self, "failsafe_thrust_fraction", 0.9, "safe output thrust without accelerometer data, fraction of the weight", lo=0.0, hi=1.0)
-        self.failsafe_descent = declare(self, "failsafe_descent_mps", 0.5, "safe output: descent speed held from the IMU [m/s]", lo=0.1, hi=3.0)
-        self.failsafe_idle = declare(self, "failsafe_idle_after_s", 10.0, "safe output: idle thrust after this long (on the ground) [s]", lo=1.0, hi=120.0)
-        g = self.vehicle.gains
-        self.gains = declare_tunable(self, {
-            f"gains.{axis}.{name}": (float(default), f"attitude gain {name} for {axis} at alpha = 0 (eq. 23)")
-            for axis, pid in (("roll_pitch", g.attitude_roll_pitch), ("yaw", g.attitude_yaw))
-            for name, default in (("kp", pid.kp), ("ki", pid.ki), ("kd", pid.kd))}, self._set_gain, lo=0.0, hi=100.0)
-        self.ctrl = AttitudeController(self.vehicle, self.mode, self._gains())
-        self.loop = AttitudeLoop(self.ctrl, rate, effectiveness_matrix(0.0, self.vehicle), self.sp_timeout,
-                                 self.imu_timeout, self.failsafe_thrust, self.failsafe_descent,
-                                 failsafe_idle_after_s=self.failsafe_idle)
+        specs = attitude_specs(self.vehicle)
+        self.values = declare_specs(self, specs)
+        self.mode = self.values["controller"]
+        self.imu_timeout = self.values["imu_timeout_s"]
+        self.loop = build_attitude_loop(self.vehicle, self.values)
+        self.ctrl = self.loop.ctrl
+        tunable = {s.name: dict(default=s.default, lo=s.lo, hi=s.hi) for s in specs if s.tunable}
+        on_set(self, {name: (lambda v, name=name: self._set_gain(name, v)) for name in tunable}, tunable)
         self.pub = self.create_publisher(WrenchStamped, "/morpho/wrench/setpoint", qos_for("/morpho/wrench/setpoint"))
         self.create_subscription(MultiDOFJointTrajectory, "/morpho/attitude/setpoint", self.on_sp, qos_for("/morpho/attitude/setpoint"))
         self.create_subscription(Imu, "/morpho/imu", self.on_imu, qos_for("/morpho/imu"))
@@ -75,17 +63,9 @@ class AttitudeControllerNode(Node):
         if self.mode == "allocation":
             self.get_logger().info("allocation: publishing B(0) T_alloc, the wrench PX4's fixed mixer turns into T_alloc")
 
-    def _gains(self) -> AttitudeGains:
-        G = self.gains
-        rp, y = "gains.roll_pitch.", "gains.yaw."
-        return AttitudeGains(kp=np.array([G[rp + "kp"]] * 2 + [G[y + "kp"]]),
-                             ki=np.array([G[rp + "ki"]] * 2 + [G[y + "ki"]]),
-                             kd=np.array([G[rp + "kd"]] * 2 + [G[y + "kd"]]),
-                             integral_limit_rad_s=self.vehicle.gains.integral_limit_attitude_rad_s)
-
     def _set_gain(self, name: str, value: float) -> None:
-        self.gains[name] = float(value)
-        self.ctrl.gains = self._gains()
+        self.values[name] = float(value)
+        self.ctrl.gains = attitude_gains(self.vehicle, self.values)
         self.get_logger().info(f"gain {name} = {value}")
 
     def now_s(self) -> float:

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import sys
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
@@ -25,34 +24,27 @@ from morpho_model.config import ConfigError
 from morpho_model.vehicle import load_vehicle
 from morpho_msgs_py import convert
 from morpho_msgs_py.diagnostics import status_values
-from morpho_msgs_py.node_params import clock_ready, ParameterError, declare, declare_tunable, run_node
+from morpho_msgs_py.node_params import clock_ready, ParameterError, declare, declare_specs, on_set, run_node
 from morpho_msgs_py.qos import qos_for
 
-from .loops import PositionLoop, PositionTargets
-from .position import PositionController, PositionGains
+from .loops import PositionTargets
+from .params import VEHICLE_FILE, build_position_loop, position_gains, position_specs
 
 
 class PositionControllerNode(Node):
     def __init__(self):
         super().__init__("position_controller")
-        vehicle_file = declare(self, "vehicle_file", "", "vehicle YAML ('' = the shipped MorphoCopter 4-2)")
+        vehicle_file = declare(self, VEHICLE_FILE.name, VEHICLE_FILE.default, VEHICLE_FILE.description)
         try:
             self.vehicle = load_vehicle(vehicle_file or None)
         except ConfigError as exc:
             raise ParameterError(self.get_name(), "vehicle_file", vehicle_file, str(exc)) from None
-        rate = declare(self, "rate_hz", 120.0, "nominal odometry rate: the controller runs on every odometry "
-                       "sample; its integration step is the sample interval, at most 2 / rate_hz [Hz]",
-                       lo=10.0, hi=1000.0)
-        self.odom_timeout = declare(self, "odometry_timeout_s", 0.1, "odometry older than this stops the output [s]", lo=0.005, hi=5.0)
-        self.sp_timeout = declare(self, "setpoint_timeout_s", 0.2, "trajectory setpoint older than this: hold position [s]", lo=0.005, hi=5.0)
-        g = self.vehicle.gains
-        self.gains = declare_tunable(self, {
-            f"gains.{axis}.{name}": (float(default), f"position gain {name} for {axis} (eq. 11)")
-            for axis, pid in (("xy", g.position_xy), ("z", g.position_z))
-            for name, default in (("kp", pid.kp), ("ki", pid.ki), ("kv", pid.kd))}, self._set_gain, lo=0.0, hi=100.0)
-        self.ctrl = PositionController(self.vehicle, self._gains())
-
-        self.loop = PositionLoop(self.ctrl, rate, self.odom_timeout, self.sp_timeout)
+        specs = position_specs(self.vehicle)
+        self.values = declare_specs(self, specs)
+        self.loop = build_position_loop(self.vehicle, self.values)
+        self.ctrl = self.loop.ctrl
+        tunable = {s.name: dict(default=s.default, lo=s.lo, hi=s.hi) for s in specs if s.tunable}
+        on_set(self, {name: (lambda v, name=name: self._set_gain(name, v)) for name in tunable}, tunable)
         self.was_publishing = False
         self.pub = self.create_publisher(MultiDOFJointTrajectory, "/morpho/attitude/setpoint",
                                          qos_for("/morpho/attitude/setpoint"))
@@ -62,16 +54,9 @@ class PositionControllerNode(Node):
         self.create_subscription(DiagnosticArray, "/morpho/px4/status", self.on_status, qos_for("/morpho/px4/status"))
         self.create_timer(0.1, self.on_watchdog)
 
-    def _gains(self) -> PositionGains:
-        G = self.gains
-        return PositionGains(kp=np.array([G["gains.xy.kp"]] * 2 + [G["gains.z.kp"]]),
-                             kv=np.array([G["gains.xy.kv"]] * 2 + [G["gains.z.kv"]]),
-                             ki=np.array([G["gains.xy.ki"]] * 2 + [G["gains.z.ki"]]),
-                             integral_limit_m_s=self.vehicle.gains.integral_limit_position_m_s)
-
     def _set_gain(self, name: str, value: float) -> None:
-        self.gains[name] = float(value)
-        self.ctrl.gains = self._gains()
+        self.values[name] = float(value)
+        self.ctrl.gains = position_gains(self.vehicle, self.values)
         self.get_logger().info(f"gain {name} = {value}")
 
     def now_s(self) -> float:

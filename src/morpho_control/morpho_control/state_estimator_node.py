@@ -18,39 +18,25 @@ from sensor_msgs.msg import JointState
 
 from morpho_msgs_py import convert, frames
 from morpho_msgs_py.diagnostics import status_msg
-from morpho_msgs_py.node_params import clock_ready, declare, run_node
+from morpho_msgs_py.node_params import ParameterError, clock_ready, declare_specs, run_node
 from morpho_msgs_py.qos import qos_for
 
-from .estimator import STATUS_OK, STATUS_PREDICTING, EstimatorParams, MocapEstimator, StatusLog
+from .estimator import STATUS_OK, STATUS_PREDICTING, MocapEstimator, StatusLog
+from .params import ESTIMATOR_SPECS, estimator_params
 
 
 class StateEstimatorNode(Node):
     def __init__(self):
         super().__init__("state_estimator")
-        self.convention = declare(self, "mocap_convention", "enu",
-                                  "world/body convention of the mocap pose: enu (z up, FLU body), "
-                                  "ned, or yup (x north, y up, z east)", choices=frames.CONVENTIONS)
-        mocap_topic = declare(self, "mocap_topic", "/mocap/pose", "PoseStamped topic of the mocap rigid body")
-        self.marker_on_lower_arm = declare(
-            self, "marker_on_lower_arm", True,
-            "the rigid body is defined on the lower arm (yawed +alpha/2 from the body frame)")
-        params = EstimatorParams(
-            pos_noise_m=declare(self, "pos_noise_m", 0.002, "mocap position noise, 1 sigma [m]", lo=1e-5, hi=0.5),
-            accel_noise_mps2=declare(self, "accel_noise_mps2", 4.0, "process noise: white acceleration [m/s^2]", lo=0.01, hi=100.0),
-            gate_sigma=declare(self, "gate_sigma", 6.0, "outlier gate in innovation standard deviations", lo=1.0, hi=100.0),
-            jump_m=declare(self, "jump_m", 0.15, "never reject a sample closer than this to the prediction [m]", lo=0.001, hi=10.0),
-            reinit_after=declare(self, "reinit_after", 10, "consecutive outliers before re-initialising", lo=1, hi=1000),
-            freeze_samples=declare(self, "freeze_samples", 25, "identical poses in a row that mean a frozen tracker", lo=2, hi=10000),
-            predict_s=declare(self, "predict_s", 0.02, "sample age beyond which odometry is a prediction [s]", lo=0.001, hi=1.0),
-            stale_s=declare(self, "stale_s", 0.25, "sample age beyond which odometry stops [s]", lo=0.002, hi=10.0),
-        )
+        v = declare_specs(self, ESTIMATOR_SPECS)
+        self.convention = v["mocap_convention"]
+        mocap_topic = v["mocap_topic"]
+        self.marker_on_lower_arm = v["marker_on_lower_arm"]
         try:
-            self.est = MocapEstimator(params)
+            self.est = MocapEstimator(estimator_params(v))
         except ValueError as exc:
-            from morpho_msgs_py.node_params import ParameterError
-
             raise ParameterError(self.get_name(), "stale_s/predict_s", None, str(exc)) from None
-        watchdog_hz = declare(self, "watchdog_rate_hz", 50.0, "rate of dropout prediction and staleness checks [Hz]", lo=5.0, hi=1000.0)
+        watchdog_hz = v["watchdog_rate_hz"]
 
         self.pub = self.create_publisher(Odometry, "/morpho/odometry", qos_for("/morpho/odometry"))
         self.status_pub = self.create_publisher(DiagnosticArray, "/morpho/estimator/status",

@@ -7,7 +7,6 @@ into a fatal log line and exit code 2, so a node never starts with a bad configu
 """
 from __future__ import annotations
 
-import math
 import sys
 from typing import Any, Callable, Iterable
 
@@ -18,41 +17,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
 
-class ParameterError(ValueError):
-    """A node parameter has an unusable value."""
-
-    def __init__(self, node_name: str, name: str, value: Any, reason: str):
-        self.name, self.value = name, value
-        super().__init__(f"{node_name}: parameter '{name}' = {value!r}: {reason}")
-
-
-def check_value(node_name: str, name: str, value: Any, default: Any, *, lo=None, hi=None,
-                choices: Iterable | None = None) -> Any:
-    """Validate one parameter value against the type of its default, a range or choices."""
-    if isinstance(default, bool):
-        if not isinstance(value, bool):
-            raise ParameterError(node_name, name, value, "must be true or false")
-    elif isinstance(default, (int, float)):
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ParameterError(node_name, name, value, "must be a number")
-        if isinstance(default, float):
-            value = float(value)
-        if isinstance(value, float) and not math.isfinite(value):
-            raise ParameterError(node_name, name, value, "must be finite")
-        if (lo is not None and value < lo) or (hi is not None and value > hi):
-            raise ParameterError(node_name, name, value, f"must be in [{lo}, {hi}]")
-    elif isinstance(default, str):
-        if not isinstance(value, str):
-            raise ParameterError(node_name, name, value, "must be a string")
-        if choices is not None and value not in tuple(choices):
-            raise ParameterError(node_name, name, value, f"must be one of {list(choices)}")
-    elif isinstance(default, list):
-        if not isinstance(value, (list, tuple)):
-            raise ParameterError(node_name, name, value, "must be a list")
-        for v in value:
-            if isinstance(v, float) and not math.isfinite(v):
-                raise ParameterError(node_name, name, value, "must contain finite numbers")
-    return value
+from .param_spec import ParameterError, ParamSpec, check, check_value  # noqa: F401 (re-exported)
 
 
 def declare(node: Node, name: str, default: Any, description: str, *, lo=None, hi=None,
@@ -71,6 +36,14 @@ def declare(node: Node, name: str, default: Any, description: str, *, lo=None, h
         given = getattr(node, "_parameter_overrides", {}).get(name)
         raise ParameterError(node.get_name(), name, None if given is None else given.value, str(exc)) from None
     return check_value(node.get_name(), name, value, default, lo=lo, hi=hi, choices=choices)
+
+
+def declare_specs(node: Node, specs) -> dict:
+    """Declare every :class:`ParamSpec` of ``specs``; returns {name: validated value}. Run-time
+    tunable ones are validated again on change (no handler: read them through the node)."""
+    values = {s.name: declare(node, s.name, s.default, s.description, lo=s.lo, hi=s.hi, choices=s.choices)
+              for s in specs}
+    return values
 
 
 def on_set(node: Node, handlers: dict[str, Callable[[Any], None]], specs: dict[str, dict]):
@@ -127,7 +100,7 @@ def declare_tunable(node: Node, params: dict, on_change: Callable[[str, Any], No
 
 #: The executors a node can be spun with (``MORPHO_EXECUTOR``; default :data:`DEFAULT_EXECUTOR`).
 EXECUTORS = ("events", "single")
-DEFAULT_EXECUTOR = "single"
+DEFAULT_EXECUTOR = "events"
 
 
 def make_executor(context=None):
@@ -167,10 +140,15 @@ def run_node(factory: Callable[[], Node], args=None, spin: Callable | None = Non
         reject_undeclared(node)
         executor = make_executor()
         executor.add_node(node)
-        if spin is None:
+        if spin is not None:
+            spin(node, executor)
+        elif isinstance(executor, SingleThreadedExecutor):
             executor.spin()
         else:
-            spin(node, executor)
+            # rclpy 7.1.6's EventsExecutor.spin() delivers no subscription callbacks here
+            # (measured: 0 of 500 messages); spin_once in a loop delivers every one
+            while rclpy.ok(context=node.context):
+                executor.spin_once(timeout_sec=0.5)
     except ParameterError as exc:
         print(f"[FATAL] {exc}", file=sys.stderr, flush=True)
         code = 2

@@ -66,20 +66,44 @@ def _param_arg(value) -> str:
     return str(value)
 
 
+def _ros_args(spec: NodeSpec, use_sim_time: bool) -> list[str]:
+    args = []
+    if spec.params_file:
+        args += ["--params-file", spec.params_file]
+    overrides = dict(spec.overrides)
+    overrides.setdefault("use_sim_time", use_sim_time)
+    for k, v in overrides.items():
+        args += ["-p", f"{k}:={_param_arg(v)}"]
+    return args
+
+
+#: the node class of each node module (for the container)
+NODE_CLASSES = {
+    "morpho_mavlink_bridge.px4_bridge_node": "Px4BridgeNode",
+    "morpho_control.state_estimator_node": "StateEstimatorNode",
+    "morpho_control.attitude_controller_node": "AttitudeControllerNode",
+    "morpho_control.position_controller_node": "PositionControllerNode",
+    "morpho_trajectory.trajectory_generator_node": "TrajectoryGeneratorNode",
+}
+
+
 class Process:
+    """One node as a process, or (``members``) several nodes in one container process."""
+
     def __init__(self, spec: NodeSpec, run_dir: Path, env: dict, use_sim_time: bool,
-                 prefix: list[str] | None = None):
+                 prefix: list[str] | None = None, members: list[NodeSpec] | None = None):
         self.spec = spec
+        self.members = members or [spec]
         self.log_path = run_dir / "logs" / f"{spec.name}.log"
         # No __node remap: it would rename every node of the process (the bridge has two).
         # ``prefix``: e.g. ``ip netns exec NAME``, which execs the node (same pid).
-        args = list(prefix or []) + [sys.executable, "-m", spec.module, "--ros-args"]
-        if spec.params_file:
-            args += ["--params-file", spec.params_file]
-        overrides = dict(spec.overrides)
-        overrides.setdefault("use_sim_time", use_sim_time)
-        for k, v in overrides.items():
-            args += ["-p", f"{k}:={_param_arg(v)}"]
+        if members:
+            args = list(prefix or []) + [sys.executable, "-m", "morpho_bringup.container"]
+            for m in members:
+                args += ["--node", f"{m.module}:{NODE_CLASSES[m.module]}", *_ros_args(m, use_sim_time)]
+        else:
+            args = list(prefix or []) + [sys.executable, "-m", spec.module, "--ros-args",
+                                         *_ros_args(spec, use_sim_time)]
         self.args = args
         with open(self.log_path, "wb") as fh:
             fh.write((" ".join(args) + "\n").encode())
@@ -179,6 +203,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--fcu-url", default="udpin:0.0.0.0:14540", help="pymavlink URL of the flight controller (bench)")
     ap.add_argument("--mocap-topic", default="/mocap/pose", help="PoseStamped topic of the mocap rigid body")
     ap.add_argument("--quiet", action="store_true", help="no progress lines")
+    ap.add_argument("--container", action="store_true",
+                    help="run px4_bridge, state_estimator, attitude_controller, position_controller and "
+                         "trajectory_generator in one process with one executor (each still its own node "
+                         "with its own parameters); logs in logs/container.log")
     ap.add_argument("--onboard-netns", metavar="NAME",
                     help="split deployment rehearsal (simulation, root): start the simulator, px4_bridge "
                          "and attitude_controller in network namespace NAME (the onboard computer); the "
@@ -312,8 +340,9 @@ class Runner:
 
     def start_ros(self) -> None:
         import rclpy
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.parameter import Parameter
+
+        from morpho_msgs_py.node_params import make_executor
 
         from .recorder import BagRecorder
         from .watch import GraphWatch
@@ -326,7 +355,7 @@ class Runner:
         self.rclpy = rclpy
         self.node = rclpy.create_node("morpho_runner", parameter_overrides=[
             Parameter("use_sim_time", value=not self.args.bench)])
-        self.executor = SingleThreadedExecutor()
+        self.executor = make_executor()          # the nodes' executor (EventsExecutor by default)
         self.executor.add_node(self.node)
         self.recorder = BagRecorder(self.node, self.run_dir / "bag")
         self.watch = GraphWatch(self.node, self.state, self.recorder)
@@ -350,8 +379,8 @@ class Runner:
                 raise RunFailure(f"node '{p.spec.name}' exited with code {p.proc.returncode}; "
                                  f"last lines of {p.log_path}:\n{p.tail()}")
         now = time.monotonic()
-        for p in self.procs:
-            topic = p.spec.watch_topic
+        for p, member in ((p, m) for p in self.procs for m in p.members):
+            topic = member.watch_topic
             last = self.recorder.last_rx_wall.get(topic) if topic else None
             if last is not None and now - last > self.silence_s:
                 cause = ""
@@ -367,7 +396,8 @@ class Runner:
                         p.spec.name == "px4_bridge" and float(px4.get("heartbeat_age_s", 0.0) or 0.0) > 1.0):
                     cause = (f"; the bridge hears no HEARTBEAT from the flight controller "
                              f"(link {px4.get('link', '?')}, {px4.get('heartbeat_age_s', '?')} s): MAVLink link lost")
-                raise RunFailure(f"node '{p.spec.name}' stopped publishing {topic} "
+                where = "" if member is p.spec else f" (in process '{p.spec.name}')"
+                raise RunFailure(f"node '{member.name}'{where} stopped publishing {topic} "
                                  f"({now - last:.1f} s of silence){cause}; last lines of {p.log_path}:\n{p.tail()}")
 
     def wait_ready(self, p: Process, timeout: float) -> None:
@@ -377,10 +407,11 @@ class Runner:
             if not p.alive():
                 raise RunFailure(f"node '{p.spec.name}' exited during start-up (code {p.proc.returncode}); "
                                  f"last lines of {p.log_path}:\n{p.tail()}")
-            if p.spec.ready_topic is None or self.node.count_publishers(p.spec.ready_topic) > 0:
+            waiting = [m for m in p.members if m.ready_topic and self.node.count_publishers(m.ready_topic) == 0]
+            if not waiting:
                 return
-        raise RunFailure(f"node '{p.spec.name}' not ready after {timeout:.0f} s (no publisher on "
-                         f"{p.spec.ready_topic}); last lines of {p.log_path}:\n{p.tail()}")
+        raise RunFailure(f"node '{waiting[0].name}' not ready after {timeout:.0f} s (no publisher on "
+                         f"{waiting[0].ready_topic}); last lines of {p.log_path}:\n{p.tail()}")
 
     def start_graph(self, env: dict) -> None:
         ports = {"px4": _free_udp_port(), "onboard": _free_udp_port()}
@@ -388,7 +419,21 @@ class Runner:
             self.log(f"split deployment: onboard nodes in network namespace '{self.args.onboard_netns}' "
                      f"({', '.join(self.split['onboard'])}), ground nodes here ({', '.join(self.split['ground'])}); "
                      f"DDS over UDP with static peers")
-        for spec in build_specs(self.args, self.run_dir, self.cfg, self.mission_path, ports):
+        specs = build_specs(self.args, self.run_dir, self.cfg, self.mission_path, ports)
+        if getattr(self.args, "container", False):
+            members = [s for s in specs if s.module in NODE_CLASSES]
+            self.log("onboard nodes in one container process: " + ", ".join(m.name for m in members))
+            for spec in [s for s in specs if s.module not in NODE_CLASSES]:
+                self.log(f"starting {spec.name}")
+                p = Process(spec, self.run_dir, env, use_sim_time=not self.args.bench)
+                self.procs.append(p)
+                self.wait_ready(p, timeout=45.0)
+            box = NodeSpec("container", "morpho_bringup.container", None)
+            p = Process(box, self.run_dir, env, use_sim_time=not self.args.bench, members=members)
+            self.procs.append(p)
+            self.wait_ready(p, timeout=60.0)
+            specs = []
+        for spec in specs:
             onboard = bool(self.split) and spec.host == "onboard"
             self.log(f"starting {spec.name}" + (" (onboard)" if onboard else ""))
             if onboard:
@@ -667,9 +712,15 @@ class Runner:
         sim = m.get("sim") or {}
         if sim.get("rtf") is not None:
             lock = sim.get("lockstep")
-            lock_text = ("lockstep off" if not isinstance(lock, dict) else
-                         f"lockstep on {lock['engaged']} samples, {lock['timeouts']} timeout(s) of "
-                         f"{lock['timeout_s']:g} s, {sum(lock['unanswered'].values())} sample(s) unanswered")
+            if not isinstance(lock, dict):
+                lock_text = "lockstep off"
+            else:
+                kinds = [k for k, n in lock["answered"].items() if n]
+                lat = "; ".join(f"{'IMU -> actuator setpoint' if k == 'imu' else 'pose -> attitude setpoint'} "
+                                f"p50 {1e3 * lock['latency'][k]['p50_s']:.1f} ms, p99 "
+                                f"{1e3 * lock['latency'][k]['p99_s']:.1f} ms" for k in kinds)
+                lock_text = (f"lockstep on {' and '.join(kinds) or 'no'} samples ({lat or 'never answered'}), "
+                             f"{lock['timeouts']} timeout(s) of {lock['timeout_s']:g} s")
             lines.append(f"real-time factor: {sim.get('rtf_since_arming', float('nan')):.2f} since arming, "
                          f"{sim['rtf']:.2f} overall (speed bound {sim.get('speed', '?')}); {lock_text}")
         lines.append("result: " + ("OK" if code == EXIT_OK else f"FAILED (exit {code})"

@@ -38,8 +38,8 @@ from .params import VEHICLE_FILE, attitude_gains, attitude_specs, build_attitude
 
 
 class AttitudeControllerNode(Node):
-    def __init__(self):
-        super().__init__("attitude_controller")
+    def __init__(self, **node_options):
+        super().__init__("attitude_controller", **node_options)
         vehicle_file = declare(self, VEHICLE_FILE.name, VEHICLE_FILE.default, VEHICLE_FILE.description)
         try:
             self.vehicle = load_vehicle(vehicle_file or None)

@@ -32,8 +32,8 @@ from .params import VEHICLE_FILE, build_position_loop, position_gains, position_
 
 
 class PositionControllerNode(Node):
-    def __init__(self):
-        super().__init__("position_controller")
+    def __init__(self, **node_options):
+        super().__init__("position_controller", **node_options)
         vehicle_file = declare(self, VEHICLE_FILE.name, VEHICLE_FILE.default, VEHICLE_FILE.description)
         try:
             self.vehicle = load_vehicle(vehicle_file or None)

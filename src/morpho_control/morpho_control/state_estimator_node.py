@@ -26,8 +26,8 @@ from .params import ESTIMATOR_SPECS, estimator_params
 
 
 class StateEstimatorNode(Node):
-    def __init__(self):
-        super().__init__("state_estimator")
+    def __init__(self, **node_options):
+        super().__init__("state_estimator", **node_options)
         v = declare_specs(self, ESTIMATOR_SPECS)
         self.convention = v["mocap_convention"]
         mocap_topic = v["mocap_topic"]

@@ -186,8 +186,8 @@ def _declare_stamps(node: Node) -> bool:
 
 
 class Px4BridgeNode(Node):
-    def __init__(self):
-        super().__init__("px4_bridge")
+    def __init__(self, **node_options):
+        super().__init__("px4_bridge", **node_options)
         cfg, self.fcu_url, vehicle_file, extra = declare_config(self)
         try:
             vehicle = load_vehicle(vehicle_file or None)

@@ -122,32 +122,41 @@ def make_executor(context=None):
 def run_node(factory: Callable[[], Node], args=None, spin: Callable | None = None) -> int:
     """Create a node with ``factory`` and spin it; clean exit on Ctrl-C or SIGTERM.
 
-    ``spin(node, executor)``, if given, runs instead of ``executor.spin()`` (a node with a
-    loop of its own, e.g. the simulator waiting on its socket).
+    ``spin(node, executor)``, if given, runs instead of the executor's spin loop (a node with
+    a loop of its own, e.g. the simulator waiting on its socket).
 
     Returns the process exit code: 0 normal shutdown, 2 bad parameter (a bad value, a
     parameter the node does not know, an unreadable parameter file), 1 other failure.
     """
+    return run_nodes([factory], args, spin)
+
+
+def run_nodes(factories: list[Callable[[], Node]], args=None, spin: Callable | None = None) -> int:
+    """:func:`run_node` for several nodes in one process, one executor (a component
+    container): each node is created by its factory, checked, added to the executor;
+    at the end each is shut down and destroyed, in reverse order."""
     try:
         rclpy.init(args=args)
     except Exception as exc:  # RCLError: malformed --ros-args or parameter file
         print(f"[FATAL] cannot start: {exc}", file=sys.stderr, flush=True)
         return 2
-    node = None
+    nodes: list[Node] = []
     code = 0
     try:
-        node = factory()
-        reject_undeclared(node)
         executor = make_executor()
-        executor.add_node(node)
+        for factory in factories:
+            node = factory()
+            nodes.append(node)
+            reject_undeclared(node)
+            executor.add_node(node)
         if spin is not None:
-            spin(node, executor)
+            spin(nodes[0], executor)
         elif isinstance(executor, SingleThreadedExecutor):
             executor.spin()
         else:
             # rclpy 7.1.6's EventsExecutor.spin() delivers no subscription callbacks here
-            # (measured: 0 of 500 messages); spin_once in a loop delivers every one
-            while rclpy.ok(context=node.context):
+            # (measured: 0 of 500 messages) and ignores SIGTERM; spin_once in a loop works
+            while rclpy.ok(context=nodes[0].context):
                 executor.spin_once(timeout_sec=0.5)
     except ParameterError as exc:
         print(f"[FATAL] {exc}", file=sys.stderr, flush=True)
@@ -155,7 +164,7 @@ def run_node(factory: Callable[[], Node], args=None, spin: Callable | None = Non
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0
     finally:
-        if node is not None:
+        for node in reversed(nodes):
             try:
                 shutdown = getattr(node, "on_shutdown", None)
                 if shutdown is not None:

@@ -22,6 +22,7 @@ from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
 __all__ = ["UdpMavlinkLink", "free_udp_port"]
 
 _MAX_DATAGRAM = 65535
+_MAX_PAYLOAD = 1400          # stay below a typical MTU: a batch never fragments
 
 
 def free_udp_port(host: str = "127.0.0.1") -> int:
@@ -85,6 +86,22 @@ class UdpMavlinkLink:
         buf = msg.pack(self.mav)
         self.mav.seq = (self.mav.seq + 1) % 256
         self.send_bytes(buf)
+
+    def send_many(self, msgs) -> None:
+        """Pack several messages into as few datagrams as fit (whole messages, at most
+        ``_MAX_PAYLOAD`` bytes each), as PX4's mavlink module fills a UDP buffer per
+        iteration: one system call instead of one per message."""
+        batch, size = [], 0
+        for msg in msgs:
+            buf = msg.pack(self.mav)
+            self.mav.seq = (self.mav.seq + 1) % 256
+            if batch and size + len(buf) > _MAX_PAYLOAD:
+                self.send_bytes(b"".join(batch))
+                batch, size = [], 0
+            batch.append(buf)
+            size += len(buf)
+        if batch:
+            self.send_bytes(b"".join(batch))
 
     def send_bytes(self, buf: bytes) -> None:
         if self.impair is not None and self.impair("down"):

@@ -247,10 +247,13 @@ class SimNode(Node):
             q = frames.quat_from_ned_frd(s.quat_xyzw, self.convention)
             self.pose_pub.publish(convert.pose_to_msg(s.stamp_s, pos, q, self.mocap_frame))
             self.lockstep.sent("mocap", int(round(s.stamp_s * 1e3)), time.monotonic())
-        for msg in sitl.drain():
-            self.link.send(msg)
-            if msg.get_msgId() == _HIGHRES_IMU:
-                self.lockstep.sent("imu", msg.time_usec, time.monotonic())
+        out = sitl.drain()
+        if out:
+            self.link.send_many(out)
+            wall = time.monotonic()
+            for msg in out:
+                if msg.get_msgId() == _HIGHRES_IMU:
+                    self.lockstep.sent("imu", msg.time_usec, wall)
         wall = time.monotonic()
         self.pace.stepped(wall, sitl.t)
         if sitl.armed and self._armed_at is None:

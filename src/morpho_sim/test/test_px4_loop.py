@@ -76,14 +76,15 @@ class Loop:
 
     def _controller(self):
         s = self.sitl.plant.state
-        q, w, _ = self.imu[1]
+        q, w, _, _ = self.imu[1]
         out = self.pos.update(self.sitl.dt, s.pos_ned, s.vel_ned, self.target, np.zeros(3), np.zeros(3), 0.0)
         if self.mode == "actuator_control":
             a = self.att.update(self.sitl.dt, quat_xyzw_to_R(q), w, self.core.fold.alpha_rad, out.R_des,
                                 out.f_des_ned)
-            self.core.on_wrench(self.t, self.t, a.thrust_n, a.torque_frd)
+            out_msgs = self.core.on_wrench(self.t, self.t, a.thrust_n, a.torque_frd)
         else:
-            self.core.on_attitude_setpoint(self.t, self.t, out.R_des, out.f_des_ned / self.v.mass_kg)
+            out_msgs = self.core.on_attitude_setpoint(self.t, self.t, out.R_des, out.f_des_ned / self.v.mass_kg)
+        self._deliver_to_px4(out_msgs or [])             # forwarded on arrival
 
     def error(self):
         return float(np.linalg.norm(self.sitl.plant.state.pos_ned - self.target))

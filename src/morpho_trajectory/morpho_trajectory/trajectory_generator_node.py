@@ -45,8 +45,8 @@ WAITING, RUNNING, COMPLETE = "waiting", "running", "complete"
 
 
 class TrajectoryGeneratorNode(Node):
-    def __init__(self):
-        super().__init__("trajectory_generator")
+    def __init__(self, **node_options):
+        super().__init__("trajectory_generator", **node_options)
         vehicle_file = declare(self, "vehicle_file", "", "vehicle YAML ('' = the shipped MorphoCopter 4-2)")
         mission_file = declare(self, "mission_file", "", "mission YAML to fly (or set world_file)")
         world_file = declare(self, "world_file", "", "world YAML: plan through it (without mission_file), "

@@ -17,7 +17,7 @@ os.environ["MAVLINK20"] = "1"
 from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
 
 from morpho_control.attitude import AttitudeController  # noqa: E402
-from morpho_control.estimator import STATUS_OK, STATUS_PREDICTING, MocapEstimator  # noqa: E402
+from morpho_control.estimator import STATUS_PREDICTING, MocapEstimator  # noqa: E402
 from morpho_control.loops import AttitudeLoop, PositionLoop, PositionTargets  # noqa: E402
 from morpho_control.position import PositionController  # noqa: E402
 from morpho_mavlink_bridge.core import BridgeConfig, BridgeCore  # noqa: E402
@@ -49,7 +49,7 @@ class LockstepStack:
         self.mocap = Mocap(seed=seed + 2, faults=self.faults)
         self.core = BridgeCore(bridge_cfg or BridgeConfig(auto_arm=True), V, t0=0.0)
         self.est = MocapEstimator()
-        self.pos = PositionLoop(PositionController(V), 100.0)
+        self.pos = PositionLoop(PositionController(V), 120.0)
         self.att = AttitudeLoop(AttitudeController(V), 250.0, effectiveness_matrix(0.0, V))
         self.up_parser, self.down_parser = _parser(), _parser()
         self.down_enc = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
@@ -84,9 +84,30 @@ class LockstepStack:
             for msg in self.down_parser.parse_buffer(buf) or []:
                 self.received["down"] += 1
                 for kind, payload in self.core.on_mavlink(t, msg):
-                    if kind == "imu":
-                        q, w, a = payload
-                        self.att.on_imu(t, q, w, a)
+                    if kind == "imu":                               # the attitude loop, on arrival
+                        q, w, a, stamp = payload
+                        cmd = self.att.on_imu(stamp, q, w, a)
+                        if cmd is not None:
+                            self._forward(self.core.on_wrench(t, stamp, cmd.thrust_n, cmd.torque_frd))
+
+    def _forward(self, msgs) -> None:
+        """What the bridge forwards on arrival goes up the link."""
+        if msgs:
+            self.sent_setpoint_ages.append((self.t, self.core.setpoint_age(self.t)))
+            self._uplink(msgs)
+
+    def _odometry(self, t: float, e) -> None:
+        """One odometry sample through the position loop (on arrival, as the node)."""
+        pl = self.sitl.plant
+        self.pos.on_armed(self.core.link.vehicle.armed)
+        self.att.on_armed(self.core.link.vehicle.armed)
+        self.pos.on_setpoint(t, self._target(t, pl.state.pos_ned))
+        cmd = self.pos.on_odometry(e.t, e.pos_ned, e.vel_ned, e.quat_xyzw)
+        if cmd is None:
+            return
+        self.att.on_setpoint(e.t, cmd.R_des, cmd.f_des_over_m_ned)
+        if self.core.cfg.setpoint_mode != "actuator_control":     # the bridge takes these
+            self._forward(self.core.on_attitude_setpoint(t, e.t, cmd.R_des, cmd.f_des_over_m_ned))
 
     def _target(self, t: float, pos_ned) -> PositionTargets:
         v = self.core.link.vehicle
@@ -106,35 +127,21 @@ class LockstepStack:
         t, k, pl = self.t, self.k, self.sitl.plant
         if self.mocap.due(t):
             self.mocap.measure(t, pl.pivot_pos_ned, pl.R_fc)
-        for s in self.mocap.poll(t):
+        for s in self.mocap.poll(t):                                # the estimator, on arrival
             self.est.set_alpha(self.core.fold.alpha_rad)
-            self.est.on_pose(s.stamp_s, s.pos_ned, s.quat_xyzw)
-        if k % 5 == 0:                                              # 50 Hz: fold
+            ok, _ = self.est.on_pose(s.stamp_s, s.pos_ned, s.quat_xyzw)
+            if ok and t - s.stamp_s <= self.est.params.stale_s:
+                self._odometry(t, self.est.estimate(s.stamp_s))
+        if k % 5 == 0:                                              # 50 Hz: watchdogs
             msgs, alpha, _ = self.core.fold_tick(t)
             self._uplink(msgs)
             self.att.on_fold(alpha)
+            e = self.est.estimate(t)
+            if e.status == STATUS_PREDICTING:                       # the estimator bridges a dropout
+                self._odometry(t, e)
+            self._uplink(self.core.tick(t))
         if k % 250 == 0:                                            # 1 Hz: our heartbeat
             self._uplink([self.core.heartbeat()])
-        if k % 5 == 2 or k % 5 == 0:                                # ~100 Hz: position loop
-            e = self.est.estimate(t)
-            if e.status in (STATUS_OK, STATUS_PREDICTING):
-                self.pos.on_odometry(t, e.pos_ned, e.vel_ned, e.quat_xyzw)
-            self.pos.on_armed(self.core.link.vehicle.armed)
-            self.att.on_armed(self.core.link.vehicle.armed)
-            self.pos.on_setpoint(t, self._target(t, pl.state.pos_ned))
-            cmd = self.pos.tick(t)
-            if cmd is not None:
-                self.att.on_setpoint(t, cmd.R_des, cmd.f_des_over_m_ned)
-                if self.core.cfg.setpoint_mode != "actuator_control":     # the bridge takes these
-                    self.core.on_attitude_setpoint(t, t, cmd.R_des, cmd.f_des_over_m_ned)
-        w = self.att.tick(t)                                        # 250 Hz: attitude loop
-        if w is not None:
-            self.core.on_wrench(t, t, w.thrust_n, w.torque_frd)
-        if k % 5 == 2 or k % 5 == 0:                                # ~100 Hz: setpoint stream
-            before = self.core.counts["sent_setpoints"]
-            self._uplink(self.core.tick(t))
-            if self.core.counts["sent_setpoints"] > before:
-                self.sent_setpoint_ages.append((t, self.core.setpoint_age(t)))
         self.bridge_events += [(t, x) for x in self.core.log]
         self.core.log.clear()
         self.bridge_events += list(self.core.offboard.events)

@@ -18,6 +18,7 @@ by one lock shared by the thread and the executor.
 """
 from __future__ import annotations
 
+import math
 import select
 import socket
 import sys
@@ -100,7 +101,9 @@ def _declare_config(node: Node, d: BridgeConfig):
         auto_arm=declare(node, "auto_arm", d.auto_arm,
                          "simulation only (loopback fcu_url): enter OFFBOARD and arm once by itself"),
         odometry_rate_hz=declare(node, "odometry_rate_hz", d.odometry_rate_hz,
-                                 "ODOMETRY (vision) rate to EKF2 [Hz]; PX4 recommends 30-50", lo=5.0, hi=100.0),
+                                 "ODOMETRY (vision) rate to EKF2 [Hz]; PX4 recommends 30-50; 0 = do not "
+                                 "forward the mocap (no /morpho/odometry subscription: a flight controller "
+                                 "without EKF2, e.g. the simulated PX4)", lo=0.0, hi=100.0),
         odometry_frame=declare(node, "odometry_frame", d.odometry_frame,
                                "ODOMETRY frame_id: local_ned (mocap aligned with north) or local_frd",
                                choices=tuple(ODOMETRY_FRAMES)),
@@ -153,6 +156,9 @@ def _declare_config(node: Node, d: BridgeConfig):
         fold_rate_hz=declare(node, "fold_rate_hz", 50.0, "fold command / fold state rate [Hz]", lo=5.0, hi=200.0),
         status_rate_hz=declare(node, "status_rate_hz", 2.0, "/morpho/px4/status rate [Hz]", lo=0.2, hi=20.0),
     )
+    if 0.0 < c.odometry_rate_hz < 5.0:
+        raise ParameterError(node.get_name(), "odometry_rate_hz", c.odometry_rate_hz,
+                             "must be 0 (off) or at least 5 Hz (EKF2 rejects slower vision data)")
     if c.auto_arm and not url.is_loopback:
         raise ParameterError(node.get_name(), "auto_arm", True,
                              f"automatic arming is for simulation only; fcu_url {fcu_url!r} is not a "
@@ -222,7 +228,8 @@ class Px4BridgeNode(Node):
             self.create_subscription(MultiDOFJointTrajectory, "/morpho/attitude/setpoint", self.on_attitude,
                                      qos_for("/morpho/attitude/setpoint"))
         self.create_subscription(JointState, "/morpho/fold/setpoint", self.on_fold, qos_for("/morpho/fold/setpoint"))
-        self.create_subscription(Odometry, "/morpho/odometry", self.on_odometry, qos_for("/morpho/odometry"))
+        if cfg.odometry_rate_hz > 0.0:
+            self.create_subscription(Odometry, "/morpho/odometry", self.on_odometry, qos_for("/morpho/odometry"))
 
         # One watchdog timer runs every periodic task when due: every rclpy timer wake-up
         # costs a wait-set rebuild, so fewer timers cost less CPU.
@@ -231,11 +238,14 @@ class Px4BridgeNode(Node):
         self._start_services()
         self._periodic = [[1.0 / cfg.watchdog_rate_hz, 0.0, self.on_tick],
                           [1.0 / extra["fold_rate_hz"], 0.0, self.on_fold_tick],
-                          [1.0 / cfg.odometry_rate_hz, 0.0, self.on_odometry_tick],
+                          [1.0 / cfg.odometry_rate_hz if cfg.odometry_rate_hz > 0.0 else math.inf, 0.0,
+                           self.on_odometry_tick],
                           [1.0, 0.0, self.on_heartbeat],
                           [1.0 / extra["status_rate_hz"], 0.0, self.on_status],
                           [0.05, 0.0, self._poll_services]]
         fastest = max(cfg.watchdog_rate_hz, extra["fold_rate_hz"], cfg.odometry_rate_hz, 20.0)
+        if cfg.odometry_rate_hz == 0.0:
+            self.get_logger().info("odometry_rate_hz 0: the mocap is not forwarded to the flight controller")
         self.create_timer(1.0 / fastest, self.on_periodic)
         self.lock = threading.Lock()
         self._stop = threading.Event()

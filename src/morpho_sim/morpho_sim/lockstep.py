@@ -53,6 +53,7 @@ class Lockstep:
         self._answered_once = {k: False for k in KINDS}
         self.latency_s: dict[str, list[float]] = {k: [] for k in KINDS}
         self.timeouts = 0
+        self.timeout_at_s: list[float] = []     # sample time of each timeout (missed control periods)
         self.unanswered = {k: 0 for k in KINDS}
         self.events: list[str] = []
 
@@ -95,6 +96,7 @@ class Lockstep:
         if wall_s - a.wall_s < self.timeout_s:
             return True
         self.timeouts += 1
+        self.timeout_at_s.append(a.key * (1e-6 if a.kind == "imu" else 1e-3))
         self.events.append(f"lockstep timeout: no answer to the {a.kind} sample at "
                            f"{a.key * (1e-6 if a.kind == 'imu' else 1e-3):.3f} s within "
                            f"{self.timeout_s:.2f} s wall time; running free until the next answer")
@@ -117,6 +119,7 @@ class Lockstep:
 
     def summary(self) -> dict:
         return {"engaged": self.engaged or "off", "timeouts": self.timeouts,
+                "timeout_at_s": [round(t, 4) for t in self.timeout_at_s[-100:]],
                 "timeout_s": self.timeout_s,
                 "answered": {k: len(self.latency_s[k]) for k in KINDS},
                 "unanswered": dict(self.unanswered),

@@ -285,6 +285,7 @@ class SimNode(Node):
         wall, t = time.monotonic(), self.sitl.t
         out = {"t_sim_s": t, "rtf": self.pace.rtf(wall, t), "rtf_recent": self.pace.rtf_recent(wall, t),
                "rtf_since_arming": self.pace.rtf(wall, t, self._armed_at) if self._armed_at else math.nan,
+               "armed_at_s": self._armed_at[1] if self._armed_at else None,
                "speed": self.speed, "lockstep": self.lockstep.summary() if self.lockstep_on else "off",
                "crashed": self._crash is not None}
         if self._crash is not None:

@@ -137,3 +137,63 @@ def test_killed_node_ends_the_run_cleanly(tmp_path):
     assert children_of(proc.pid) == []                 # every other node was shut down
     m = json.loads((out / "metrics.json").read_text())
     assert "position_controller" in m["failure"]
+
+
+def test_a_simulated_crash_ends_the_run_at_once_naming_it(tmp_path):
+    """A rotor lost for good 2 s after arming (in the climb): the simulator reports the crash,
+    the runner stops at once with exit 1, names cause and time, and never says 'completed'."""
+    out = tmp_path / "crash"
+    r = run_morpho(["run", "--mission", str(REPO / "test/missions/hover_fold.yaml"), "--out", str(out),
+                    "--speed", GRAPH_SPEED, "--no-plots", "--fault", "motor_loss@2,motor=0,loss=1.0"], timeout=300)
+    text = r.stdout + r.stderr
+    assert r.returncode == 1, text
+    assert "the simulator reports a crash at t = " in text and "CRASH" in text, text
+    assert "(NOT completed)" in text and "(completed)" not in text
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["crash"] and "CRASH" in m["crash"] and m["mission"]["completed"] is False
+    # stopped at once: the last odometry in the bag is within 2 s (simulated) of the crash
+    t_crash = float(m["crash"].split("t = ")[1].split(" s")[0])
+    assert m["sim"]["crashed"] and m["sim"]["crash_t_s"] == pytest.approx(t_crash, abs=1e-3)
+    assert m["sim"]["t_sim_s"] - t_crash < 5.0
+
+
+@pytest.fixture
+def cpu_hogs():
+    """One busy loop per core, for the duration of a test."""
+    hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(os.cpu_count() or 2)]
+    yield hogs
+    for h in hogs:
+        h.kill()
+        h.wait()
+
+
+def test_gap_course_with_both_cores_busy_flies_slower_never_crashes(tmp_path, cpu_hogs):
+    """The lockstep simulator slows simulated time when the machine cannot keep up: the
+    flight completes, and the run reports a real-time factor below 1."""
+    out = tmp_path / "hog"
+    r = run_morpho(["run", "--out", str(out), "--speed", GRAPH_SPEED, "--quiet", "--no-plots"], timeout=1200)
+    assert all(h.poll() is None for h in cpu_hogs)          # the load was there all along
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["mission"]["completed"] and m["clearance"]["min_clearance_m"] > 0.0 and not m["crash"]
+    assert m["sim"]["rtf_since_arming"] < 1.0
+    assert "real-time factor: " in r.stdout
+
+
+def test_container_mode_flies_every_node_in_one_process(tmp_path):
+    out = tmp_path / "box"
+    r = run_morpho(["run", "--mission", str(REPO / "test/missions/hover_fold.yaml"), "--out", str(out),
+                    "--speed", GRAPH_SPEED, "--no-plots", "--container"], timeout=300)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    assert "onboard nodes in one container process" in r.stdout
+    log = (out / "logs" / "container.log").read_text()
+    assert "Traceback" not in log, log[-3000:]
+    for node in ("px4_bridge", "state_estimator", "trajectory_generator"):     # those that log at start
+        assert f"[{node}]" in log, node
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["mission"]["completed"] and m["tracking"]["max_err_m"] < 0.1
+    # every node of the container did its job: each output topic flowed
+    for topic in ("/morpho/imu", "/morpho/odometry", "/morpho/wrench/setpoint", "/morpho/attitude/setpoint",
+                  "/morpho/trajectory/setpoint"):
+        assert m["recorder"][topic]["written"] > 500, topic
+    assert not any(p.endswith("_node.log") for p in map(str, (out / "logs").iterdir()))

@@ -402,7 +402,12 @@ class Px4BridgeNode(Node):
                 continue
             if ready and not self._stop.is_set():
                 with self.lock:
-                    self.on_receive()
+                    try:
+                        self.on_receive()
+                    except Exception:  # noqa: BLE001 - publishing after the context went down
+                        if self.context.ok():
+                            raise
+                        return                                  # shutting down: nothing to report
 
     def on_receive(self) -> None:
         events = []

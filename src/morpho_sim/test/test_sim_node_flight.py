@@ -93,11 +93,9 @@ class Flyer:
         self.imu = (self.now(), quat_xyzw_to_R(q), w)
         if self.mode == "actuator_control" and self.out is not None and self.flying:
             a = self.att_ctrl.update(1.0 / 250.0, self.imu[1], w, self.alpha, self.out.R_des, self.out.f_des_ned)
-            self.pub.publish(self._wrench(a))
-
-    def _wrench(self, a):
-        from morpho_msgs_py import convert
-        return convert.wrench_to_msg(self.now(), a.thrust_n, a.torque_frd)
+            # stamped with the IMU sample it answers, as the attitude controller node does
+            # (with sim time the bridge passes it on and the simulator's lockstep waits for it)
+            self.pub.publish(convert.wrench_to_msg(t, a.thrust_n, a.torque_frd))
 
     def on_position_step(self):
         from morpho_msgs_py import convert

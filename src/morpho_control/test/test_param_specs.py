@@ -1,0 +1,50 @@
+"""Each control node declares exactly the parameters of its spec (morpho_control.params):
+one definition, used by the node, the closed loop and the replay harness."""
+import pytest
+
+from morpho_control.params import (ESTIMATOR_SPECS, VEHICLE_FILE, attitude_specs, build_attitude_loop,
+                                   build_position_loop, position_specs)
+from morpho_model.vehicle import load_vehicle
+from morpho_msgs_py.param_spec import ParameterError, defaults, resolve
+
+pytestmark = pytest.mark.ros
+V = load_vehicle()
+BUILTIN = {"use_sim_time", "start_type_description_service"}
+
+
+def declared(node_class):
+    import rclpy
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        node = node_class(context=ctx)
+        names = set(node._parameters) - BUILTIN
+        node.destroy_node()
+        return names
+    finally:
+        rclpy.shutdown(context=ctx)
+
+
+@pytest.mark.parametrize("module, cls, specs", [
+    ("morpho_control.position_controller_node", "PositionControllerNode", position_specs(V)),
+    ("morpho_control.attitude_controller_node", "AttitudeControllerNode", attitude_specs(V)),
+    ("morpho_control.state_estimator_node", "StateEstimatorNode", ESTIMATOR_SPECS),
+])
+def test_the_node_declares_exactly_its_spec(module, cls, specs):
+    import importlib
+
+    node_class = getattr(importlib.import_module(module), cls)
+    expected = {s.name for s in specs} | ({VEHICLE_FILE.name} if "controller" in module else set())
+    assert declared(node_class) == expected
+
+
+def test_the_builders_make_the_loops_from_spec_values():
+    p = build_position_loop(V, defaults(position_specs(V)))
+    assert p.dt == pytest.approx(1 / 120.0) and p.ctrl.gains.kp[0] == pytest.approx(V.gains.position_xy.kp)
+    values, unknown = resolve("attitude_controller", attitude_specs(V), ("file", {"controller": "fixed"}),
+                              ("<overrides>", {"gains.roll_pitch.kp": 2.0, "bogus": 1}))
+    a = build_attitude_loop(V, values)
+    assert a.ctrl.mode == "fixed" and a.ctrl.gains.kp[0] == 2.0 and unknown == {"bogus": ("<overrides>", 1)}
+    with pytest.raises(ParameterError, match="file: attitude_controller: parameter 'rate_hz'"):
+        resolve("attitude_controller", attitude_specs(V), ("file", {"rate_hz": 5.0}))

@@ -380,9 +380,22 @@ class Runner:
                 raise RunFailure(f"node '{p.spec.name}' exited with code {p.proc.returncode}; "
                                  f"last lines of {p.log_path}:\n{p.tail()}")
         now = time.monotonic()
+        # in simulation a topic is silent only when it is silent in simulated time too: the
+        # lockstep simulator slows simulated time on a busy machine, and a 1 s mocap dropout
+        # may then last 3 s of wall time (on the split rehearsal the clock itself comes
+        # from the onboard side, so wall time alone decides there)
+        sim_now = self.clock_s() if not (self.args.bench or self.split) else None
+        sim_seen = self.state.get("sim_rx_wall")
+        if sim_now is not None and sim_seen is not None and now - sim_seen > 5.0 * self.silence_s:
+            raise RunFailure(f"the simulator does not respond: no /morpho/sim/status for {now - sim_seen:.1f} s "
+                             f"of wall time; last lines of its log:\n{self.procs[0].tail()}")
         for p, member in ((p, m) for p in self.procs for m in p.members):
             topic = member.watch_topic
             last = self.recorder.last_rx_wall.get(topic) if topic else None
+            if last is not None and sim_now is not None:
+                sim_age = sim_now - self.recorder.last_rx_ns.get(topic, 0) * 1e-9
+                if sim_age <= self.silence_s:
+                    continue
             if last is not None and now - last > self.silence_s:
                 cause = ""
                 silent = self.onboard_unreachable() if p.spec.host == "onboard" else None

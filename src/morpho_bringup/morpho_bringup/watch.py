@@ -6,6 +6,8 @@ needs them for progress lines and the in-flight checks, not at their full rate.
 """
 from __future__ import annotations
 
+import time
+
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
@@ -35,6 +37,7 @@ class GraphWatch:
 
     def on_sim(self, msg) -> None:
         self.state["sim"] = status_values(msg)
+        self.state["sim_rx_wall"] = time.monotonic()
 
     def on_odom(self, msg) -> None:
         try:

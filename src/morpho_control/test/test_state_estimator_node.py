@@ -16,10 +16,11 @@ pytestmark = pytest.mark.ros
 NODE = [sys.executable, "-m", "morpho_control.state_estimator_node"]
 
 
-def _start_matched(processes, ros_probe):
+def _start_matched(processes, ros_probe, *params):
     """The node (marker on the body, no alpha/2), a list collecting its odometry, and a
     /mocap/pose publisher the node has matched."""
-    node = processes.start(NODE + ["--ros-args", "-p", "marker_on_lower_arm:=false"], "state_estimator")
+    args = NODE + ["--ros-args", "-p", "marker_on_lower_arm:=false"] + [a for p in params for a in ("-p", p)]
+    node = processes.start(args, "state_estimator")
     got = []
     ros_probe.node.create_subscription(Odometry, "/morpho/odometry", got.append, qos_for("/morpho/odometry"))
     pub = ros_probe.node.create_publisher(PoseStamped, "/mocap/pose", qos_for("/mocap/pose"))
@@ -28,7 +29,9 @@ def _start_matched(processes, ros_probe):
 
 
 def test_enu_pose_becomes_ned_odometry_and_nan_is_dropped(processes, ros_probe):
-    node, got, pub = _start_matched(processes, ros_probe)
+    # the poses are stamped 1/120 s apart whatever the machine's speed: a large stale_s
+    # keeps a slow publishing loop from making them too old to publish
+    node, got, pub = _start_matched(processes, ros_probe, "stale_s:=10.0", "predict_s:=1.0")
     # ENU: 1 m east, 2 m north, 1.2 m up; body facing east (FLU x = east)
     t0 = ros_probe.node.get_clock().now().nanoseconds * 1e-9
     for k in range(40):

@@ -156,12 +156,14 @@ def test_bridge_flies_the_simulated_px4(processes, mode, sim_time):
         assert off.success, off.message + logs()
         arm = f.call("/morpho/px4/arm")
         assert arm.success, arm.message + logs()
-        f.spin(4.0)                                            # take off and settle
-        t0 = f.now()
-        f.spin(2.5)
+        # take off and settle for 4 s, then hover for 300 mocap samples (~2.5 s at 120 Hz),
+        # counted in samples, not wall time: the simulator slows down on a busy machine
+        n0 = len(f.poses)
+        assert f.spin(120.0, until=lambda: len(f.poses) >= n0 + 480), logs()
+        t0 = f.poses[-1][0]
+        assert f.spin(120.0, until=lambda: len(f.poses) >= n0 + 780), logs()
         hover = np.array([p for t, p in f.poses if t >= t0])
         err = np.linalg.norm(hover - HOVER_NED, axis=1)
-        assert len(hover) > 200                                # mocap ~120 Hz
         assert err.max() < 0.15, f"{mode}: hover error up to {err.max():.3f} m\n" + logs()
         st = f.status[-1]
         assert st["mode"] == "OFFBOARD" and st["armed"] == "true" and st["streaming"] == "true"

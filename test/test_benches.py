@@ -51,6 +51,8 @@ _VARIANTS = ("wall time, no /clock", "sim time, /clock 50 Hz", "sim time, /clock
 
 #: bench -> regexes its --quick output must match (each somewhere in stdout, re.MULTILINE)
 EXPECTED: dict[str, list[str]] = {
+    "bench_convert.py": [r"^imu_to_msg\s+[0-9.]+ us$", r"^odometry_from_msg\s+[0-9.]+ us$",
+                         r"^attitude_setpoint_to_msg\s+[0-9.]+ us$"],
     "bench_executors.py": [
         line("bare rclpy hop"),
         *[rf"^{ex}\s+{re.escape(v)}\s+{NUM}\s+{NUM}\s+{NUM}\s+{NUM}\s+{NUM}\s+\d+/\d+\s+\(\d+\)\s+{NUM}/\d+ (?:ok|MISSES)"

@@ -8,7 +8,7 @@
     remote_port: 14540                    # ... and sends here (px4_bridge fcu_url udpin:127.0.0.1:14540)
     speed: 1.0                            # upper bound: simulated s per wall s (other nodes: use_sim_time true)
     lockstep: true                        # step only once the stack answered the previous sample
-    lockstep_timeout_s: 0.5               # longest wall-clock wait for an answer (counted)
+    lockstep_timeout_s: 1.0               # longest wall-clock wait for an answer (counted)
     clock_rate_hz: 50.0                   # /clock (the nodes' watchdog timers)
     max_lag_s: 0.1                        # beyond this, simulated time slows instead of catching up
     stats_file: ""                        # JSON figures at exit (morpho run: <run>/sim_stats.json)

@@ -157,7 +157,13 @@ def run_nodes(factories: list[Callable[[], Node]], args=None, spin: Callable | N
             # rclpy 7.1.6's EventsExecutor.spin() delivers no subscription callbacks here
             # (measured: 0 of 500 messages) and ignores SIGTERM; spin_once in a loop works
             while rclpy.ok(context=nodes[0].context):
-                executor.spin_once(timeout_sec=0.5)
+                try:
+                    executor.spin_once(timeout_sec=0.5)
+                except RuntimeError:
+                    # the EventsExecutor raises at shutdown ("Unable to convert call argument");
+                    # anything while the context is up is real
+                    if rclpy.ok(context=nodes[0].context):
+                        raise
     except ParameterError as exc:
         print(f"[FATAL] {exc}", file=sys.stderr, flush=True)
         code = 2

@@ -152,7 +152,7 @@ class SimNode(Node):
                                             "(the nodes' watchdog timers run on it)", lo=10.0, hi=1000.0)
         use_lockstep = declare(self, "lockstep", True, "step physics only once the stack answered the previous "
                                "sample (bounded by lockstep_timeout_s)")
-        self.lockstep = Lockstep(declare(self, "lockstep_timeout_s", 0.5, "longest wall-clock wait for the "
+        self.lockstep = Lockstep(declare(self, "lockstep_timeout_s", 1.0, "longest wall-clock wait for the "
                                          "stack's answer before stepping anyway (counted) [s]", lo=0.01, hi=10.0))
         self.lockstep_on = use_lockstep
         self.stats_file = declare(self, "stats_file", "", "write the run's figures (real-time factor, lockstep, "

@@ -341,14 +341,16 @@ def print_cpu(f: Flight) -> dict:
                 else "simulated time not found in the bag")
     print(f"  CPU over the armed flight ('armed' -> {end}: {w:.1f} s wall, {sim_text}), utime + stime:", flush=True)
     print(f"    {'process':<22} {'% of one core':>13} {'per sim. s':>11}", flush=True)
-    order = ["runner", "sim", *ONBOARD]
+    order = ["runner", "sim", *ONBOARD, "container"]
     rows.sort(key=lambda r: (order.index(r[0]) if r[0] in order else len(order), r[0]))
+    onboard_names = set(ONBOARD) | {"container"}      # --container: the five in one process
     for name, pct in rows:
-        tag = "  (onboard)" if name in ONBOARD else ""
+        tag = "  (onboard)" if name in onboard_names else ""
         print(f"    {name:<22} {pct:11.1f} % {fmt(per_sim(pct), '9.1f')} %{tag}", flush=True)
     total = sum(p for _, p in rows)
-    onboard = sum(p for n, p in rows if n in ONBOARD)
-    missing = [n for n in ONBOARD if n not in {r[0] for r in rows}]
+    onboard = sum(p for n, p in rows if n in onboard_names)
+    names = {r[0] for r in rows}
+    missing = [] if "container" in names else [n for n in ONBOARD if n not in names]
     print(f"    {'total':<22} {total:11.1f} % {fmt(per_sim(total), '9.1f')} %   goal <= {GOAL_TOTAL_PCT:.0f} %: "
           f"{'met' if total <= GOAL_TOTAL_PCT else 'NOT met'} (wall), "
           f"{'met' if per_sim(total) <= GOAL_TOTAL_PCT else 'NOT met'} (per sim. s); {len(rows)} processes",
@@ -457,6 +459,8 @@ def main(argv=None) -> int:
     ap.add_argument("--hop-seconds", type=float, default=None, metavar="S",
                     help="bare rclpy hop: measurement window per executor (default 20; --quick 3)")
     ap.add_argument("--speed", type=float, default=1.0, help="morpho run --speed (upper bound on the real-time factor)")
+    ap.add_argument("--container", action="store_true",
+                    help="fly with `morpho run --container`: the five onboard nodes in one process")
     ap.add_argument("--keep", type=Path, default=None, metavar="DIR",
                     help="put the two run directories (bags, logs, sim_stats.json) under DIR and keep them "
                          "(default: a temporary directory, deleted at the end)")
@@ -477,7 +481,8 @@ def main(argv=None) -> int:
         work = Path(tempfile.mkdtemp(prefix="bench_graph_"))
     t_bench = time.monotonic()
     print(f"bench_graph{' --quick' if a.quick else ''}: `morpho run` flights (the simulator in lockstep with the "
-          f"stack, every node its own process) and the bare rclpy hop, same run; ROS_DOMAIN_ID "
+          f"stack, {'the onboard nodes in one container process' if a.container else 'every node its own process'}"
+          f") and the bare rclpy hop, same run; ROS_DOMAIN_ID "
           f"{os.environ['ROS_DOMAIN_ID']}", flush=True)
     print(f"{load()} at the start", flush=True)
     failed: list[str] = []
@@ -492,8 +497,9 @@ def main(argv=None) -> int:
         else:
             what_a, extra_a = "the gap course (config/worlds/gap_course.yaml, planned)", []
         print(f"\nflight A: {what_a}, actuator_control, speed {a.speed:g}", flush=True)
+        box = ["--container"] if a.container else []
         fa = Flight("flight A", work / "flight_a", [*extra_a, "--setpoint-mode", "actuator_control",
-                                                    "--speed", str(a.speed)])
+                                                    "--speed", str(a.speed), *box])
         flights.append(fa)
         fa.run()
         sa = fa.stats()
@@ -514,7 +520,7 @@ def main(argv=None) -> int:
         mission_b.write_text(HOVER_MISSION.format(hold=hold_s))
         print(f"\nflight B: take-off to 1 m, hold {hold_s:g} s, attitude mode, speed {a.speed:g}", flush=True)
         fb = Flight("flight B", work / "flight_b", ["--mission", str(mission_b), "--setpoint-mode", "attitude",
-                                                    "--speed", str(a.speed)])
+                                                    "--speed", str(a.speed), *box])
         flights.append(fb)
         fb.run()
         sb = fb.stats()

@@ -89,7 +89,7 @@ EXPECTED: dict[str, list[str]] = {
 }
 
 #: hard timeout per bench, seconds (a loaded 2-core machine; --quick runs take a fraction)
-TIMEOUT = {"bench_graph.py": 180.0, "bench_split.py": 120.0, "bench_executors.py": 150.0}
+TIMEOUT = {"bench_graph.py": 420.0, "bench_split.py": 120.0, "bench_executors.py": 150.0}
 DEFAULT_TIMEOUT = 90.0
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 DATA = Path(__file__).resolve().parent / "data"
-RUNNER_ONLY = ("recorder", "mission", "controller", "setpoint_mode", "failure", "plots")
+RUNNER_ONLY = ("recorder", "mission", "controller", "setpoint_mode", "failure", "plots", "crash", "sim")
 
 
 def _approx_equal(a, b, path="metrics"):

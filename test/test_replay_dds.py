@@ -1,5 +1,6 @@
 """DDS replay: the real position and attitude controller processes, fed the golden hover bag's
-recorded inputs over DDS in lock-step with /clock, publish what they published in flight."""
+recorded inputs over DDS one triggering sample at a time (side inputs first, acknowledged),
+publish what they published in flight."""
 from pathlib import Path
 
 import pytest
@@ -12,14 +13,17 @@ BAG = DATA / "hover_a0" / "bag"
 
 def _window(node: str):
     """Position controller: from the start of the recording (the node had just started: its
-    hold position is known) to 2 s after arming. Attitude controller: from 0.5 s before
-    arming (disarmed: its integrators are held at zero) to 1.5 s after."""
-    from morpho_bringup.replay import PX4_STATUS, read_topics
+    hold position is known) through arming to 1 s into the trajectory. Attitude controller:
+    from 0.5 s before arming (disarmed: its integrators are held at zero) to 1.5 s after."""
+    from morpho_bringup.replay import PX4_STATUS, TRAJ_SP, read_topics
     from morpho_msgs_py.diagnostics import status_values
 
-    for r in read_topics(BAG, [PX4_STATUS])[PX4_STATUS]:
+    msgs = read_topics(BAG, [PX4_STATUS, TRAJ_SP])
+    if node == "position_controller":
+        return (0.0, msgs[TRAJ_SP][0].stamp + 1.0)
+    for r in msgs[PX4_STATUS]:
         if status_values(r.msg).get("armed") == "true":
-            return (0.0, r.stamp + 2.0) if node == "position_controller" else (r.stamp - 0.5, r.stamp + 1.5)
+            return (r.stamp - 0.5, r.stamp + 1.5)
     raise AssertionError("the golden hover bag never arms")
 
 
@@ -41,3 +45,39 @@ def test_dds_replay_detects_a_changed_gain(tmp_path):
                    t_range=_window("attitude_controller"), log_path=tmp_path / "att.log")
     assert not r.ok
     assert r.first.topic == WRENCH and r.first.field.startswith("torque_frd")
+
+
+def test_the_replays_trajectory_specs_are_the_nodes(tmp_path):
+    """The trajectory generator has no spec module yet: the replay's copy of its parameters
+    (names, defaults, ranges) must be what the node declares."""
+    import json
+    import subprocess
+    import sys
+
+    from morpho_bringup.replay import TRAJECTORY_SPECS
+
+    script = (
+        "import json, sys, rclpy\n"
+        "from morpho_trajectory.trajectory_generator_node import TrajectoryGeneratorNode\n"
+        "rclpy.init(args=['--ros-args', '-p', 'mission_file:=' + sys.argv[1]])\n"
+        "n = TrajectoryGeneratorNode()\n"
+        "out = {}\n"
+        "for name, p in n._parameters.items():\n"
+        "    d = n.describe_parameter(name)\n"
+        "    r = list(d.floating_point_range) or list(d.integer_range)\n"
+        "    out[name] = [p.value, [r[0].from_value, r[0].to_value] if r else None]\n"
+        "print(json.dumps(out))\n"
+        "n.destroy_node(); rclpy.shutdown()\n")
+    proc = subprocess.run([sys.executable, "-c", script, str(DATA / "missions" / "hover_a0.yaml")],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    declared = json.loads(proc.stdout.strip().splitlines()[-1])
+    for builtin in ("use_sim_time", "start_type_description_service"):
+        declared.pop(builtin, None)
+    assert set(declared) == {s.name for s in TRAJECTORY_SPECS}
+    for s in TRAJECTORY_SPECS:
+        value, rng = declared[s.name]
+        if s.name != "mission_file":
+            assert value == s.default, s.name
+        if rng is not None:
+            assert rng == pytest.approx([s.lo, s.hi]), s.name

@@ -99,3 +99,27 @@ def test_warm_start_is_what_makes_a_mid_flight_excerpt_replayable():
     assert warm.ok
     worst = lambda r: max(s.max_error for (t, f), s in r.fields.items() if f.startswith("f_des"))
     assert worst(cold) > 2 * worst(warm)
+
+
+def test_replay_parameters_come_from_the_nodes_specs(tmp_path):
+    """No mirrored defaults: the replay resolves the node's own specs; a name the node does
+    not declare is refused, from a parameter file as from an override."""
+    from morpho_bringup.replay import node_parameters
+    from morpho_control.params import ESTIMATOR_SPECS, VEHICLE_FILE, position_specs
+    from morpho_model.config import ConfigError
+    from morpho_model.vehicle import load_vehicle
+    from morpho_msgs_py.param_spec import ParameterError
+
+    v = load_vehicle()
+    specs = (VEHICLE_FILE,) + position_specs(v)
+    empty = tmp_path / "empty.yaml"
+    empty.write_text("/**:\n  ros__parameters: {}\n")
+    assert node_parameters("position_controller", empty, vehicle=v) == {s.name: s.default for s in specs}
+    assert node_parameters("state_estimator", empty) == {s.name: s.default for s in ESTIMATOR_SPECS}
+    assert node_parameters("position_controller", vehicle=v)["rate_hz"] == 120.0     # config/params
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("/**:\n  ros__parameters:\n    rate_hz: 100.0\n    gains: {xy: {kq: 1.0}}\n")
+    with pytest.raises(ConfigError, match="bad.yaml.*gains.xy.kq"):
+        node_parameters("position_controller", bad, vehicle=v)
+    with pytest.raises(ParameterError, match="rate_hz"):
+        node_parameters("position_controller", empty, {"rate_hz": 5.0}, vehicle=v)

@@ -5,35 +5,55 @@ Two drivers share one comparison (:func:`compare_output`, per-topic and per-fiel
 :class:`Tolerance`, a :class:`ReplayReport` with the first divergence and a summary):
 
 * **pure core** (:func:`replay_bag`): the recorded inputs go into the functional core the node
-  runs -- :class:`~morpho_control.loops.PositionLoop`, :class:`~morpho_control.loops.AttitudeLoop`
-  (adaptive | fixed | allocation), :class:`~morpho_control.estimator.MocapEstimator`, the
-  trajectory generator's take-off + sampling -- through the node's own message converters
-  (:mod:`morpho_msgs_py.convert`, which read the rosbags-deserialised messages as they read
-  rclpy's);
-* **DDS** (:func:`replay_dds`): the real node runs as a process with ``use_sim_time``; the
-  harness publishes ``/clock`` and the recorded inputs (the bag's CDR bytes, never re-encoded)
-  in lock-step with the node's timer and collects what it publishes. This module does not
-  import rclpy at load time; only :func:`replay_dds` does.
+  runs -- :class:`~morpho_control.loops.PositionLoop` and :class:`~morpho_control.loops.AttitudeLoop`
+  (adaptive | fixed | allocation) built by the nodes' own builders
+  (:mod:`morpho_control.params`), :class:`~morpho_control.estimator.MocapEstimator`, the
+  trajectory generator's take-off, :class:`~morpho_trajectory.table.SetpointTable` and
+  :class:`~morpho_trajectory.takeoff.MissionClock` -- through the node's own message
+  converters (:mod:`morpho_msgs_py.convert`, which read the rosbags-deserialised messages as
+  they read rclpy's);
+* **DDS** (:func:`replay_dds`): the real node runs as a process. It computes on arrival, so
+  the harness publishes, per triggering sample, the side inputs the pure replay matched to
+  it, waits until the node has acknowledged them, publishes the sample and waits for the
+  answer (the bag's CDR bytes, never re-encoded). ``/clock`` only drives the node's
+  watchdog timers. This module does not import rclpy at load time; only :func:`replay_dds` does.
 
-**Matching outputs to inputs.** A recorded output is stamped with the node's clock at its
-timer tick; the inputs it was computed from are not recorded as such. The inputs reach the
-recorder and the node at slightly different instants (and a loaded node reads its queue
-late), so for each recorded output at ``t`` the harness starts from the newest message of
-each input topic the recorder had received by ``t`` and, unless that reproduces the output
-(within 5 % of the tolerance), searches the messages published in [t - ``window_s``,
-t + ``lead_s``] (``lead_s``: clock skew between processes) for the ones the node had seen. A behaviour change (a gain, a law, a limit)
-changes the output for every candidate, so it still diverges; what the search absorbs is
-only *which* recorded message the node had seen.
+**Parameters** (:func:`node_parameters`): defaults, ranges and choices come from the node's
+own parameter specs (:mod:`morpho_control.params`; the trajectory generator, which has no
+spec module yet, from :data:`TRAJECTORY_SPECS` here) and are resolved and validated by
+:func:`morpho_msgs_py.param_spec.resolve`: defaults < parameter file < overrides.
+
+**Matching outputs to inputs.** The position and attitude controllers answer every sample of
+their trigger topic (odometry, IMU) with one output stamped with the sample's stamp, so each
+recorded output is paired with the recorded sample of the same stamp (samples that share a
+stamp are paired in order). What is not recorded is which *side* inputs (trajectory or
+attitude setpoint, fold state, PX4 armed status) the node held when the sample came. The
+default guess is the newest of each that the recorder had received before the sample (the
+bag's order: recorder and node subscribe to the same publishers); unless that reproduces
+the output (within 5 % of the tolerance), the harness searches the side messages stamped in
+[t - ``window_s``, t + ``lead_s``] around the sample's stamp t and the default's neighbours in
+receive order (a node that answers a sample late holds newer ones), never older than the one
+already held. Side inputs are fed with their header stamps, as the nodes do. A sample whose
+output the bag lacks is replayed with the default guess and not compared (the recorder
+missed the output: the sample advanced the node's integrators all the same), unless the
+next output is reproduced better by the node never having had it (its queue overflowed
+while it was busy, e.g. starting up). A behaviour change (a gain, a law, a limit) changes
+the output for every candidate, so it still diverges; what the search absorbs is only
+*which* recorded message the node had seen. The estimator's outputs are paired with the
+pose of the same stamp or taken as watchdog predictions (:func:`replay_estimator`); the
+trajectory generator's with its timer ticks (the stamps), its clock replayed tick by tick.
 
 **Unknown initial state.** A bag that starts mid-flight does not show the integrators'
 values. With ``warm_start`` (default) the harness infers the integral state of the position
 and attitude loops from the first ``warm_start_ticks`` outputs (the output is affine in the
-integral: a numeric Jacobian and a median over the ticks) and then replays everything from
-the first output with it -- predicting, not tracking. The estimator's filter forgets its
-initial state in a few samples: outputs in the first ``estimator_warmup_s`` are not compared.
+integral: a numeric Jacobian and a median over the outputs) and then replays everything from
+the first output with it -- predicting, not tracking. The estimator starts from the state
+its first recorded odometry shows (position, velocity, attitude, rates, variances); outputs
+in its first 0.5 s are not compared (what the bag cannot show, e.g. outlier counts).
 The trajectory generator needs its start (time and odometry position at the start, which
-shape the take-off segment): inferred from the bag when it contains the start, else given
-(:class:`TrajectoryStart`, e.g. from a golden bag's ``replay.yaml``).
+shape the take-off segment, and the trajectory time lost to stalls before the bag begins):
+inferred from the bag when it contains the start, else given (:class:`TrajectoryStart`, e.g.
+from a golden bag's ``replay.yaml``).
 """
 from __future__ import annotations
 
@@ -54,6 +74,7 @@ import yaml
 from scipy.spatial.transform import Rotation
 
 from morpho_model.config import ConfigError
+from morpho_msgs_py.param_spec import ParamSpec, resolve
 
 NODES = ("position_controller", "attitude_controller", "state_estimator", "trajectory_generator")
 MODULES = {
@@ -97,12 +118,13 @@ class Tolerance:
         return self.atol + self.rtol * abs(expected)
 
 
-#: Default tolerances per (topic, field), from the residual mismatch measured on the golden
-#: bags (docs/rosbags.md, "Measured mismatch"). The estimator and the trajectory generator
-#: replay to 1e-7 or better; the controllers' residual comes from inputs the node saw but
-#: the recorder did not (and the reverse): 99.9 % of their outputs are within these, and a
+#: Default tolerances per (topic, field) (docs/rosbags.md, "Measured mismatch"). Set when the
+#: controllers ran on timers and which inputs a tick had seen was a guess; now that every
+#: output names its triggering sample, the golden bags replay far inside them (estimator and
+#: trajectory generator to 1e-7 or better, the controllers to 3 % of these at most). They
+#: are kept as the margin for bags of real flights, and a 10 % gain change still fails. A
 #: replay passes with at most ``ReplayReport.max_glitch_fraction`` of its outputs over them
-#: (none by more than ``max_glitch_ratio`` times). A 10 % gain change fails.
+#: (none by more than ``max_glitch_ratio`` times).
 DEFAULT_TOLERANCES: dict[tuple[str, str], Tolerance] = {
     (ATT_SP, "f_des_over_m_ned"): Tolerance(0.03),         # m/s^2
     (ATT_SP, "R_des"): Tolerance(0.004),                   # rad
@@ -232,7 +254,7 @@ class ReplayReport:
     fields: dict = field(default_factory=dict)    # (topic, field) -> FieldStats
     first: Check | None = None
     divergences: int = 0
-    alignment: dict = field(default_factory=dict)  # {"ticks", "off_default"}
+    alignment: dict = field(default_factory=dict)  # {"ticks", "off_default", "unrecorded", "dropped"}
     notes: list = field(default_factory=list)
     max_missing_fraction: float = 0.02
     #: isolated outputs over tolerance that still pass (unobservable node timing: a stall, a
@@ -240,7 +262,7 @@ class ReplayReport:
     max_glitch_fraction: float = 0.005
     max_glitch_ratio: float = 5.0
     #: and the RMS error of every field must stay below this fraction of its tolerance (the
-    #: unchanged stack stays below 0.15; a small but systematic change does not)
+    #: unchanged stack's golden bags stay below 0.003; a small but systematic change does not)
     max_rms_fraction: float = 0.25
     glitches: int = 0
     worst_ratio: float = 0.0
@@ -307,8 +329,11 @@ class ReplayReport:
                          f"{o['skipped']} skipped (warm-up/outside), {o['missing']} without a replayed output")
         if "off_default" in self.alignment:
             a = self.alignment
-            lines.append(f"  input alignment: of {a['ticks']} outputs, {a['off_default']} matched inputs other "
-                         f"than the newest the recorder had received by the output's stamp")
+            lines.append(f"  input alignment: of {a['ticks']} outputs, {a['off_default']} matched side inputs other "
+                         f"than the newest the recorder had received before the triggering sample")
+            if a.get("unrecorded") or a.get("dropped"):
+                lines.append(f"  triggering samples between them without a recorded output: {a['unrecorded']} "
+                             f"replayed (not compared), {a['dropped']} taken as never received by the node")
         lines.append(f"  {'field':42s} {'max error':>11s} {'rms':>11s} {'allowed':>10s} {'over':>5s}  at t")
         for (t, f), s in self.fields.items():
             lines.append(f"  {t + ' ' + f:42s} {s.max_error:11.3g} {s.rms:11.3g} {s.allowed_min:10.3g} "
@@ -345,13 +370,17 @@ def _jsonable(v):
     return v
 
 
+
+
 # --------------------------------------------------------------------------------------------
 # reading a bag
 # --------------------------------------------------------------------------------------------
 
 @dataclass
 class Recorded:
-    """One recorded message: bag (receive) time, header stamp (bag time if none), CDR, message."""
+    """One recorded message: bag (receive) time, header stamp (bag time if none), CDR, message,
+    and ``seq``, its place in the bag (the order the recorder received the messages in: bag
+    times are only as fine as the recorder's clock, e.g. 20 ms steps of a 50 Hz /clock)."""
 
     bag_t: float
     stamp: float
@@ -359,6 +388,7 @@ class Recorded:
     msg: Any
     msgtype: str
     stamp_ns: int = 0
+    seq: int = 0
 
     @property
     def clock_s(self) -> float:
@@ -384,12 +414,13 @@ def read_topics(bag: str | Path, topics) -> dict[str, list[Recorded]]:
         raise ValueError(f"{path}: not a readable rosbag2 ({exc})") from None
     try:
         conns = [c for c in reader.connections if c.topic in wanted]
-        for conn, bag_t_ns, raw in reader.messages(connections=conns):
+        # messages come sorted by bag time; among equal bag times in the order written
+        for seq, (conn, bag_t_ns, raw) in enumerate(reader.messages(connections=conns)):
             msg = reader.deserialize(raw, conn.msgtype)
             hdr = getattr(msg, "header", None)
             ns = hdr.stamp.sec * 1_000_000_000 + hdr.stamp.nanosec if hdr is not None else bag_t_ns
             stamp = hdr.stamp.sec + hdr.stamp.nanosec * 1e-9 if hdr is not None else bag_t_ns * 1e-9
-            out[conn.topic].append(Recorded(bag_t_ns * 1e-9, stamp, bytes(raw), msg, conn.msgtype, int(ns)))
+            out[conn.topic].append(Recorded(bag_t_ns * 1e-9, stamp, bytes(raw), msg, conn.msgtype, int(ns), seq))
     finally:
         reader.close()
     return out
@@ -401,58 +432,51 @@ def crop(messages: dict[str, list[Recorded]], t0: float, t1: float) -> dict[str,
 
 
 # --------------------------------------------------------------------------------------------
-# node parameters (the node's parameter file + overrides, validated like the node does)
+# node parameters: the node's own specs, its parameter file and overrides, resolved as it does
 # --------------------------------------------------------------------------------------------
 
-def _node_defaults(node: str, vehicle) -> dict:
-    """The node's declared parameters and defaults (mirrors its ``declare`` calls)."""
-    g = vehicle.gains
+#: The trajectory generator's parameters as its node declares them (it has no spec module
+#: yet; this is the only copy outside the node).
+TRAJECTORY_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec("vehicle_file", "", "vehicle YAML ('' = the shipped MorphoCopter 4-2)"),
+    ParamSpec("mission_file", "", "mission YAML to fly (or set world_file)"),
+    ParamSpec("world_file", "", "world YAML: plan through it (without mission_file)"),
+    ParamSpec("margin_m", 0.03, "planner safety margin around the real footprint [m]", 0.0, 1.0),
+    ParamSpec("alpha_rad", -1.0, "mission-level fold angle override (-1 = use the file's)", -1.0,
+              math.pi / 2 + 1e-4),
+    ParamSpec("rate_hz", 50.0, "setpoint rate [Hz]", 10.0, 1000.0),
+    ParamSpec("auto_start", True, "start once PX4 reports armed + OFFBOARD"),
+    ParamSpec("takeoff_speed_mps", 0.5, "average speed of the take-off segment [m/s]", 0.05, 5.0),
+    ParamSpec("takeoff_min_time_s", 3.0, "shortest take-off segment [s]", 0.5, 60.0),
+    ParamSpec("max_clock_step_s", 0.1, "a clock advance between two ticks beyond this counts as one "
+              "period [s]", 0.002, 5.0),
+)
+
+
+def node_specs(node: str, vehicle) -> tuple[ParamSpec, ...]:
+    """Every parameter ``node`` declares (the specs the node itself declares)."""
+    from morpho_control.params import ESTIMATOR_SPECS, VEHICLE_FILE, attitude_specs, position_specs
+
     if node == "position_controller":
-        d = {"vehicle_file": "", "rate_hz": 100.0, "odometry_timeout_s": 0.1, "setpoint_timeout_s": 0.2}
-        for axis, pid in (("xy", g.position_xy), ("z", g.position_z)):
-            d.update({f"gains.{axis}.kp": float(pid.kp), f"gains.{axis}.ki": float(pid.ki),
-                      f"gains.{axis}.kv": float(pid.kd)})
-        return d
+        return (VEHICLE_FILE,) + position_specs(vehicle)
     if node == "attitude_controller":
-        d = {"vehicle_file": "", "controller": "adaptive", "rate_hz": 250.0, "setpoint_timeout_s": 0.1,
-             "imu_timeout_s": 0.05, "failsafe_thrust_fraction": 0.9, "failsafe_descent_mps": 0.5,
-             "failsafe_idle_after_s": 10.0}
-        for axis, pid in (("roll_pitch", g.attitude_roll_pitch), ("yaw", g.attitude_yaw)):
-            d.update({f"gains.{axis}.kp": float(pid.kp), f"gains.{axis}.ki": float(pid.ki),
-                      f"gains.{axis}.kd": float(pid.kd)})
-        return d
+        return (VEHICLE_FILE,) + attitude_specs(vehicle)
     if node == "state_estimator":
-        return {"mocap_topic": "/mocap/pose", "mocap_convention": "enu", "marker_on_lower_arm": True,
-                "pos_noise_m": 0.002, "accel_noise_mps2": 4.0, "gate_sigma": 6.0, "jump_m": 0.15,
-                "reinit_after": 10, "freeze_samples": 25, "predict_s": 0.02, "stale_s": 0.25,
-                "watchdog_rate_hz": 100.0}
+        return ESTIMATOR_SPECS
     if node == "trajectory_generator":
-        return {"vehicle_file": "", "mission_file": "", "world_file": "", "margin_m": 0.03,
-                "alpha_rad": -1.0, "rate_hz": 100.0, "auto_start": True, "takeoff_speed_mps": 0.5,
-                "takeoff_min_time_s": 3.0}
+        return TRAJECTORY_SPECS
     raise ConfigError("<command line>", "--node", node, f"must be one of {list(NODES)}")
 
 
-def node_parameters(node: str, params_file: str | Path | None = None, overrides: dict | None = None,
-                    vehicle=None) -> dict:
-    """The parameters the node runs with: defaults < ``params_file`` < ``overrides``.
-
-    ``params_file`` is a ROS parameter file (``/**:`` or ``<node>:`` -> ``ros__parameters``);
-    default: the shipped ``config/params/<node>.yaml`` (what ``morpho run`` uses). Unknown
-    names and values of the wrong type are ConfigErrors naming the file and the parameter.
-    """
+def _parameter_sources(node: str, params_file, overrides) -> list[tuple[str, dict]]:
+    from morpho_model.config import load_yaml_mapping
     from morpho_model.paths import config_dir
-    from morpho_model.vehicle import load_vehicle
 
-    vehicle = vehicle if vehicle is not None else load_vehicle()
-    params = _node_defaults(node, vehicle)
     if params_file is None:
         candidate = config_dir() / "params" / f"{node}.yaml"
         params_file = candidate if candidate.exists() else None
     sources = []
     if params_file is not None:
-        from morpho_model.config import load_yaml_mapping
-
         data = load_yaml_mapping(params_file)
         for key in ("/**", node, f"/{node}"):
             block = data.get(key)
@@ -460,27 +484,39 @@ def node_parameters(node: str, params_file: str | Path | None = None, overrides:
                 sources.append((str(params_file), _flatten(block["ros__parameters"])))
     if overrides:
         sources.append(("<overrides>", dict(overrides)))
-    for src, values in sources:
-        for k, v in values.items():
-            if k == "use_sim_time":
-                continue
-            if k not in params:
-                if src == "<overrides>":
-                    raise ConfigError(src, k, v, f"not a parameter of {node} (known: {sorted(params)})")
-                params.setdefault("_unmodelled", {})[k] = v   # passed to a DDS replay's node only
-                continue
-            default = params[k]
-            if isinstance(default, bool):
-                ok = isinstance(v, bool)
-            elif isinstance(default, (int, float)):
-                ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(float(v))
-                v = float(v) if ok and isinstance(default, float) else v
-            else:
-                ok = isinstance(v, str)
-            if not ok:
-                raise ConfigError(src, k, v, f"must be a {type(default).__name__} like the default {default!r}")
-            params[k] = v
-    return params
+    return sources
+
+
+def node_parameters(node: str, params_file: str | Path | None = None, overrides: dict | None = None,
+                    vehicle=None) -> dict:
+    """The parameters the node runs with: its specs' defaults < ``params_file`` < ``overrides``.
+
+    ``params_file`` is a ROS parameter file (``/**:`` or ``<node>:`` -> ``ros__parameters``);
+    default: the shipped ``config/params/<node>.yaml`` (what ``morpho run`` uses). A name the
+    node does not declare is a ConfigError naming its source (the node refuses it too); a bad
+    value a :class:`~morpho_msgs_py.param_spec.ParameterError` naming source and parameter.
+    ``vehicle``: the vehicle the gain defaults come from (default: the one ``vehicle_file``
+    names).
+    """
+    return node_setup(node, params_file, overrides, vehicle=vehicle)[1]
+
+
+def node_setup(node: str, params_file=None, overrides: dict | None = None, vehicle_file=None, vehicle=None):
+    """(vehicle, :func:`node_parameters`) of ``node``; the vehicle is ``vehicle``, else the one
+    ``vehicle_file`` names, else the one the node's parameters name."""
+    from morpho_control.params import VEHICLE_FILE
+
+    sources = _parameter_sources(node, params_file, overrides)
+    if vehicle is None:
+        from morpho_model.vehicle import load_vehicle
+
+        if not vehicle_file and node != "state_estimator":
+            vehicle_file = resolve(node, (VEHICLE_FILE,), *sources)[0][VEHICLE_FILE.name]
+        vehicle = load_vehicle(vehicle_file or None)
+    values, unknown = resolve(node, node_specs(node, vehicle), *sources)
+    for name, (src, value) in unknown.items():
+        raise ConfigError(src, name, value, f"not a parameter of {node} (known: {sorted(values)})")
+    return vehicle, values
 
 
 def _flatten(d: dict, prefix: str = "") -> dict:
@@ -506,49 +542,62 @@ def parse_overrides(items) -> dict:
 
 
 # --------------------------------------------------------------------------------------------
-# timer-driven nodes: position and attitude controller
+# the controllers: one output per triggering sample (odometry, IMU), computed on arrival
 # --------------------------------------------------------------------------------------------
 
-class TimerModel(abc.ABC):
-    """A node whose output is computed at a fixed-rate tick from the newest inputs."""
+class ControllerModel(abc.ABC):
+    """A node that answers each sample of ``trigger_topic`` with one output stamped with the
+    sample's stamp, from the newest message of each ``side_topics`` topic it holds."""
 
     node: str
     output_topic: str
-    input_topics: tuple
-    integral_fields: str          # output field that is affine in the integral state
-    vehicle: Any
+    trigger_topic: str
+    side_topics: tuple
+    required_inputs: tuple        # no output is expected before the first message of each
+    integral_field: str           # output field that is affine in the integral state
+    #: side messages stamped in [t - window_s, t + lead_s] around the trigger's stamp t are
+    #: the candidates of the alignment search (besides the one held and the default)
+    window_s: float = 0.04
+    lead_s: float = 0.006
+
+    def __init__(self, vehicle, params: dict):
+        self.vehicle, self.params = vehicle, params
+
+    @property
+    def input_topics(self) -> tuple:
+        return (self.trigger_topic,) + tuple(self.side_topics)
 
     @abc.abstractmethod
     def make(self):
-        """Implemented by each node model."""
+        """The node's loop, built by the node's own builder from the parameters."""
 
     @abc.abstractmethod
     def decode_input(self, topic: str, msg):
-        """Implemented by each node model."""
+        """The decoded message as the node's callback passes it on (None: rejected)."""
 
     @abc.abstractmethod
-    def feed(self, core, topic: str, rx_t: float, item) -> None:
-        """Implemented by each node model."""
+    def feed(self, core, topic: str, item) -> None:
+        """Hand a side input to the loop as the node's callback does."""
 
     @abc.abstractmethod
-    def tick(self, core, t: float) -> dict | None:
-        """Implemented by each node model."""
+    def step(self, core, item) -> dict | None:
+        """The loop's answer to one triggering sample (None: the node publishes nothing)."""
 
     @abc.abstractmethod
     def decode_output(self, msg) -> dict:
-        """Implemented by each node model."""
+        """The compared fields of a recorded output."""
 
     @abc.abstractmethod
     def get_integral(self, core) -> np.ndarray:
-        """Implemented by each node model."""
+        """The loop's integral state."""
 
     @abc.abstractmethod
     def set_integral(self, core, value) -> None:
-        """Implemented by each node model."""
+        """Overwrite the loop's integral state."""
 
     @abc.abstractmethod
     def integral_limit(self) -> float:
-        """Implemented by each node model."""
+        """The anti-windup limit of the integral state."""
 
     def clone(self, core):
         return copy.deepcopy(core, {id(self.vehicle): self.vehicle})
@@ -561,29 +610,24 @@ def _armed_of(msg):
     return None if armed is None else armed == "true"
 
 
-class PositionModel(TimerModel):
-    """``position_controller``: odometry + trajectory setpoint + PX4 armed -> attitude setpoint."""
+class PositionModel(ControllerModel):
+    """``position_controller``: odometry (trigger) + trajectory setpoint + PX4 armed -> attitude setpoint."""
 
     node = "position_controller"
     output_topic = ATT_SP
-    input_topics = (ODOM, TRAJ_SP, PX4_STATUS)
+    trigger_topic = ODOM
+    side_topics = (TRAJ_SP, PX4_STATUS)
     required_inputs = (ODOM,)          # without setpoints the loop holds position
-    integral_fields = "f_des_over_m_ned"
-
-    def __init__(self, vehicle, params: dict):
-        self.vehicle, self.params = vehicle, params
+    integral_field = "f_des_over_m_ned"
+    # a trajectory setpoint is stamped with the generator's clock when it is published; the
+    # odometry it meets is stamped with the mocap sample's time, older by the mocap latency
+    # (and the estimator's delay): a held setpoint can carry a later stamp than the odometry
+    lead_s = 0.03
 
     def make(self):
-        from morpho_control.loops import PositionLoop
-        from morpho_control.position import PositionController, PositionGains
+        from morpho_control.params import build_position_loop
 
-        P = self.params
-        gains = PositionGains(kp=np.array([P["gains.xy.kp"]] * 2 + [P["gains.z.kp"]]),
-                              kv=np.array([P["gains.xy.kv"]] * 2 + [P["gains.z.kv"]]),
-                              ki=np.array([P["gains.xy.ki"]] * 2 + [P["gains.z.ki"]]),
-                              integral_limit_m_s=self.vehicle.gains.integral_limit_position_m_s)
-        return PositionLoop(PositionController(self.vehicle, gains), P["rate_hz"],
-                            P["odometry_timeout_s"], P["setpoint_timeout_s"])
+        return build_position_loop(self.vehicle, self.params)
 
     def decode_input(self, topic, msg):
         from morpho_control.loops import PositionTargets
@@ -592,27 +636,25 @@ class PositionModel(TimerModel):
         try:
             if topic == ODOM:
                 o = convert.odometry_from_msg(msg)
-                return (o.pos_ned, o.vel_ned, o.quat_xyzw)
+                return (o.t, o.pos_ned, o.vel_ned, o.quat_xyzw)
             if topic == TRAJ_SP:
                 s = convert.trajectory_setpoint_from_msg(msg)
-                return PositionTargets(s.pos_ned, s.vel_ned, s.acc_ned, s.yaw_rad)
+                return (s.t, PositionTargets(s.pos_ned, s.vel_ned, s.acc_ned, s.yaw_rad))
         except convert.NonFiniteMessage:
             return None
         return _armed_of(msg)
 
-    def feed(self, core, topic, rx_t, item):
+    def feed(self, core, topic, item):
         if item is None:
             return
-        if topic == ODOM:
-            core.on_odometry(rx_t, *item)
-        elif topic == TRAJ_SP:
-            core.on_setpoint(rx_t, item)
+        if topic == TRAJ_SP:
+            core.on_setpoint(*item)
         else:
             core.on_armed(item)
 
-    def tick(self, core, t):
+    def step(self, core, item):
         try:
-            cmd = core.tick(t)
+            cmd = core.on_odometry(*item)
         except ValueError:
             cmd = None            # the node logs and publishes nothing
         core.events.clear()
@@ -636,70 +678,49 @@ class PositionModel(TimerModel):
         return self.vehicle.gains.integral_limit_position_m_s
 
 
-class AttitudeModel(TimerModel):
-    """``attitude_controller``: IMU + attitude setpoint + fold + PX4 armed -> wrench setpoint."""
+class AttitudeModel(ControllerModel):
+    """``attitude_controller``: IMU (trigger) + attitude setpoint + fold + PX4 armed -> wrench setpoint."""
 
     node = "attitude_controller"
     output_topic = WRENCH
-    input_topics = (IMU, ATT_SP, FOLD_STATE, PX4_STATUS)
+    trigger_topic = IMU
+    side_topics = (ATT_SP, FOLD_STATE, PX4_STATUS)
     required_inputs = (IMU, ATT_SP)    # the fold angle starts at 0
-    integral_fields = "torque_frd"
-
-    def __init__(self, vehicle, params: dict):
-        from morpho_control.attitude import CONTROLLERS
-
-        if params["controller"] not in CONTROLLERS:
-            raise ConfigError("<parameters>", "controller", params["controller"], f"must be one of {list(CONTROLLERS)}")
-        self.vehicle, self.params = vehicle, params
+    integral_field = "torque_frd"
 
     def make(self):
-        from morpho_control.attitude import AttitudeController, AttitudeGains
-        from morpho_control.loops import AttitudeLoop
-        from morpho_model.geometry import effectiveness_matrix
+        from morpho_control.params import build_attitude_loop
 
-        P = self.params
-        rp, y = "gains.roll_pitch.", "gains.yaw."
-        gains = AttitudeGains(kp=np.array([P[rp + "kp"]] * 2 + [P[y + "kp"]]),
-                              ki=np.array([P[rp + "ki"]] * 2 + [P[y + "ki"]]),
-                              kd=np.array([P[rp + "kd"]] * 2 + [P[y + "kd"]]),
-                              integral_limit_rad_s=self.vehicle.gains.integral_limit_attitude_rad_s)
-        ctrl = AttitudeController(self.vehicle, P["controller"], gains)
-        return AttitudeLoop(ctrl, P["rate_hz"], effectiveness_matrix(0.0, self.vehicle),
-                            P["setpoint_timeout_s"], P["imu_timeout_s"], P["failsafe_thrust_fraction"],
-                            P["failsafe_descent_mps"], failsafe_idle_after_s=P["failsafe_idle_after_s"])
+        return build_attitude_loop(self.vehicle, self.params)
 
     def decode_input(self, topic, msg):
         from morpho_msgs_py import convert
 
         try:
             if topic == IMU:
-                stamp, q, w, a = convert.imu_from_msg(msg)
-                return (q, w, a, stamp)
+                return convert.imu_from_msg(msg)          # (stamp, q, w, a)
             if topic == ATT_SP:
                 sp = convert.attitude_setpoint_from_msg(msg)
-                return (sp.R_des, sp.f_des_over_m_ned)
+                return (sp.t, sp.R_des, sp.f_des_over_m_ned)
             if topic == FOLD_STATE:
                 return convert.fold_from_msg(msg)[1]
         except convert.NonFiniteMessage:
             return None
         return _armed_of(msg)
 
-    def feed(self, core, topic, rx_t, item):
+    def feed(self, core, topic, item):
         if item is None:
             return
-        if topic == IMU:
-            q, w, a, stamp = item
-            core.on_imu(rx_t, q, w, a, stamp_s=stamp)     # as the node: the safe output integrates by stamp
-        elif topic == ATT_SP:
-            core.on_setpoint(rx_t, *item)
+        if topic == ATT_SP:
+            core.on_setpoint(*item)
         elif topic == FOLD_STATE:
             core.on_fold(item)
         else:
             core.on_armed(item)
 
-    def tick(self, core, t):
+    def step(self, core, item):
         try:
-            cmd = core.tick(t)
+            cmd = core.on_imu(*item)
         except ValueError:
             cmd = None
         core.events.clear()
@@ -723,56 +744,54 @@ class AttitudeModel(TimerModel):
         return self.vehicle.gains.integral_limit_attitude_rad_s
 
 
+def controller_model(node: str, vehicle, params: dict) -> ControllerModel:
+    return (PositionModel if node == "position_controller" else AttitudeModel)(vehicle, params)
+
+
 @dataclass
 class _Stream:
     topic: str
     items: list
     stamps: np.ndarray
     pub_lo: np.ndarray        # earliest possible publication time (running max of stamps)
+    seqs: np.ndarray          # place in the bag (receive order)
     records: list
-    rx_by: np.ndarray         # latest receive time: the bag time (running max)
 
 
-def _stream(model: TimerModel, topic: str, recs: list[Recorded]) -> _Stream:
+def _stream(model: ControllerModel, topic: str, recs: list[Recorded]) -> _Stream:
     stamps = np.array([r.stamp for r in recs], float)
     pub_lo = np.maximum.accumulate(stamps) if len(stamps) else stamps
-    bag_t = np.array([r.bag_t for r in recs], float)
-    rx_by = np.maximum.accumulate(bag_t) if len(bag_t) else bag_t
-    return _Stream(topic, [model.decode_input(topic, r.msg) for r in recs], stamps, pub_lo, recs, rx_by)
+    seqs = np.array([r.seq for r in recs], np.int64)
+    return _Stream(topic, [model.decode_input(topic, r.msg) for r in recs], stamps, pub_lo, seqs, recs)
 
 
 @dataclass
-class TimerReplay:
-    """Result of a timer-node replay: the checks and, per output, the index of the newest
-    message of each input topic the matched computation used (-1: none yet)."""
+class Step:
+    """One triggering sample the replay fed: its index in the trigger stream, the newest side
+    message of each side topic the node held (-1: none yet), the recorded output it is
+    compared with (None: the bag has none) and whether the replay produced an output."""
 
-    checks: list                 # list[list[Check]] per output
-    used: list                   # per output: tuple of message indices per input topic
+    trigger: int
+    used: tuple
+    record: Recorded | None
+    produced: bool
+
+
+@dataclass
+class ControllerReplay:
+    """Result of a controller replay: the checks per compared output and every step fed."""
+
+    checks: list                 # list[list[Check]] per compared output
+    steps: list                  # list[Step], in order
     off_default: int
     integral0: np.ndarray | None
-    records: list = field(default_factory=list)   # the recorded outputs compared, in order
+    unrecorded: int = 0          # samples without a recorded output, replayed
+    dropped: int = 0             # samples without a recorded output the node never had
 
 
-def _published(s: _Stream, t: float) -> int:
-    """How many messages of the stream were (at the earliest) published by ``t``."""
-    return int(np.searchsorted(s.pub_lo, t + 1e-7, side="right"))
-
-
-def _received(s: _Stream, t: float) -> int:
-    """How many messages the recorder had received by ``t`` (its clock; the default guess of
-    what the node had received: both subscribe to the same publishers)."""
-    return int(np.searchsorted(s.rx_by, t + 1e-7, side="right"))
-
-
-def _choose(model: TimerModel, core, streams, cur, default, cands, prev_t, t, expected, tolerances):
-    """Evaluate one alignment: a clone of ``core`` given the chosen newest messages, ticked."""
-    c = model.clone(core)
-    for s, held, i in zip(streams, cur, default if cands is None else cands):
-        if i != held and i >= 0:
-            model.feed(c, s.topic, min(max(s.stamps[i], prev_t), t), s.items[i])
-    got = model.tick(c, t)
-    chk = compare_output(model.output_topic, t, expected, got, tolerances)
-    return _score(chk), c, chk
+def _received_before(s: _Stream, seq: int) -> int:
+    """How many messages of the stream the recorder had received before bag position ``seq``."""
+    return int(np.searchsorted(s.seqs, seq, side="left"))
 
 
 def _item_key(item):
@@ -789,12 +808,15 @@ def _item_key(item):
 
 
 def _options(s: _Stream, held: int, default: int, t: float, window_s: float, lead_s: float) -> list[int]:
-    """Candidate newest-message indices of one input topic for a tick at ``t``: the one held,
-    the default, and those published in [t - window_s, t + lead_s]; of identical messages in
-    a row only the newest (freshest) is kept."""
-    hi = _published(s, t + lead_s)
+    """Candidate newest-message indices of one side topic for a sample stamped ``t``: the one
+    held, the default, the one before it and the two after it in receive order, and those stamped in
+    [t - window_s, t + lead_s]; never older than the one held. Of identical messages in a
+    row only the newest is kept."""
+    hi = int(np.searchsorted(s.pub_lo, t + lead_s + 1e-7, side="right"))
     lo = max(held, int(np.searchsorted(s.pub_lo, t - window_s, side="left")))
-    cands = sorted(set(range(lo, hi)) | {held, default})
+    # a node that processes the sample late has taken side messages the recorder got after it
+    near = {i for i in range(default - 1, default + 3) if held <= i < len(s.items)}
+    cands = sorted(set(range(lo, hi)) | {held, default} | near)
     out = []
     for i in cands:
         if i < 0:
@@ -808,86 +830,183 @@ def _options(s: _Stream, held: int, default: int, t: float, window_s: float, lea
     return out
 
 
-def _run_timer(model: TimerModel, streams: list[_Stream], outputs: list[tuple[float, dict]],
-               tolerances: dict, *, lead_s: float, window_s: float, integral0=None,
-               good: float = 0.05) -> TimerReplay:
-    """Replay ``outputs`` in order, searching the input alignment of each (module docstring).
+def _try(model: ControllerModel, core, streams, held, chosen, item):
+    """A clone of ``core`` given the chosen side messages, then the triggering sample."""
+    c = model.clone(core)
+    for s, h, i in zip(streams, held, chosen):
+        if i != h and i >= 0:
+            model.feed(c, s.topic, s.items[i])
+    return c, model.step(c, item)
 
-    Per input topic the default is the newest message the recorder had received by ``t``;
-    when it reproduces the output within ``good`` of the tolerance it is taken. Otherwise
-    the candidates are the message held so far and those published in
-    [t - ``window_s``, t + ``lead_s``] (never older than the one held: a node never
-    un-receives a message, and an older ``armed`` status would reset the integrators);
-    every combination is tried, nearest the default first, and the best kept.
+
+class _Pairing:
+    """Which recorded output answers which triggering sample: the output of the same stamp;
+    of several samples sharing a stamp, in order (when the bag lacks some of their outputs,
+    a sample takes the next one only if it reproduces it, or if there are as many outputs
+    left as samples)."""
+
+    def __init__(self, trigger: _Stream, outputs: list[Recorded], i0: int, i1: int):
+        from collections import Counter, deque
+
+        self.outs: dict[int, deque] = {}
+        for r in outputs:
+            self.outs.setdefault(r.stamp_ns, deque()).append(r)
+        self.left = Counter(trigger.records[i].stamp_ns for i in range(i0, i1 + 1))
+
+    def candidate(self, stamp_ns: int) -> tuple[Recorded | None, bool]:
+        """(the next output of this stamp or None, whether the sample must take it)."""
+        q = self.outs.get(stamp_ns)
+        n = self.left[stamp_ns]
+        self.left[stamp_ns] -= 1
+        if not q:
+            return None, False
+        return q[0], len(q) >= n
+
+    def take(self, stamp_ns: int) -> None:
+        self.outs[stamp_ns].popleft()
+
+
+def _trigger_range(trigger: _Stream, outputs: list[Recorded]) -> tuple[int, int] | None:
+    """Indices of the first and last triggering samples whose stamp one of ``outputs`` has."""
+    stamps = {r.stamp_ns for r in outputs}
+    idx = [i for i, r in enumerate(trigger.records) if r.stamp_ns in stamps]
+    return (idx[0], idx[-1]) if idx else None
+
+
+def _search(model: ControllerModel, core, held, streams, trig: Recorded, item, rec: Recorded, tolerances,
+            good: float):
+    """The side-input alignment that best reproduces ``rec`` for the sample ``trig``, from the
+    state (``core``, ``held``): (score, state after, checks, chosen indices, output, default)."""
+    default = [max(_received_before(s, trig.seq) - 1, h) for s, h in zip(streams, held)]
+    expected = model.decode_output(rec.msg)
+    best_c, got = _try(model, core, streams, held, default, item)
+    best_chk = compare_output(model.output_topic, rec.stamp, expected, got, tolerances)
+    best_sc, best = _score(best_chk), list(default)
+    if best_sc > good:
+        options = [_options(s, h, d, trig.stamp, model.window_s, model.lead_s)
+                   for s, h, d in zip(streams, held, default)]
+        trials = sorted(itertools.product(*options),
+                        key=lambda c: (sum(abs(a - b) for a, b in zip(c, default)), sum(c)))
+        for trial in trials:
+            if list(trial) == best:
+                continue
+            c, g = _try(model, core, streams, held, trial, item)
+            chk = compare_output(model.output_topic, rec.stamp, expected, g, tolerances)
+            sc = _score(chk)
+            if sc < best_sc - 1e-9:
+                best_sc, best_c, best_chk, best, got = sc, c, chk, list(trial), g
+                if sc <= 1e-6:
+                    break
+    return best_sc, best_c, best_chk, best, got, default
+
+
+def _run_controller(model: ControllerModel, trigger: _Stream, streams: list[_Stream], outputs: list[Recorded],
+                    tolerances: dict, *, integral0=None, good: float = 0.05) -> ControllerReplay:
+    """Replay every triggering sample from the first compared output's to the last one's,
+    searching the side-input alignment of each output (module docstring).
+
+    Per side topic the default is the newest message the recorder had received before the
+    sample; when it reproduces the output within ``good`` of the tolerance it is taken.
+    Otherwise every combination of the candidates (:func:`_options`) is tried, nearest the
+    default first, and the best kept. Samples without a recorded output get the default;
+    at the next recorded output, the harness also tries the hypothesis that the node never
+    received them (its queue overflowed while it was busy, e.g. starting up) and keeps the
+    one that reproduces the output better.
     """
     core = model.make()
     if integral0 is not None:
         model.set_integral(core, integral0)
-    cur = [-1] * len(streams)
-    prev_t = -math.inf
-    checks_all, used, off_default = [], [], 0
-    for t, expected in outputs:
-        default = [max(_received(s, t) - 1, h) for s, h in zip(streams, cur)]
-        best_sc, best_c, best_chk = _choose(model, core, streams, cur, default, None, prev_t, t,
-                                            expected, tolerances)
-        best = list(default)
-        if best_sc > good:
-            options = [_options(s, h, d, t, window_s, lead_s) for s, h, d in zip(streams, cur, default)]
-            trials = sorted(itertools.product(*options),
-                            key=lambda c: (sum(abs(a - b) for a, b in zip(c, default)), sum(c)))
-            for trial in trials:
-                if list(trial) == best:
-                    continue
-                sc, c, chk = _choose(model, core, streams, cur, None, trial, prev_t, t, expected, tolerances)
-                if sc < best_sc - 1e-9:
-                    best_sc, best_c, best_chk, best = sc, c, chk, list(trial)
-                    if sc <= 1e-6:
-                        break
-        off_default += int(best != default)
-        core, cur = best_c, best   # the chosen candidate has ticked: the node's state after t
-        checks_all.append(best_chk)
-        used.append(tuple(best))
-        prev_t = t
-    return TimerReplay(checks_all, used, off_default, integral0)
+    result = ControllerReplay([], [], 0, integral0)
+    rng = _trigger_range(trigger, outputs)
+    if rng is None:
+        return result
+    pairing = _Pairing(trigger, outputs, *rng)
+    held = [-1] * len(streams)
+    gap = None          # (state, held, steps so far) before the current run of samples without output
+    for i in range(rng[0], rng[1] + 1):
+        trig, item = trigger.records[i], trigger.items[i]
+        rec, must = pairing.candidate(trig.stamp_ns)
+        if item is None:               # non-finite: the node rejects it, nothing changes
+            continue
+        if rec is not None:
+            best = _search(model, core, held, streams, trig, item, rec, tolerances, good) + (None,)
+            if gap is not None:        # ... or the node never had the samples since the gap began
+                alt = _search(model, gap[0], gap[1], streams, trig, item, rec, tolerances, good) + (gap,)
+                if alt[0] < 0.9 * best[0] - 1e-6:      # clearly better: not numerical noise
+                    best = alt
+            sc, c, chk, chosen, got, default, skipped = best
+            if must or sc <= 1.0:
+                if skipped is not None:
+                    result.dropped += len(result.steps) - skipped[2]
+                    result.unrecorded -= len(result.steps) - skipped[2]
+                    del result.steps[skipped[2]:]
+                gap = None
+                pairing.take(trig.stamp_ns)
+                result.checks.append(chk)
+                result.off_default += int(chosen != default)
+                core, held = c, chosen         # the node's state after the sample
+                result.steps.append(Step(i, tuple(chosen), rec, got is not None))
+                continue
+            # else: a sample sharing its stamp with the one whose output this is
+        if gap is None:
+            gap = (model.clone(core), list(held), len(result.steps))
+        default = [max(_received_before(s, trig.seq) - 1, h) for s, h in zip(streams, held)]
+        for s, h, d in zip(streams, held, default):
+            if d != h and d >= 0:
+                model.feed(core, s.topic, s.items[d])
+        got = model.step(core, item)
+        held = default
+        result.unrecorded += 1
+        result.steps.append(Step(i, tuple(default), None, got is not None))
+    return result
 
 
-def _estimate_integral(model: TimerModel, streams: list[_Stream], outputs, *, n: int):
+def _estimate_integral(model: ControllerModel, trigger: _Stream, streams: list[_Stream],
+                       outputs: list[Recorded], *, n: int):
     """Integral state at the first output, one estimate per output of the first ``n``.
 
-    Replays from a zero integral with the default alignment (newest inputs published by
-    the tick); at each tick the integral that would reproduce the recorded output, minus
-    what the replay itself has integrated since the first tick, estimates the initial one.
+    Replays from a zero integral with the default alignment; at each output the integral
+    that would reproduce the recorded output, minus what the replay itself has integrated
+    since the first output, estimates the initial one.
     """
     core = model.make()
-    cur = [-1] * len(streams)
-    prev_t = -math.inf
     implied = []
-    for t, expected in outputs:
+    rng = _trigger_range(trigger, outputs)
+    if rng is None:
+        return implied
+    pairing = _Pairing(trigger, outputs, *rng)
+    held = [-1] * len(streams)
+    for i in range(rng[0], rng[1] + 1):
+        trig, item = trigger.records[i], trigger.items[i]
+        rec, _ = pairing.candidate(trig.stamp_ns)
+        if item is None:
+            continue
         for j, s in enumerate(streams):
-            i = _received(s, t) - 1
-            if i > cur[j]:
-                model.feed(core, s.topic, min(max(s.stamps[i], prev_t), t), s.items[i])
-                cur[j] = i
-        est = _implied_integral(model, core, t, expected)
-        if est is not None:
-            implied.append(est - model.get_integral(core))
-        model.tick(core, t)
-        prev_t = t
+            k = _received_before(s, trig.seq) - 1
+            if k > held[j]:
+                model.feed(core, s.topic, s.items[k])
+                held[j] = k
+        if rec is not None:
+            pairing.take(trig.stamp_ns)
+            est = _implied_integral(model, core, item, model.decode_output(rec.msg))
+            if est is not None:
+                implied.append(est - model.get_integral(core))
+        model.step(core, item)
         if len(implied) >= n:
             break
     return implied
 
 
-def _implied_integral(model: TimerModel, core, t: float, expected: dict):
-    """The integral state (before this tick) that makes the tick's output match ``expected``.
+def _implied_integral(model: ControllerModel, core, item, expected: dict):
+    """The integral state (before this sample) that makes the output match ``expected``.
 
-    The output field ``model.integral_fields`` is affine in the integral (until a limit
+    The output field ``model.integral_field`` is affine in the integral (until a limit
     clips): three probes give the Jacobian, a least-squares solve the state.
     """
-    f = model.integral_fields
+    f = model.integral_field
     base = model.clone(core)
     model.set_integral(base, np.zeros(3))
-    y0 = model.tick(base, t)
+    y0 = model.step(base, item)
     if y0 is None:
         return None
     y0 = np.asarray(y0[f], float)
@@ -898,7 +1017,7 @@ def _implied_integral(model: TimerModel, core, t: float, expected: dict):
         e = np.zeros(3)
         e[i] = delta
         model.set_integral(probe, e)
-        yi = model.tick(probe, t)
+        yi = model.step(probe, item)
         if yi is None:
             return None
         J[:, i] = (np.asarray(yi[f], float) - y0) / delta
@@ -909,43 +1028,40 @@ def _implied_integral(model: TimerModel, core, t: float, expected: dict):
     return np.clip(x, -lim, lim)
 
 
-def replay_timer_node(model: TimerModel, messages: dict[str, list[Recorded]], tolerances: dict,
-                      *, t_range=None, lead_s: float = 0.006, window_s: float = 0.04, warm_start: bool = True,
-                      warm_start_ticks: int = 20, report: ReplayReport) -> TimerReplay:
-    """Replay a position or attitude controller; fills ``report``; returns the alignment."""
-    streams = [_stream(model, t, messages.get(t, [])) for t in model.input_topics]
+def replay_controller(model: ControllerModel, messages: dict[str, list[Recorded]], tolerances: dict,
+                      *, t_range=None, warm_start: bool = True, warm_start_ticks: int = 20,
+                      report: ReplayReport) -> ControllerReplay:
+    """Replay a position or attitude controller; fills ``report``; returns the steps fed."""
+    trigger = _stream(model, model.trigger_topic, messages.get(model.trigger_topic, []))
+    streams = [_stream(model, t, messages.get(t, [])) for t in model.side_topics]
     recs = messages.get(model.output_topic, [])
-    outputs = []
-    compared_recs = []
-    skipped = 0
+    by_topic = {s.topic: s for s in [trigger] + streams}
     # outputs computed from inputs the bag does not have (a recorder that subscribed late, a
     # recording started mid-flight) cannot be replayed: start once every input has appeared
-    req = [s for s in streams if s.topic in model.required_inputs]
-    t_inputs = (max(s.stamps[0] for s in req) + window_s) if all(len(s.stamps) for s in req) else math.inf
-    for r in recs:
-        if (t_range is not None and not (t_range[0] <= r.stamp <= t_range[1])) or r.stamp < t_inputs:
-            skipped += 1
-            continue
-        outputs.append((r.clock_s, model.decode_output(r.msg)))
-        compared_recs.append(r)
-    if skipped and t_inputs > (recs[0].stamp if recs else 0.0):
-        report.notes.append(f"outputs before t = {t_inputs:.3f} s ({1e3 * window_s:.0f} ms after the first message "
-                            f"of {', '.join(model.required_inputs)}) are not compared")
-    report.outputs[model.output_topic] = {"recorded": len(recs), "compared": len(outputs),
-                                          "skipped": skipped, "missing": 0}
+    req = [by_topic[t] for t in model.required_inputs]
+    t_inputs = (max(s.stamps[0] for s in req) + model.window_s) if all(len(s.stamps) for s in req) else math.inf
+    outputs = [r for r in recs if r.stamp >= t_inputs and (t_range is None or t_range[0] <= r.stamp <= t_range[1])]
+    if len(outputs) < len(recs) and t_inputs > (recs[0].stamp if recs else 0.0):
+        report.notes.append(f"outputs before t = {t_inputs:.3f} s ({1e3 * model.window_s:.0f} ms after the first "
+                            f"message of {', '.join(model.required_inputs)}) are not compared")
     integral0 = None
     if warm_start and outputs:
-        implied = _estimate_integral(model, streams, outputs, n=warm_start_ticks)
+        implied = _estimate_integral(model, trigger, streams, outputs, n=warm_start_ticks)
         if implied:
             integral0 = np.median(np.array(implied), axis=0)
             report.notes.append("warm start: integral state at the first output inferred as "
                                 + np.array2string(integral0, precision=4) + f" from {len(implied)} outputs")
-    result = _run_timer(model, streams, outputs, tolerances, lead_s=lead_s, window_s=window_s,
-                         integral0=integral0)
-    result.records = compared_recs
+    result = _run_controller(model, trigger, streams, outputs, tolerances, integral0=integral0)
+    compared = len(result.checks)
+    report.outputs[model.output_topic] = {"recorded": len(recs), "compared": compared,
+                                          "skipped": len(recs) - compared, "missing": 0}
+    if compared < len(outputs):
+        report.notes.append(f"{len(outputs) - compared} outputs have no triggering sample of their stamp in the "
+                            f"bag ({model.trigger_topic}): not compared")
     for chk in result.checks:
         report.add(chk)
-    report.alignment = {"ticks": len(outputs), "off_default": result.off_default}
+    report.alignment = {"ticks": compared, "off_default": result.off_default, "unrecorded": result.unrecorded,
+                        "dropped": result.dropped}
     return result
 
 
@@ -954,19 +1070,18 @@ def replay_timer_node(model: TimerModel, messages: dict[str, list[Recorded]], to
 # --------------------------------------------------------------------------------------------
 
 class EstimatorModel:
+    """``state_estimator``: mocap pose + fold state -> odometry, one per accepted pose (stamped
+    with the pose's stamp) plus the watchdog's predictions (stamped with its clock)."""
+
     node = "state_estimator"
     output_topic = ODOM
 
     def __init__(self, params: dict):
-        from morpho_control.estimator import EstimatorParams
+        from morpho_control.params import estimator_params
 
-        P = params
-        self.params = P
-        self.est_params = EstimatorParams(
-            pos_noise_m=P["pos_noise_m"], accel_noise_mps2=P["accel_noise_mps2"], gate_sigma=P["gate_sigma"],
-            jump_m=P["jump_m"], reinit_after=int(P["reinit_after"]), freeze_samples=int(P["freeze_samples"]),
-            predict_s=P["predict_s"], stale_s=P["stale_s"])
-        self.input_topics = (P["mocap_topic"], FOLD_STATE)
+        self.params = params
+        self.est_params = estimator_params(params)
+        self.input_topics = (params["mocap_topic"], FOLD_STATE)
 
     def make(self):
         from morpho_control.estimator import MocapEstimator
@@ -1004,13 +1119,38 @@ class EstimatorModel:
                 "omega_frd": o.omega_frd}
 
 
+def _adopt_state(est, msg, pose_dt_s: float) -> None:
+    """Give the filter the state a recorded odometry shows (the estimate at its pose's stamp):
+    position, velocity, attitude, rates and the two variances; the position-velocity
+    covariance, which the message does not carry, at the filter's steady-state correlation
+    for samples ``pose_dt_s`` apart."""
+    from morpho_control.frames import quat_xyzw_to_R
+    from morpho_msgs_py import convert
+
+    o = convert.odometry_from_msg(msg)
+    P = np.array([[est.params.pos_noise_m ** 2, 0.0], [0.0, 1.0]])
+    r2 = est.params.pos_noise_m ** 2
+    for _ in range(200):                  # the covariance recursion of MocapEstimator.on_pose
+        est.P = P
+        Pp = est._predict_cov(pose_dt_s)
+        k0, k1 = Pp[0, 0] / (Pp[0, 0] + r2), Pp[0, 1] / (Pp[0, 0] + r2)
+        P = np.array([[(1 - k0) * Pp[0, 0], (1 - k0) * Pp[0, 1]], [(1 - k0) * Pp[0, 1], Pp[1, 1] - k1 * Pp[0, 1]]])
+    rho = P[0, 1] / math.sqrt(P[0, 0] * P[1, 1])
+    pv, vv = float(msg.pose.covariance[0]), float(msg.twist.covariance[0])
+    est.P = np.array([[pv, rho * math.sqrt(pv * vv)], [rho * math.sqrt(pv * vv), vv]])
+    est.pos, est.vel, est.omega = o.pos_ned.copy(), o.vel_ned.copy(), o.omega_frd.copy()
+    est.R_body = quat_xyzw_to_R(o.quat_xyzw)
+
+
 def replay_estimator(model: EstimatorModel, messages: dict[str, list[Recorded]], tolerances: dict, *,
-                     t_range=None, warmup_s: float = 0.5, lead_s: float = 0.03, window_s: float = 0.06,
-                     report: ReplayReport) -> None:
+                     t_range=None, warmup_s: float = 0.5, adopt_first: bool = True, lead_s: float = 0.03,
+                     window_s: float = 0.06, report: ReplayReport) -> None:
     """Replay the state estimator: each odometry is the estimate at an accepted pose's stamp
     (or a watchdog prediction at its own stamp); the fold angle's alignment is searched
     among the fold states published in [t - ``window_s``, t + ``lead_s``] (a pose arrives
-    after its stamp: the mocap latency)."""
+    after its stamp: the mocap latency). The filter starts at the pose of the first recorded
+    odometry and, with ``adopt_first``, takes that odometry's state (:func:`_adopt_state`:
+    the node had usually been filtering for a while before the bag shows it)."""
     from morpho_control.estimator import STATUS_PREDICTING
 
     mocap_topic = model.input_topics[0]
@@ -1019,7 +1159,7 @@ def replay_estimator(model: EstimatorModel, messages: dict[str, list[Recorded]],
     folds = messages.get(FOLD_STATE, [])
     fold_items = [model.decode_fold(r.msg) for r in folds]
     fold_pub = np.maximum.accumulate(np.array([r.stamp for r in folds], float)) if folds else np.zeros(0)
-    fold_rx = np.maximum.accumulate(np.array([r.bag_t for r in folds], float)) if folds else np.zeros(0)
+    fold_seq = np.array([r.seq for r in folds], np.int64)
     recs = messages.get(ODOM, [])
     est = model.make()
     pp = pf = 0
@@ -1049,21 +1189,22 @@ def replay_estimator(model: EstimatorModel, messages: dict[str, list[Recorded]],
         # coincide with a pose stamp, so the prediction is scored too; poses between the
         # last matched one and j were either rejected by the node (fed) or never reached it
         # (a full subscription queue after a burst: skipped); the fold state is the newest
-        # the recorder had when the pose arrived, or one published around it.
+        # the recorder had received before the pose, or one published around it.
         hyps = []
         if j is not None:
             hi_f = max(int(np.searchsorted(fold_pub, t + lead_s + 1e-7, side="right")), pf)
             lo_f = max(pf, int(np.searchsorted(fold_pub, t - window_s, side="left")))
-            arrival = messages[mocap_topic][j].bag_t
-            d_nf = min(max(int(np.searchsorted(fold_rx, arrival + 1e-7, side="right")), lo_f), hi_f)
+            arrival = messages[mocap_topic][j].seq       # the recorder's receive order
+            d_nf = min(max(int(np.searchsorted(fold_seq, arrival, side="left")), lo_f), hi_f)
             feeds = [range(pp, j + 1)] + ([range(j, j + 1)] if j > pp else [])
             for nf in sorted(range(lo_f, hi_f + 1), key=lambda n: (abs(n - d_nf), n)):
                 hyps += [(nf, feed) for feed in feeds]
         hyps.insert(0 if (j is None or j != pp) else len(hyps), (None, None))
-        warm = not compare and j is not None
+        warm = not compare and j is not None and not (adopt_first and ticks)
         if warm:
-            # in the warm-up the filter's transient dominates the position and rate errors:
-            # a pose event with all poses fed, the fold state chosen by the attitude alone
+            # a filter not started from a recorded state: in the warm-up its transient dominates
+            # the position and rate errors: a pose event with all poses fed, the fold state
+            # chosen by the attitude alone
             hyps = [h for h in hyps if h[0] is not None and h[1] is feeds[0]]
         best = None
         for nf, feed in hyps:
@@ -1088,6 +1229,9 @@ def replay_estimator(model: EstimatorModel, messages: dict[str, list[Recorded]],
                 best = (sc, nf, c, chk)
         _, nf, est, chk = best
         if nf is not None:
+            if ticks == 0 and adopt_first:
+                _adopt_state(est, r.msg, float(np.median(np.diff(pose_ns))) * 1e-9 if len(pose_ns) > 1 else 0.01)
+                chk = compare_output(ODOM, t, expected, model.out_of(est.estimate(t)), tolerances)
             ticks += 1
             pp, pf = j + 1, nf
         if compare:
@@ -1101,62 +1245,113 @@ def replay_estimator(model: EstimatorModel, messages: dict[str, list[Recorded]],
                             "are not compared (the filter forgets its initial state)")
 
 
+
+
 # --------------------------------------------------------------------------------------------
-# the trajectory generator (deterministic given the mission and its start)
+# the trajectory generator (deterministic given the mission, its start and its clock's ticks)
 # --------------------------------------------------------------------------------------------
 
 @dataclass(frozen=True)
 class TrajectoryStart:
-    """When the trajectory generator started and the odometry position it took off from."""
+    """When the trajectory generator started, the odometry position it took off from, and the
+    trajectory time its clock had given up to stalls before the bag's first tick
+    (:attr:`~morpho_trajectory.takeoff.MissionClock.paused_s`; for a bag that starts after
+    the start)."""
 
     t_s: float
     pos_ned: tuple
+    paused_s: float = 0.0
 
     def to_dict(self) -> dict:
-        return {"t_s": float(self.t_s), "pos_ned": [float(x) for x in self.pos_ned]}
+        return {"t_s": float(self.t_s), "pos_ned": [float(x) for x in self.pos_ned],
+                "paused_s": float(self.paused_s)}
 
 
 class TrajectoryModel:
+    """``trajectory_generator``: the mission with the take-off from the start position, sampled
+    once (:class:`~morpho_trajectory.table.SetpointTable`, grid 1 / ``rate_hz``) and read back
+    at each tick's trajectory time (:class:`~morpho_trajectory.takeoff.MissionClock`)."""
+
     node = "trajectory_generator"
 
     def __init__(self, vehicle, mission, params: dict):
         from morpho_trajectory.mission import resolved_yaw_alpha
 
         self.vehicle, self.params = vehicle, params
+        self.period_s = 1.0 / params["rate_hz"]
+        if params["max_clock_step_s"] < self.period_s:
+            raise ConfigError("<parameters>", "max_clock_step_s", params["max_clock_step_s"],
+                              f"must be at least one period (1 / rate_hz = {self.period_s:.4f} s)")
         if params["alpha_rad"] >= 0.0:
             mission = mission.with_default_alpha(params["alpha_rad"])
         self.mission = mission
         _, alphas = resolved_yaw_alpha(mission, vehicle.fold.alpha_min_rad)
         self.alpha0 = float(alphas[0])
 
-    def trajectory(self, pos_ned):
+    def _with_takeoff(self, pos_ned):
         from morpho_trajectory.takeoff import with_takeoff
+
+        return with_takeoff(self.mission, np.asarray(pos_ned, float), self.params["takeoff_speed_mps"],
+                            self.params["takeoff_min_time_s"], self.vehicle.fold.alpha_min_rad)
+
+    def trajectory(self, pos_ned):
         from morpho_trajectory.trajectory import solve_mission
 
-        m = with_takeoff(self.mission, np.asarray(pos_ned, float), self.params["takeoff_speed_mps"],
-                         self.params["takeoff_min_time_s"], self.vehicle.fold.alpha_min_rad)
-        return solve_mission(m, self.vehicle)
+        return solve_mission(self._with_takeoff(pos_ned), self.vehicle)
+
+    def table(self, traj):
+        """The node's table of ``traj`` (sampled every 1 / rate_hz)."""
+        from morpho_trajectory.table import SetpointTable
+
+        return SetpointTable(traj, self.period_s)
 
     def takeoff_duration(self, pos_ned) -> float:
         """Length of the take-off segment from ``pos_ned`` (the mission proper starts then)."""
-        from morpho_trajectory.takeoff import with_takeoff
+        return float(self._with_takeoff(pos_ned).waypoints[1].t)
 
-        m = with_takeoff(self.mission, np.asarray(pos_ned, float), self.params["takeoff_speed_mps"],
-                         self.params["takeoff_min_time_s"], self.vehicle.fold.alpha_min_rad)
-        return float(m.waypoints[1].t)
+    def clock(self, start: TrajectoryStart, first_tick: float, contains_start: bool):
+        """The node's MissionClock, as it was just before ``first_tick``: started at the start,
+        or (a bag that begins later) one regular period before the bag's first tick, with the
+        trajectory time lost before it (``start.paused_s``) already given up."""
+        from morpho_trajectory.takeoff import MissionClock
+
+        c = MissionClock(self.period_s, self.params["max_clock_step_s"])
+        if contains_start:
+            c.start(start.t_s)
+        else:
+            c.start(first_tick - self.period_s)
+            c.paused_s = start.paused_s
+            c.t = first_tick - self.period_s - start.t_s - start.paused_s
+        return c
+
+    def mission_times(self, start: TrajectoryStart, ticks, contains_start: bool):
+        """Trajectory time at each tick (sorted stamps after the start) and the clock's jumps
+        [(tick, jump_s)]."""
+        ticks = np.asarray(ticks, float)
+        if not len(ticks):
+            return np.zeros(0), []
+        c = self.clock(start, ticks[0], contains_start)
+        taus, jumps = [], []
+        for now in ticks:
+            taus.append(c.update(now))
+            if c.last_jump_s is not None:
+                jumps.append((float(now), c.last_jump_s))
+        return np.array(taus), jumps
 
     @staticmethod
-    def setpoints(traj, t_start: float, ts: np.ndarray) -> dict:
-        """What the node publishes at ticks ``ts``: samples, held (zero rates) after the end."""
-        ts = np.asarray(ts, float)
-        tau = ts - t_start
-        dur = traj.duration_s
-        s = traj.sample_many(np.minimum(tau, dur))
-        hold = tau >= dur
-        z = (~hold)[:, None]
-        return {"pos_ned": s["pos_ned"], "vel_ned": s["vel_ned"] * z, "acc_ned": s["acc_ned"] * z,
-                "yaw_rad": s["yaw_rad"], "yaw_rate_rad_s": s["yaw_rate_rad_s"] * (~hold),
-                "alpha_rad": s["alpha_rad"], "alpha_rate_rad_s": s["alpha_rate_rad_s"] * (~hold)}
+    def setpoints(table, taus) -> dict:
+        """What the node publishes at trajectory times ``taus``: the table's samples, held
+        (zero rates) from the end on."""
+        taus = np.asarray(taus, float)
+        dur = table.duration_s
+        rows = [table.at(min(tau, dur)) for tau in taus]
+        live = taus < dur
+        z = live[:, None]
+        stack = lambda name: np.array([getattr(s, name) for s in rows], float)   # noqa: E731
+        return {"pos_ned": stack("pos_ned").reshape(-1, 3), "vel_ned": stack("vel_ned").reshape(-1, 3) * z,
+                "acc_ned": stack("acc_ned").reshape(-1, 3) * z, "yaw_rad": stack("yaw_rad"),
+                "yaw_rate_rad_s": stack("yaw_rate_rad_s") * live, "alpha_rad": stack("alpha_rad"),
+                "alpha_rate_rad_s": stack("alpha_rate_rad_s") * live}
 
 
 def _decode_traj_sp(msg) -> dict:
@@ -1179,57 +1374,104 @@ def infer_trajectory_start(model: TrajectoryModel, messages: dict[str, list[Reco
 
     The node starts in a callback (no tick), at ``t_start = status stamp - t_s`` of its first
     ``running`` status (t_s has 1 ms resolution); the take-off starts at the newest odometry
-    it had then. Among the odometry messages published from 100 ms before to 20 ms after,
-    the one whose trajectory matches the first 3 s of recorded setpoints best is taken, and
-    t_start is refined within +/- 2 ms by a bounded scalar fit. None when the bag does not
-    contain the start.
+    it had then. The status gives the clock's time at the node's last tick before it, so the
+    start lies up to one period before. Of the three odometry messages published from 0.5 s
+    before to 20 ms after nearest to the first setpoint (the take-off starts at rest), the
+    one whose trajectory matches the first 3 s of recorded setpoints best is taken, with
+    t_start scanned in 1 ms steps over that range and refined
+    by a bounded scalar fit (trajectory times from the node's MissionClock over the recorded
+    ticks: a stall in the first seconds is flown late).
+    None when the bag does not contain the start.
     """
     from scipy.optimize import minimize_scalar
+
+    from morpho_msgs_py import convert
+    from morpho_msgs_py.diagnostics import status_values
 
     sps = messages.get(TRAJ_SP, [])
     if not sps:
         return None
     t0 = None
     for r in messages.get(TRAJ_STATUS, []):
-        from morpho_msgs_py.diagnostics import status_values
-
         v = status_values(r.msg)
         if v.get("state") == "running" and "t_s" in v:
             t0 = r.stamp - float(v["t_s"])
             break
     first = sps[0].stamp
+    period = model.period_s
     if t0 is None or t0 > first + 1e-9:
-        t0 = first - 0.5 / model.params["rate_hz"]
-    if first - t0 > 2.0 / model.params["rate_hz"] + 0.05:
+        t0 = first - 0.5 * period
+    if first - t0 > 2.0 * period + 0.05:
         return None                     # the bag starts after the trajectory did
     odo = messages.get(ODOM, [])
     pub = np.maximum.accumulate(np.array([r.stamp for r in odo], float)) if odo else np.zeros(0)
     hi = int(np.searchsorted(pub, t0 + 0.02, side="right"))
-    lo = int(np.searchsorted(pub, t0 - 0.1, side="left"))
+    lo = int(np.searchsorted(pub, t0 - 0.5, side="left"))
     if hi == 0:
         return None
-    ts = np.array([r.stamp for r in sps if r.stamp <= first + 3.0])
-    exp_p = np.array([_decode_traj_sp(r.msg)["pos_ned"] for r in sps[:len(ts)]])
-    exp_v = np.array([_decode_traj_sp(r.msg)["vel_ned"] for r in sps[:len(ts)]])
-    best = None
-    lo_b, hi_b = max(t0 - 0.002, first - 2.0 / model.params["rate_hz"]), min(t0 + 0.002, first)
+    # the take-off starts at rest from the odometry position: the nearest to the first
+    # setpoint are the candidates (the node can take long to plan: its odometry is older)
+    p_first = _decode_traj_sp(sps[0].msg)["pos_ned"]
+    cands = []
     for i in range(min(lo, hi - 1), hi):
-        from morpho_msgs_py import convert
-
         try:
             p = convert.odometry_from_msg(odo[i].msg).pos_ned
-            traj = model.trajectory(p)
+        except convert.NonFiniteMessage:
+            continue
+        cands.append((float(np.linalg.norm(p - p_first)), i, p))
+    fit = [r for r in sps if r.stamp <= first + 3.0]
+    ts = np.array([r.clock_s for r in fit])
+    exp_p = np.array([_decode_traj_sp(r.msg)["pos_ned"] for r in fit])
+    exp_v = np.array([_decode_traj_sp(r.msg)["vel_ned"] for r in fit])
+    best = None
+    # the status reports the clock's time at the node's last tick before it: t0 is the start
+    # or up to one period after it (1 ms resolution)
+    lo_b, hi_b = max(t0 - period - 0.002, first - 2.0 * period), min(t0 + 0.002, first)
+    grid = np.linspace(lo_b, hi_b, max(3, int(round((hi_b - lo_b) / 0.001)) + 1))
+    step = grid[1] - grid[0]
+    for _, i, p in sorted(cands, key=lambda c: c[:2])[:3]:
+        try:
+            table = model.table(model.trajectory(p))
         except (ValueError, ConfigError):
             continue
 
-        def cost(ts0, traj=traj):
-            s = model.setpoints(traj, ts0, ts)
+        def cost(ts0, table=table):
+            s = model.setpoints(table, model.mission_times(TrajectoryStart(ts0, tuple(p)), ts, True)[0])
             return float(np.sum((s["pos_ned"] - exp_p) ** 2) + 1e-2 * np.sum((s["vel_ned"] - exp_v) ** 2))
 
-        res = minimize_scalar(cost, bounds=(lo_b, hi_b), method="bounded", options={"xatol": 1e-7})
-        if best is None or res.fun < best[0]:
-            best = (res.fun, TrajectoryStart(float(res.x), tuple(float(x) for x in p)))
+        costs = [cost(g) for g in grid]         # a scan (the cost has several minima), then a fit
+        k = int(np.argmin(costs))
+        res = minimize_scalar(cost, bounds=(max(lo_b, grid[k] - step), min(hi_b, grid[k] + step)),
+                              method="bounded", options={"xatol": 1e-7})
+        x, fun = (float(res.x), float(res.fun)) if res.fun < costs[k] else (float(grid[k]), costs[k])
+        if best is None or fun < best[0]:
+            best = (fun, TrajectoryStart(x, tuple(float(v) for v in p)))
     return None if best is None else best[1]
+
+
+def _running_ticks(model: TrajectoryModel, messages, start: TrajectoryStart):
+    """Stamps (ns -> s) of the ticks after the start: every tick that published a trajectory
+    setpoint, and every fold setpoint tick from half a period after the start on."""
+    traj_ns = {r.stamp_ns for r in messages.get(TRAJ_SP, [])}
+    ticks = {}
+    for topic in (TRAJ_SP, FOLD_SP):
+        for r in messages.get(topic, []):
+            if (r.stamp_ns in traj_ns and r.stamp >= start.t_s - 0.5 * model.period_s) \
+                    or r.stamp >= start.t_s + 0.5 * model.period_s:
+                ticks[r.stamp_ns] = r.clock_s          # the node's now, bit for bit
+    return dict(sorted(ticks.items()))
+
+
+def trajectory_paused_s(model: TrajectoryModel, messages, start: TrajectoryStart, t_first: float) -> float:
+    """The trajectory time the node's clock had given up to stalls before ``t_first``, from a
+    recording that contains the start (what a bag cropped at ``t_first`` needs to be told)."""
+    ticks = [t for t in _running_ticks(model, messages, start).values() if t < t_first]
+    if not ticks:
+        return 0.0
+    c = model.clock(start, ticks[0], True)
+    for now in ticks:
+        c.update(now)
+    return c.paused_s
 
 
 def replay_trajectory(model: TrajectoryModel, messages: dict[str, list[Recorded]], tolerances: dict, *,
@@ -1240,28 +1482,38 @@ def replay_trajectory(model: TrajectoryModel, messages: dict[str, list[Recorded]
     if start is None:
         report.notes.append("the trajectory start is neither in the bag nor given: only the fold "
                             "setpoint before the start can be compared")
+        tau_of, table = {}, None
     else:
         report.notes.append(f"trajectory start t = {start.t_s:.4f} s from pos_ned "
-                            + np.array2string(np.asarray(start.pos_ned), precision=4))
-    traj = model.trajectory(start.pos_ned) if start is not None else None
+                            + np.array2string(np.asarray(start.pos_ned), precision=4)
+                            + (f", {start.paused_s:.3f} s paused before the bag" if start.paused_s else ""))
+        table = model.table(model.trajectory(start.pos_ned))
+        ticks = _running_ticks(model, messages, start)
+        all_stamps = [r.stamp for t in (TRAJ_SP, FOLD_SP) for r in messages.get(t, [])]
+        contains_start = bool(all_stamps) and min(all_stamps) < start.t_s - 0.5 * model.period_s
+        taus, jumps = model.mission_times(start, list(ticks.values()), contains_start)
+        tau_of = dict(zip(ticks, taus))
+        if jumps:
+            report.notes.append(f"the node's clock jumped beyond max_clock_step_s {len(jumps)} times (first "
+                                f"{jumps[0][1]:.3f} s at t = {jumps[0][0]:.3f} s): the trajectory paused, as the node's")
     for topic, decode in ((TRAJ_SP, _decode_traj_sp), (FOLD_SP, _decode_fold_sp)):
         recs = messages.get(topic, [])
         counts = {"recorded": len(recs), "compared": 0, "skipped": 0, "missing": 0}
         report.outputs[topic] = counts
         sel = [r for r in recs if t_range is None or t_range[0] <= r.stamp <= t_range[1]]
         counts["skipped"] = len(recs) - len(sel)
-        ts = np.array([r.stamp for r in sel])
-        before = np.ones(len(ts), bool) if start is None else ts < start.t_s
-        pred = model.setpoints(traj, start.t_s, ts) if (traj is not None and len(ts)) else None
-        for n, r in enumerate(sel):
+        running = [r for r in sel if r.stamp_ns in tau_of]
+        pred = model.setpoints(table, [tau_of[r.stamp_ns] for r in running]) if running else None
+        index = {id(r): n for n, r in enumerate(running)}
+        for r in sel:
             expected = decode(r.msg)
-            if before[n]:
-                if topic == TRAJ_SP:
-                    got = None                    # no setpoints before the start
-                else:
-                    got = {"alpha_rad": model.alpha0, "alpha_rate_rad_s": 0.0}
-            else:
+            n = index.get(id(r))
+            if n is not None:
                 got = {k: pred[k][n] for k in expected}
+            elif topic == TRAJ_SP:
+                got = None                    # no setpoints before the start
+            else:
+                got = {"alpha_rad": model.alpha0, "alpha_rate_rad_s": 0.0}
             report.add(compare_output(topic, r.stamp, expected, got, tolerances))
             counts["compared"] += 1
     return start
@@ -1297,7 +1549,8 @@ class BagContext:
             st = d.get("trajectory_start")
             return cls(mission_file=(run_dir / d["mission"]) if d.get("mission") else None,
                        controller=d.get("controller"),
-                       trajectory_start=TrajectoryStart(float(st["t_s"]), tuple(st["pos_ned"])) if st else None,
+                       trajectory_start=TrajectoryStart(float(st["t_s"]), tuple(st["pos_ned"]),
+                                                        float(st.get("paused_s", 0.0))) if st else None,
                        window_s=tuple(d["window_s"]) if d.get("window_s") else None, source=str(side))
         ctx = cls(source="")
         if (run_dir / "mission.yaml").is_file():
@@ -1322,23 +1575,16 @@ def replay_bag(bag: str | Path, node: str, *, params_file=None, overrides: dict 
     ``overrides`` are node parameters (e.g. ``{"controller": "fixed", "gains.xy.kp": 5.0}``);
     without a ``controller`` override the attitude controller uses the bag's context.
     """
-    from morpho_model.vehicle import load_vehicle
-
     if node not in NODES:
         raise ConfigError("<command line>", "--node", node, f"must be one of {list(NODES)}")
     ctx = BagContext.for_bag(bag)
     overrides = dict(overrides or {})
     if node == "attitude_controller" and "controller" not in overrides and ctx.controller:
         overrides["controller"] = ctx.controller
-    vfile = vehicle_file or overrides.get("vehicle_file") or None
-    vehicle = load_vehicle(vfile)
-    params = node_parameters(node, params_file, overrides, vehicle)
+    vehicle, params = node_setup(node, params_file, overrides, vehicle_file)
     tol = dict(DEFAULT_TOLERANCES)
     tol.update(tolerances or {})
     report = ReplayReport(node, str(bag), "core")
-    if params.get("_unmodelled"):
-        report.notes.append(f"parameters not modelled by the core replay (the node may use them): "
-                            f"{params['_unmodelled']}")
     inputs, outputs = NODE_TOPICS[node]
     topics = set(inputs) | set(outputs)
     if node == "state_estimator":
@@ -1346,16 +1592,14 @@ def replay_bag(bag: str | Path, node: str, *, params_file=None, overrides: dict 
     if node == "trajectory_generator":
         topics.add(TRAJ_STATUS)
     messages = read_topics(bag, sorted(topics))
-    if node == "position_controller":
-        replay_timer_node(PositionModel(vehicle, params), messages, tol, t_range=t_range,
-                          warm_start=warm_start, report=report)
-    elif node == "attitude_controller":
-        report.notes.append(f"attitude law: {params['controller']}")
-        replay_timer_node(AttitudeModel(vehicle, params), messages, tol, t_range=t_range,
+    if node in ("position_controller", "attitude_controller"):
+        if node == "attitude_controller":
+            report.notes.append(f"attitude law: {params['controller']}")
+        replay_controller(controller_model(node, vehicle, params), messages, tol, t_range=t_range,
                           warm_start=warm_start, report=report)
     elif node == "state_estimator":
         replay_estimator(EstimatorModel(params), messages, tol, t_range=t_range,
-                         warmup_s=0.5 if warm_start else 0.0, report=report)
+                         warmup_s=0.5 if warm_start else 0.0, adopt_first=warm_start, report=report)
     else:
         from morpho_trajectory.mission import load_mission
 
@@ -1370,8 +1614,9 @@ def replay_bag(bag: str | Path, node: str, *, params_file=None, overrides: dict 
     return report
 
 
+
 # --------------------------------------------------------------------------------------------
-# DDS: the real node as a process, the recorded inputs published in lock-step
+# DDS: the real node as a process, fed the recorded inputs one triggering sample at a time
 # --------------------------------------------------------------------------------------------
 
 def _param_arg(v) -> str:
@@ -1383,50 +1628,51 @@ def _param_arg(v) -> str:
     return str(v)
 
 
-#: Consecutive ticks without an output after which a DDS replay gives up (bounds its time).
-MAX_SILENT_TICKS = 25
+#: Consecutive triggering samples without the expected output after which a DDS replay
+#: gives up (bounds its time).
+MAX_SILENT_STEPS = 25
+#: /clock is published (the triggering sample's stamp) at most this often, like the simulator's
+#: 50 Hz: the node's outputs do not depend on it, only its watchdog timers do.
+CLOCK_STEP_S = 0.02
 
 
 def replay_dds(bag: str | Path, node: str, *, params_file=None, overrides: dict | None = None,
                tolerances: dict | None = None, t_range=None, timeout_s: float = 60.0,
-               tick_timeout_s: float = 0.5, ack_timeout_s: float = 1.0,
+               step_timeout_s: float = 0.5, ack_timeout_s: float = 1.0,
                log_path: str | Path | None = None) -> ReplayReport:
     """Run the real ``node`` process on the bag's inputs over DDS and compare its outputs.
 
-    Supported for the timer-driven nodes (position_controller, attitude_controller). The pure
-    replay first decides, per recorded output, which input messages the node had consumed;
-    the harness then publishes exactly those (the bag's CDR bytes), then ``/clock`` = the
-    output's stamp, and waits for the node's output before the next tick ("as fast as the
-    node keeps up"). Integrators start at zero (a fresh process): use bags that start on the
-    ground, before arming (the golden ``hover_a0`` bag does).
+    Supported for the controllers (position_controller, attitude_controller), which compute
+    on arrival. The pure replay first decides, per triggering sample, which side inputs the
+    node held; the harness then publishes those it has not published yet (the bag's CDR
+    bytes), waits until the node has acknowledged them (reliable QoS, up to
+    ``ack_timeout_s``: then they are in its reader queues, ahead of the sample), publishes
+    the sample and waits for the node's answer (up to ``step_timeout_s``) before the next
+    one: "as fast as the node keeps up". Integrators start at zero (a fresh process): use
+    bags that start on the ground, before arming (the golden ``hover_a0`` bag does).
 
-    Lock-step needs the inputs in the node's DDS reader queues before ``/clock`` releases its
-    timer: the harness waits, up to ``ack_timeout_s``, until the node has acknowledged them
-    (reliable QoS). Acknowledgements follow the writer's heartbeats, so this process and the
-    node use the stack's Fast DDS profile (20 ms heartbeats, ``config/dds``); with Fast DDS's
-    3 s default a lost sample would hold back the inputs for seconds. Ticks whose inputs were
-    not acknowledged in time are counted in the report's notes.
+    Acknowledgements follow the writer's heartbeats, so this process and the node use the
+    stack's Fast DDS profile (20 ms heartbeats, ``config/dds``); with Fast DDS's 3 s default
+    a lost sample would hold back the inputs for seconds. Samples whose side inputs were not
+    acknowledged in time are counted in the report's notes.
     """
     if node not in ("position_controller", "attitude_controller"):
         raise ConfigError("<command line>", "--node", node,
                           "DDS replay supports position_controller and attitude_controller")
-    from morpho_model.vehicle import load_vehicle
-
     ctx = BagContext.for_bag(bag)
     overrides = dict(overrides or {})
     if node == "attitude_controller" and "controller" not in overrides and ctx.controller:
         overrides["controller"] = ctx.controller
-    vehicle = load_vehicle(overrides.get("vehicle_file") or None)
-    params = node_parameters(node, params_file, overrides, vehicle)
+    vehicle, params = node_setup(node, params_file, overrides)
     tol = dict(DEFAULT_TOLERANCES)
     tol.update(tolerances or {})
-    model = PositionModel(vehicle, params) if node == "position_controller" else AttitudeModel(vehicle, params)
+    model = controller_model(node, vehicle, params)
     messages = read_topics(bag, sorted(set(model.input_topics) | {model.output_topic}))
     plan = ReplayReport(node, str(bag), "core")
-    alignment = replay_timer_node(model, messages, tol, t_range=t_range, warm_start=False, report=plan)
-    outs = alignment.records
+    steps = replay_controller(model, messages, tol, t_range=t_range, warm_start=False, report=plan).steps
 
     import rclpy
+    from rclpy.duration import Duration
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     from rosbags.typesys import Stores, get_typestore
@@ -1435,11 +1681,14 @@ def replay_dds(bag: str | Path, node: str, *, params_file=None, overrides: dict 
     from morpho_msgs_py.convert import sec_to_stamp
     from morpho_msgs_py.qos import qos_for
 
+    from .dds_profile import apply_to_this_process
     from .recorder import message_class
 
     report = ReplayReport(node, str(bag), "dds")
-    report.outputs[model.output_topic] = {"recorded": len(messages[model.output_topic]), "compared": len(outs),
-                                          "skipped": len(messages[model.output_topic]) - len(outs), "missing": 0}
+    recorded = len(messages[model.output_topic])
+    compared = sum(1 for s in steps if s.record is not None)
+    report.outputs[model.output_topic] = {"recorded": recorded, "compared": compared,
+                                          "skipped": recorded - compared, "missing": 0}
     typestore = get_typestore(Stores.ROS2_JAZZY)
     args = [sys.executable, "-m", MODULES[node], "--ros-args"]
     pfile = params_file
@@ -1452,8 +1701,6 @@ def replay_dds(bag: str | Path, node: str, *, params_file=None, overrides: dict 
         args += ["--params-file", str(pfile)]
     for k, v in {**overrides, "use_sim_time": True}.items():
         args += ["-p", f"{k}:={_param_arg(v)}"]
-    from .dds_profile import apply_to_this_process
-
     apply_to_this_process()   # this harness (if it has no DDS participant yet) and the node below
     env = dict(os.environ)
     # a private DDS domain: no other test's (or a leftover) node on these topics
@@ -1471,7 +1718,8 @@ def replay_dds(bag: str | Path, node: str, *, params_file=None, overrides: dict 
     rnode = rclpy.create_node("morpho_replay_harness", context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(rnode)
-    got: list[tuple[float, bytes]] = []
+    got: list[bytes] = []
+    trigger_recs = messages[model.trigger_topic]
     try:
         pubs = {t: rnode.create_publisher(message_class(messages[t][0].msgtype if messages[t] else
                                                         _TOPIC_TYPES[t]), t, qos_for(t))
@@ -1487,44 +1735,39 @@ def replay_dds(bag: str | Path, node: str, *, params_file=None, overrides: dict 
             while time.monotonic() < end:
                 executor.spin_once(timeout_sec=min(0.002, max(0.0, end - time.monotonic())))
 
+        def alive(during):
+            if proc.poll() is not None:
+                raise RuntimeError(f"{node} exited with code {proc.returncode} during {during}")
+
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             spin(0.05)
-            if proc.poll() is not None:
-                raise RuntimeError(f"{node} exited with code {proc.returncode} during start-up")
+            alive("start-up")
             if (all(p.get_subscription_count() > 0 for p in pubs.values()) and clock_pub.get_subscription_count() > 0
                     and rnode.count_publishers(model.output_topic) > 0):
                 break
         else:
             raise RuntimeError(f"{node} did not match the harness's topics within {timeout_s:.0f} s")
         spin(0.2)
-        streams = {t: messages.get(t, []) for t in model.input_topics}
-        # the node starts with the newest input of each topic the first output was computed from
-        ptrs = {t: max(0, i) for t, i in zip(model.input_topics, alignment.used[0])} if outs else {}
-        from rclpy.duration import Duration
-
-        if outs:   # a clock just before the first tick: inputs are received "now", not at time 0
-            clock_pub.publish(Clock(clock=sec_to_stamp(outs[0].stamp - 0.001)))
-            # acknowledged before the first inputs go out: a setpoint the node took before its
-            # first /clock would carry receive time 0 and be stale at once (seen twice: the
-            # attitude controller's safe output at t = 8.508 s, 8 ms into the window)
-            acked_by = time.monotonic() + ack_timeout_s
-            while not clock_pub.wait_for_all_acked(Duration(seconds=0)) and time.monotonic() < acked_by:
-                executor.spin_once(timeout_sec=0.0005)
-            spin(0.05)
-
+        side = {t: messages.get(t, []) for t in model.side_topics}
+        # the node starts with the newest side input of each topic the first sample met
+        ptrs = {t: max(0, i) for t, i in zip(model.side_topics, steps[0].used)} if steps else {}
         silent = 0
-        unacked: list[float] = []       # stamps of ticks whose inputs the node had not acknowledged
+        clock_t = -math.inf
+        unacked: list[float] = []       # stamps of samples whose side inputs were not acknowledged
         ack_waits: list[float] = []
-        for n, rec in enumerate(outs):
+        for step in steps:
+            trig = trigger_recs[step.trigger]
             sent = []
-            for t, newest in zip(model.input_topics, alignment.used[n]):
+            for t, newest in zip(model.side_topics, step.used):
                 for i in range(ptrs[t], newest + 1):     # in order, up to the one the node had seen
-                    pubs[t].publish(streams[t][i].raw)
+                    pubs[t].publish(side[t][i].raw)
                     sent.append(t)
                 ptrs[t] = max(ptrs[t], newest + 1)
-            # reliable delivery acknowledged: the inputs sit in the node's reader queues before
-            # the clock does, and its executor takes them before the timer the clock releases
+            if trig.stamp - clock_t >= CLOCK_STEP_S:     # the watchdogs' clock: never ahead of the samples
+                clock_t = trig.stamp
+                clock_pub.publish(Clock(clock=sec_to_stamp(clock_t)))
+            # acknowledged: the side inputs sit in the node's reader queues before the sample
             t_sent = time.monotonic()
             pending = set(sent)
             while pending and time.monotonic() < t_sent + ack_timeout_s:
@@ -1534,18 +1777,18 @@ def replay_dds(bag: str | Path, node: str, *, params_file=None, overrides: dict 
             if sent:
                 ack_waits.append(time.monotonic() - t_sent)
             if pending:
-                unacked.append(rec.stamp)
+                unacked.append(trig.stamp)
             before = len(got)
-            clock_pub.publish(Clock(clock=sec_to_stamp(rec.stamp)))
-            end = time.monotonic() + tick_timeout_s
+            pubs[model.trigger_topic].publish(trig.raw)
+            end = time.monotonic() + (step_timeout_s if step.produced else 0.0)
             while len(got) == before and time.monotonic() < end:
                 executor.spin_once(timeout_sec=0.001)
-                if proc.poll() is not None:
-                    raise RuntimeError(f"{node} exited with code {proc.returncode} during the replay")
-            silent = silent + 1 if len(got) == before else 0
-            if silent >= MAX_SILENT_TICKS:   # bounded: a node that stopped answering ends the replay
-                raise RuntimeError(f"{node} produced no output for {silent} ticks in a row "
-                                   f"(t = {rec.stamp:.3f} s); see its log")
+                alive("the replay")
+            if step.produced:
+                silent = silent + 1 if len(got) == before else 0
+            if silent >= MAX_SILENT_STEPS:   # bounded: a node that stopped answering ends the replay
+                raise RuntimeError(f"{node} answered none of {silent} samples in a row "
+                                   f"(t = {trig.stamp:.3f} s); see its log")
         spin(0.1)
     finally:
         executor.shutdown()
@@ -1560,22 +1803,31 @@ def replay_dds(bag: str | Path, node: str, *, params_file=None, overrides: dict 
                 proc.wait(timeout=10)
         if log_path:
             log.close()
-    by_stamp = {}
+    answers: dict[int, list] = {}     # stamp (ns) -> the node's outputs of that stamp, in order
     for raw in got:
         msg = typestore.deserialize_cdr(raw, _TOPIC_TYPES[model.output_topic])
-        st = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-        by_stamp[round(st * 1e9)] = model.decode_output(msg)
-    for rec in outs:
-        expected = model.decode_output(rec.msg)
-        report.add(compare_output(model.output_topic, rec.stamp, expected, by_stamp.get(round(rec.stamp * 1e9)), tol))
+        answers.setdefault(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec, []).append(
+            model.decode_output(msg))
+    taken: dict[int, int] = {}
+    for step in steps:
+        ns = trigger_recs[step.trigger].stamp_ns
+        k = taken.get(ns, 0)
+        if step.produced:
+            taken[ns] = k + 1
+        if step.record is None:
+            continue
+        mine = answers.get(ns, [])
+        out = mine[k] if step.produced and k < len(mine) else None
+        report.add(compare_output(model.output_topic, step.record.stamp, model.decode_output(step.record.msg),
+                                  out, tol))
     report.alignment = dict(plan.alignment)
     if ack_waits:
-        report.notes.append(f"input acknowledgement: median {1e3 * float(np.median(ack_waits)):.1f} ms, "
-                            f"max {1e3 * max(ack_waits):.1f} ms over {len(ack_waits)} ticks")
+        report.notes.append(f"side-input acknowledgement: median {1e3 * float(np.median(ack_waits)):.1f} ms, "
+                            f"max {1e3 * max(ack_waits):.1f} ms over {len(ack_waits)} samples")
     if unacked:
-        report.notes.append(f"inputs of {len(unacked)} ticks were not acknowledged by the node within "
+        report.notes.append(f"side inputs of {len(unacked)} samples were not acknowledged by the node within "
                             f"{ack_timeout_s:g} s (first at t = {unacked[0]:.3f} s): the node may have "
-                            "computed those ticks without them; is a Fast DDS profile with a 3 s "
+                            "answered those samples without them; is a Fast DDS profile with a 3 s "
                             f"heartbeat in use ({os.environ.get('FASTRTPS_DEFAULT_PROFILES_FILE', 'none')})?")
     report.notes.append(f"node process: {' '.join(args[2:])}")
     return report

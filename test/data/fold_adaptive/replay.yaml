@@ -2,18 +2,19 @@
 # this bag was recorded (read by morpho bag replay).
 description: in-flight fold 0 -> pi/2, folded hover and the start of the unfold (adaptive
   law)
-command: morpho run --out /tmp/h7/golden_work/fold_adaptive --speed 0.5 --seed 0 --controller
+command: morpho run --out /tmp/gw/work/fold_adaptive --speed 1.0 --seed 0 --controller
   adaptive --no-plots --quiet --mission /work/main/test/data/missions/fold_unfold.yaml
 controller: adaptive
 mission: mission.yaml
 trajectory_start:
-  t_s: 6.000000000000424
+  t_s: 27.98
   pos_ned:
-  - 0.0020986992244462098
-  - 0.0015223906243521232
-  - -0.0007041220816644282
-mission_start_s: 9.0
+  - 0.007765538665472729
+  - 0.005292980329393179
+  - -0.0007713080460384883
+  paused_s: 0.0
+mission_start_s: 30.98
 window_s:
-- 9.3
-- 13.3
-recorded: '2026-12-14'
+- 31.28
+- 35.28
+recorded: '2026-12-17'

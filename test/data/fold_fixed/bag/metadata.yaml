@@ -3,23 +3,23 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 2996000000
+    nanoseconds: 2980000000
   files:
   - duration:
-      nanoseconds: 2996000000
-    message_count: 3295
+      nanoseconds: 2980000000
+    message_count: 3105
     path: bag.mcap
     starting_time:
-      nanoseconds_since_epoch: 11304000000
-  message_count: 3295
+      nanoseconds_since_epoch: 37260000000
+  message_count: 3105
   relative_file_paths:
   - bag.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 11304000000
+    nanoseconds_since_epoch: 37260000000
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 360
+  - message_count: 332
     topic_metadata:
       name: /mocap/pose
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -30,7 +30,7 @@ rosbag2_bagfile_information:
       type: geometry_msgs/msg/PoseStamped
       type_description_hash: 
         RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8
-  - message_count: 381
+  - message_count: 397
     topic_metadata:
       name: /morpho/odometry
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -52,7 +52,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/Imu
       type_description_hash: 
         RIHS01_7d9a00ff131080897a5ec7e26e315954b8eae3353c3f995c55faf71574000b5b
-  - message_count: 151
+  - message_count: 150
     topic_metadata:
       name: /morpho/fold/state
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -63,7 +63,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 299
+  - message_count: 148
     topic_metadata:
       name: /morpho/fold/setpoint
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -74,7 +74,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 299
+  - message_count: 148
     topic_metadata:
       name: /morpho/trajectory/setpoint
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -85,7 +85,7 @@ rosbag2_bagfile_information:
       type: trajectory_msgs/msg/MultiDOFJointTrajectory
       type_description_hash: 
         RIHS01_3a18fd095292a65cfde8833c72985a30af981f3ec44494655c6267262b443a4a
-  - message_count: 300
+  - message_count: 391
     topic_metadata:
       name: /morpho/attitude/setpoint
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -96,7 +96,7 @@ rosbag2_bagfile_information:
       type: trajectory_msgs/msg/MultiDOFJointTrajectory
       type_description_hash: 
         RIHS01_3a18fd095292a65cfde8833c72985a30af981f3ec44494655c6267262b443a4a
-  - message_count: 734
+  - message_count: 750
     topic_metadata:
       name: /morpho/wrench/setpoint
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -143,6 +143,17 @@ rosbag2_bagfile_information:
   - message_count: 6
     topic_metadata:
       name: /morpho/estimator/status
+      offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
+        {nsec: 0, sec: 0}\n  depth: 1\n  durability: 1\n  history: 1\n  lifespan:
+        {nsec: 0, sec: 0}\n  liveliness: 1\n  liveliness_lease_duration: {nsec: 0,
+        sec: 0}\n  reliability: 1"
+      serialization_format: cdr
+      type: diagnostic_msgs/msg/DiagnosticArray
+      type_description_hash: 
+        RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
+  - message_count: 18
+    topic_metadata:
+      name: /morpho/sim/status
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
         {nsec: 0, sec: 0}\n  depth: 1\n  durability: 1\n  history: 1\n  lifespan:
         {nsec: 0, sec: 0}\n  liveliness: 1\n  liveliness_lease_duration: {nsec: 0,

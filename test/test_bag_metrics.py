@@ -4,6 +4,7 @@ draws the paper's figures from it."""
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 DATA = Path(__file__).resolve().parent / "data"
@@ -50,3 +51,21 @@ def test_bag_info_and_plot(capsys, tmp_path):
         assert (tmp_path / name).stat().st_size > 10_000
     assert main(["metrics", str(DATA / "fold_adaptive" / "bag")]) == 0
     assert "fold" in capsys.readouterr().out
+
+
+def test_sample_times_are_the_header_stamps():
+    """Rates and gaps are measured on the samples' stamps, read straight from the CDR bytes
+    (the recorder's receive times move in /clock steps in simulation)."""
+    from rosbags.highlevel import AnyReader
+
+    from morpho_bringup.flight_data import load_flight
+
+    bag = Path(__file__).resolve().parent / "data" / "hover_a0" / "bag"
+    f = load_flight(bag)
+    for topic in ("/mocap/pose", "/morpho/imu", "/morpho/wrench/setpoint"):
+        with AnyReader([bag]) as r:
+            conns = [c for c in r.connections if c.topic == topic]
+            stamps = [r.deserialize(raw, c.msgtype).header.stamp for c, _, raw in r.messages(connections=conns)]
+        expected = np.array([s.sec + s.nanosec * 1e-9 for s in stamps])
+        np.testing.assert_allclose(f.sample_times(topic), expected, rtol=0, atol=1e-9)
+        assert len(np.unique(f.sample_times(topic))) > 0.9 * len(expected) > 100

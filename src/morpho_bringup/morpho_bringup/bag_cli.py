@@ -132,7 +132,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"morpho bag: {exc}", file=sys.stderr)
         return 2
     if args.cmd == "info":
-        rows = {t: {"type": i["type"], "count": i["count"], "rate_hz": loop_rate(i["bag_t"])["rate_hz"]}
+        rows = {t: {"type": i["type"], "count": i["count"], "rate_hz": loop_rate(flight.sample_times(t))["rate_hz"]}
                 for t, i in sorted(flight.topics.items())}
         if args.json:
             print(json.dumps({"duration_s": flight.duration_s, "topics": rows}, indent=2))

@@ -6,6 +6,7 @@ the message has one (the bag's receive time otherwise), in seconds.
 """
 from __future__ import annotations
 
+import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -42,6 +43,22 @@ class FlightData:
     def receive_times(self, topic: str) -> np.ndarray:
         return self.topics.get(topic, {}).get("bag_t", np.zeros(0))
 
+    def sample_times(self, topic: str) -> np.ndarray:
+        """Header stamps of a stamped topic (the samples' own times), else its receive times.
+        The recorder's receive times follow its clock, which in simulation moves in /clock
+        steps (20 ms): rates and gaps are measured on the stamps."""
+        info = self.topics.get(topic, {})
+        st = info.get("stamp_t")
+        return st if st is not None and len(st) == info.get("count", -1) and len(st) else self.receive_times(topic)
+
+
+#: message types whose first field is a std_msgs/Header
+_STAMPED = frozenset(f"{t}" for t in (
+    "geometry_msgs/msg/PoseStamped", "nav_msgs/msg/Odometry", "sensor_msgs/msg/Imu", "sensor_msgs/msg/JointState",
+    "trajectory_msgs/msg/MultiDOFJointTrajectory", "geometry_msgs/msg/WrenchStamped",
+    "diagnostic_msgs/msg/DiagnosticArray", "sensor_msgs/msg/BatteryState"))
+_STAMP = struct.Struct("<iI")
+
 
 def _empty(*keys) -> Series:
     return Series(np.zeros(0), {k: np.zeros((0, 3)) for k in keys})
@@ -66,13 +83,18 @@ def load_flight(path: str | Path) -> FlightData:
         raise ValueError(f"{path}: not a readable rosbag2 ({exc})") from None
     try:
         for c in reader.connections:
-            topics.setdefault(c.topic, {"type": c.msgtype, "count": 0, "bag_t": []})
+            topics.setdefault(c.topic, {"type": c.msgtype, "count": 0, "bag_t": [], "stamp_t": []})
         t_min, t_max = None, None
         for conn, bag_t_ns, raw in reader.messages():
             info = topics[conn.topic]
             info["count"] += 1
             bag_t = bag_t_ns * 1e-9
             info["bag_t"].append(bag_t)
+            if conn.msgtype in _STAMPED and len(raw) >= 12 and raw[1] == 1:
+                # std_msgs/Header first: stamp (int32 sec, uint32 nanosec) right after the
+                # 4-byte CDR little-endian encapsulation header, no deserialisation needed
+                sec, nsec = _STAMP.unpack_from(raw, 4)
+                info["stamp_t"].append(sec + nsec * 1e-9)
             t_min = bag_t if t_min is None else min(t_min, bag_t)
             t_max = bag_t if t_max is None else max(t_max, bag_t)
             if conn.topic not in ("/morpho/odometry", "/morpho/trajectory/setpoint", "/morpho/fold/state",
@@ -114,6 +136,7 @@ def load_flight(path: str | Path) -> FlightData:
         reader.close()
     for info in topics.values():
         info["bag_t"] = np.asarray(info["bag_t"])
+        info["stamp_t"] = np.asarray(info["stamp_t"])
 
     def arr(d, k, shape):
         return np.asarray(d[k], dtype=float).reshape(shape)

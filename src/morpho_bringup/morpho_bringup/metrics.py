@@ -146,7 +146,7 @@ def compute_metrics(flight: FlightData, vehicle=None, world=None) -> dict:
         out["clearance"] = min_clearance(flight, world, vehicle, t_start, t_end)
     fsp = flight.fold_setpoint if len(flight.fold_setpoint) else flight.fold_state
     out["fold_events"] = fold_events(fsp.t, fsp.values["alpha_rad"])
-    out["loop_rates"] = {t: loop_rate(flight.receive_times(t)) for t in RATE_TOPICS if t in flight.topics}
-    out["mocap_dropouts"] = dropouts(flight.receive_times("/mocap/pose"))
+    out["loop_rates"] = {t: loop_rate(flight.sample_times(t)) for t in RATE_TOPICS if t in flight.topics}
+    out["mocap_dropouts"] = dropouts(flight.sample_times("/mocap/pose"))
     out["topics"] = {t: {"type": i["type"], "count": i["count"]} for t, i in sorted(flight.topics.items())}
     return out

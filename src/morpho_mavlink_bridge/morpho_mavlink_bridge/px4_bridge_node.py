@@ -442,7 +442,7 @@ class Px4BridgeNode(Node):
         with self.lock:
             for task in self._periodic:
                 period, due, fn = task
-                if t >= due:
+                if t >= due - 1e-3:            # a tick on time by the 50 Hz /clock, not a hair early
                     task[1] = t + period if t - due > period else due + period
                     fn()
 

@@ -17,9 +17,10 @@ from morpho_sim.scenarios import run_scenario
 
 pytestmark = pytest.mark.slow
 
-# state estimator stale_s 0.25 + position controller odometry timeout 0.1 + attitude
-# controller setpoint timeout 0.1 (the nodes' defaults, config/params/*.yaml)
-SAFE_OUTPUT_DELAY_S = 0.45
+# state estimator stale_s 0.25 (its last, predicted odometry) + attitude controller setpoint
+# timeout 0.1 (the nodes' defaults, config/params/*.yaml); the position controller computes
+# on each odometry sample, so its own odometry timeout no longer adds to the delay
+SAFE_OUTPUT_DELAY_S = 0.35
 
 
 def fly(scenario, alpha, specs, duration, seed=0):

@@ -412,6 +412,7 @@ class Px4BridgeNode(Node):
     def on_receive(self) -> None:
         events = []
         t = self.now_s()
+        before_clock = t <= 0.0       # use_sim_time before the first /clock: no time to stamp with
         for _ in range(400):
             try:
                 m = self.conn.recv_msg()
@@ -421,6 +422,8 @@ class Px4BridgeNode(Node):
                 break
             if m is None:
                 break
+            if before_clock:          # dropped: a heartbeat stamped 0 looks seconds old at the first tick
+                continue
             try:
                 events.extend(self.core.on_mavlink(t, m))
             except Exception as exc:  # noqa: BLE001

@@ -140,11 +140,11 @@ def test_killed_node_ends_the_run_cleanly(tmp_path):
 
 
 def test_a_simulated_crash_ends_the_run_at_once_naming_it(tmp_path):
-    """A rotor lost for good 2 s after arming (in the climb): the simulator reports the crash,
+    """A rotor lost for good 6 s after arming (hovering at 1 m): the simulator reports the crash,
     the runner stops at once with exit 1, names cause and time, and never says 'completed'."""
     out = tmp_path / "crash"
     r = run_morpho(["run", "--mission", str(REPO / "test/missions/hover_fold.yaml"), "--out", str(out),
-                    "--speed", GRAPH_SPEED, "--no-plots", "--fault", "motor_loss@2,motor=0,loss=1.0"], timeout=300)
+                    "--speed", GRAPH_SPEED, "--no-plots", "--fault", "motor_loss@6,motor=0,loss=1.0"], timeout=300)
     text = r.stdout + r.stderr
     assert r.returncode == 1, text
     assert "the simulator reports a crash at t = " in text and "CRASH" in text, text

@@ -39,6 +39,14 @@ class AttitudeCommand:
     f_des_over_m_ned: np.ndarray
 
 
+def _step_s(last: float | None, t: float, nominal: float) -> float:
+    """The interval from the previous step at ``last`` to ``t``, clamped to (0, 2 nominal];
+    the nominal period for the first step or a repeated stamp."""
+    if last is None or not t > last:
+        return nominal
+    return min(t - last, 2.0 * nominal)
+
+
 def _yaw_of_quat(q_xyzw) -> float:
     x, y, z, w = q_xyzw
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
@@ -87,12 +95,9 @@ class PositionLoop:
         return self.odom is not None and t - self.odom[0] <= self.odometry_timeout_s
 
     def step_s(self, t: float) -> float:
-        """Integration step at ``t``: the interval since the previous step, clamped to
-        (0, 2 / rate_hz]; the nominal period for the first step or a repeated stamp."""
-        last, self._t_last = self._t_last, t
-        if last is None or not t > last:
-            return self.dt
-        return min(t - last, 2.0 * self.dt)
+        """Integration step at ``t`` (:func:`_step_s`)."""
+        step, self._t_last = _step_s(self._t_last, t, self.dt), t
+        return step
 
     def tick(self, t: float) -> AttitudeCommand | None:
         """The output at time ``t`` from the newest inputs (None: no fresh odometry)."""
@@ -222,11 +227,9 @@ class AttitudeLoop:
         return R_des, np.array([0.0, 0.0, -up])
 
     def step_s(self, t: float) -> float:
-        """Integration step at ``t`` (as :meth:`PositionLoop.step_s`)."""
-        last, self._t_last = self._t_last, t
-        if last is None or not t > last:
-            return self.dt
-        return min(t - last, 2.0 * self.dt)
+        """Integration step at ``t`` (:func:`_step_s`)."""
+        step, self._t_last = _step_s(self._t_last, t, self.dt), t
+        return step
 
     def tick(self, t: float) -> WrenchCommand | None:
         """The output at time ``t`` from the newest inputs (None: no fresh IMU or no setpoint yet)."""

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from morpho_msgs_py.frames import CONVENTIONS
 from morpho_msgs_py.param_spec import ParamSpec
 
 from .attitude import CONTROLLERS, AttitudeController, AttitudeGains
@@ -89,7 +90,7 @@ _E = EstimatorParams()
 #: state_estimator
 ESTIMATOR_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("mocap_convention", "enu", "world/body convention of the mocap pose: enu (z up, FLU body), ned, or "
-              "yup (x north, y up, z east)", choices=("enu", "ned", "yup")),
+              "yup (x north, y up, z east)", choices=CONVENTIONS),
     ParamSpec("mocap_topic", "/mocap/pose", "PoseStamped topic of the mocap rigid body"),
     ParamSpec("marker_on_lower_arm", True, "the rigid body is defined on the lower arm (yawed +alpha/2 from the "
               "body frame)"),

@@ -24,7 +24,7 @@ from morpho_model.config import ConfigError
 from morpho_model.vehicle import load_vehicle
 from morpho_msgs_py import convert
 from morpho_msgs_py.diagnostics import status_values
-from morpho_msgs_py.node_params import clock_ready, ParameterError, declare, declare_specs, on_set, run_node
+from morpho_msgs_py.node_params import clock_ready, ParameterError, declare, declare_specs, run_node
 from morpho_msgs_py.qos import qos_for
 
 from .loops import PositionTargets
@@ -40,11 +40,9 @@ class PositionControllerNode(Node):
         except ConfigError as exc:
             raise ParameterError(self.get_name(), "vehicle_file", vehicle_file, str(exc)) from None
         specs = position_specs(self.vehicle)
-        self.values = declare_specs(self, specs)
+        self.values = declare_specs(self, specs, on_tune=self._set_gain)
         self.loop = build_position_loop(self.vehicle, self.values)
         self.ctrl = self.loop.ctrl
-        tunable = {s.name: dict(default=s.default, lo=s.lo, hi=s.hi) for s in specs if s.tunable}
-        on_set(self, {name: (lambda v, name=name: self._set_gain(name, v)) for name in tunable}, tunable)
         self.was_publishing = False
         self.pub = self.create_publisher(MultiDOFJointTrajectory, "/morpho/attitude/setpoint",
                                          qos_for("/morpho/attitude/setpoint"))

@@ -38,11 +38,15 @@ def declare(node: Node, name: str, default: Any, description: str, *, lo=None, h
     return check_value(node.get_name(), name, value, default, lo=lo, hi=hi, choices=choices)
 
 
-def declare_specs(node: Node, specs) -> dict:
-    """Declare every :class:`ParamSpec` of ``specs``; returns {name: validated value}. Run-time
-    tunable ones are validated again on change (no handler: read them through the node)."""
+def declare_specs(node: Node, specs, on_tune: Callable[[str, Any], None] | None = None) -> dict:
+    """Declare every :class:`ParamSpec` of ``specs``; returns {name: validated value}. With
+    ``on_tune``, a change of a tunable one is validated like the start value and passed to
+    ``on_tune(name, value)`` (a rejected change leaves everything unchanged)."""
     values = {s.name: declare(node, s.name, s.default, s.description, lo=s.lo, hi=s.hi, choices=s.choices)
               for s in specs}
+    if on_tune is not None:
+        tunable = {s.name: dict(default=s.default, lo=s.lo, hi=s.hi) for s in specs if s.tunable}
+        on_set(node, {name: (lambda v, name=name: on_tune(name, v)) for name in tunable}, tunable)
     return values
 
 

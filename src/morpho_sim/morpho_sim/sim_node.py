@@ -54,7 +54,7 @@ from morpho_msgs_py.qos import qos_for
 
 from .faults import FaultInjector, FaultSchedule, load_fault_file, parse_fault_spec
 from .lockstep import Lockstep, Pace
-from .mavlink_link import UdpMavlinkLink
+from .mavlink_link import UdpMavlinkLink, mavlink2
 from .px4_sitl import FAULT_CLOCKS, LOSS_ACTIONS, PX4_VERSIONS, Px4Sitl, SitlConfig
 from .sensors import Mocap
 
@@ -252,7 +252,7 @@ class SimNode(Node):
             self.link.send_many(out)
             wall = time.monotonic()
             for msg in out:
-                if msg.get_msgId() == _HIGHRES_IMU:
+                if msg.get_msgId() == mavlink2.MAVLINK_MSG_ID_HIGHRES_IMU:
                     self.lockstep.sent("imu", msg.time_usec, wall)
         wall = time.monotonic()
         self.pace.stepped(wall, sitl.t)
@@ -320,9 +320,6 @@ class SimNode(Node):
                 Path(self.stats_file).write_text(json.dumps(f, indent=2, default=float))
         finally:
             self.link.close()
-
-
-_HIGHRES_IMU = 105      # MAVLINK_MSG_ID_HIGHRES_IMU
 
 
 def main(args=None) -> int:

@@ -12,7 +12,7 @@
     imu_stamp: "auto"                     # fcu: FCU clock is the ROS clock (simulation) | arrival (real PX4) | auto: fcu with use_sim_time
     vehicle_file: ""                      # '' = config/vehicles/morphocopter_4_2.yaml
     # setpoints and the offboard sequence
-    setpoint_mode: "actuator_control"     # actuator_control (PX4 <= 1.13) | attitude_rates | attitude
+    setpoint_mode: "actuator_control"     # actuator_control (PX4 <= 1.13) | attitude_rates | attitude | rates_scheduled (1.14+) | auto (from AUTOPILOT_VERSION)
     watchdog_rate_hz: 50.0                # offboard sequence / setpoint-loss checks; setpoints go out on arrival
     setpoint_max_age_s: 0.1               # older setpoints are never forwarded
     setpoint_timeout_s: 0.5               # in OFFBOARD without setpoints this long -> NAV_LAND (< COM_OF_LOSS_T)
@@ -26,6 +26,14 @@
     rates_kp_yaw: 2.8                     # (MC_YAW_P)
     rates_max_roll_pitch_rad_s: 3.839724  # 220 deg/s (MC_ROLLRATE_MAX)
     rates_max_yaw_rad_s: 3.490659         # 200 deg/s (MC_YAWRATE_MAX)
+    # rates_scheduled: PX4's MC_ROLLRATE_K / MC_PITCHRATE_K and CA_ROTOR* follow the fold
+    geometry_schedule: "prearm"           # prearm (stock PX4 applies CA_ROTOR* only disarmed) | inflight | off
+    schedule_hysteresis_rad: 0.02         # reschedule when alpha moved this much
+    schedule_rate_hz: 10.0                # at most this many new schedules per second
+    k_factor_max: 4.0                     # gain factors within [1/4, 4]
+    param_timeout_s: 0.3                  # resend PARAM_SET / PARAM_REQUEST_READ without PARAM_VALUE
+    param_retries: 5
+    param_backup_file: ""                 # '' = $ROS_HOME/morpho/px4_params_sys<target_system>.yaml
     # telemetry requested from PX4 (MAV_CMD_SET_MESSAGE_INTERVAL)
     attitude_rate_hz: 250.0               # ATTITUDE_QUATERNION
     imu_rate_hz: 250.0                    # HIGHRES_IMU

@@ -31,11 +31,15 @@ from morpho_control.fold import FoldServo
 from morpho_control.frames import R_to_quat_xyzw, quat_xyzw_to_R
 
 from . import protocol as P
+from .fold_schedule import GEOMETRY_SCHEDULES, FoldSchedule, ScheduleConfig
 from .mav import encoder, mavlink2
+from .param_sync import ParamSync, SyncConfig, same
+from .px4_info import MODE_CHOICES, SETPOINT_MODES, AutopilotInfo, info_from_msg, resolve_mode, usable_modes
 from .scaling import (ActuatorScaling, RateLimiter, RatePGains, ServoCalibration,
                       attitude_target, odometry_fc, rates_target)
 
-SETPOINT_MODES = ("actuator_control", "attitude_rates", "attitude")
+#: modes whose setpoint is /morpho/attitude/setpoint (the others: /morpho/wrench/setpoint)
+ATTITUDE_INPUT_MODES = ("attitude_rates", "attitude", "rates_scheduled")
 FOLD_OUTPUTS = ("actuator_set", "servo_pwm")
 ODOMETRY_FRAMES = {"local_ned": mavlink2.MAV_FRAME_LOCAL_NED, "local_frd": mavlink2.MAV_FRAME_LOCAL_FRD}
 
@@ -84,10 +88,19 @@ class BridgeConfig:
     rates_max_roll_pitch_rad_s: float = math.radians(220.0)
     rates_max_yaw_rad_s: float = math.radians(200.0)
     invert_yaw_control: bool = False          # true for PX4's stock quad_x mixer (its spins are the vehicle's reversed); false: a mixer with the vehicle's spins (and the simulated PX4)
+    # rates_scheduled: PX4's own parameters follow the fold (fold_schedule.py, param_sync.py)
+    geometry_schedule: str = "prearm"
+    schedule_hysteresis_rad: float = 0.02
+    schedule_rate_hz: float = 10.0
+    k_factor_max: float = 4.0
+    param_timeout_s: float = 0.3
+    param_retries: int = 5
 
     def __post_init__(self):
-        if self.setpoint_mode not in SETPOINT_MODES:
-            raise ValueError(f"setpoint_mode must be one of {SETPOINT_MODES}")
+        if self.setpoint_mode not in MODE_CHOICES:
+            raise ValueError(f"setpoint_mode must be one of {MODE_CHOICES}")
+        if self.geometry_schedule not in GEOMETRY_SCHEDULES:
+            raise ValueError(f"geometry_schedule must be one of {GEOMETRY_SCHEDULES}")
         if self.fold_output not in FOLD_OUTPUTS:
             raise ValueError(f"fold_output must be one of {FOLD_OUTPUTS}")
         if self.odometry_frame not in ODOMETRY_FRAMES:
@@ -149,6 +162,25 @@ class BridgeCore:
                            fold_commands=0)
         self.last_controls: list[float] | None = None
         self.log: list[str] = []
+        # the autopilot: mode resolved from AUTOPILOT_VERSION ('auto' waits for it)
+        self.px4: AutopilotInfo | None = None
+        self.version_state = "unknown"           # unknown | requested | known | unanswered
+        self.mode: str | None = None if cfg.setpoint_mode == "auto" else cfg.setpoint_mode
+        self.fatal: str | None = None             # a mode this PX4 cannot fly: the node exits 2
+        self.schedule: FoldSchedule | None = None
+        self.sync: ParamSync | None = None
+        self._was_armed = False
+        self._landed_latch = False
+        if self.mode == "rates_scheduled":
+            self._start_schedule()
+
+    def _start_schedule(self) -> None:
+        cfg = self.cfg
+        self.schedule = FoldSchedule(self.vehicle, ScheduleConfig(cfg.geometry_schedule, cfg.schedule_hysteresis_rad,
+                                                                  cfg.schedule_rate_hz, cfg.k_factor_max))
+        self.sync = ParamSync(self.schedule.read_names, SyncConfig(cfg.param_timeout_s, cfg.param_retries))
+        if self.link.up:
+            self.sync.start()
 
     # --- time ------------------------------------------------------------------------------------
     def _usec(self, t: float) -> int:
@@ -168,7 +200,7 @@ class BridgeCore:
             self.counts["stale_setpoints"] += 1
             return None
         self.wrench = Setpoint(t, stamp_t, (max(0.0, float(thrust_n)), tq.copy()))
-        return self._forward(t) if self.cfg.setpoint_mode == "actuator_control" else []
+        return self._forward(t) if self.mode == "actuator_control" else []
 
     def on_attitude_setpoint(self, t: float, stamp_t: float, R_des: np.ndarray, f_over_m_ned) -> list | None:
         """An attitude setpoint received at ``t``: the messages to send now (None: rejected or stale)."""
@@ -181,7 +213,7 @@ class BridgeCore:
             self.counts["stale_setpoints"] += 1
             return None
         self.attitude_sp = Setpoint(t, stamp_t, (R.copy(), f.copy()))
-        return self._forward(t) if self.cfg.setpoint_mode != "actuator_control" else []
+        return self._forward(t) if self.mode in ATTITUDE_INPUT_MODES else []
 
     def _forward(self, t: float) -> list:
         """The setpoint just received, on the wire if the stream is on (compute on arrival)."""
@@ -210,6 +242,24 @@ class BridgeCore:
         """Operator request (arm, disarm, offboard, land); answered through ``on_done``."""
         return self.offboard.request(kind, t, on_done)
 
+    def arm_blocker(self) -> str | None:
+        """Why arming must wait (None: it need not): the mode, PX4's parameters."""
+        if self.fatal:
+            return self.fatal
+        if self.link.vehicle.armed:
+            return None                            # already armed: PX4 answers ACCEPTED again
+        if self.mode is None:
+            return "the setpoint mode is not chosen yet (waiting for AUTOPILOT_VERSION)"
+        if self.sync is not None:
+            if self.sync.failed():
+                return "PX4 parameters could not be read or set: " + "; ".join(self.sync.failed())
+            if not self.sync.originals_known:
+                return "PX4's parameters are still being read"
+            if not self.sync.in_sync():
+                return ("PX4's parameters are not yet matched to the fold: "
+                        + "; ".join(self.sync.out_of_sync()[:3]))
+        return None
+
     # --- MAVLink input -------------------------------------------------------------------------------
     def on_mavlink(self, t: float, msg) -> list[tuple]:
         """Handle one received message; returns telemetry events for ROS:
@@ -235,6 +285,12 @@ class BridgeCore:
                 if getattr(msg, "target_system", 0) not in (0, self.cfg.system_id):
                     return []
                 self.tracker.on_ack(t, msg.command, msg.result)
+            elif mtype == "AUTOPILOT_VERSION":
+                self._on_version(t, info_from_msg(msg))
+            elif mtype == "PARAM_VALUE":
+                if self.sync is not None:
+                    name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode(errors="replace")
+                    self.sync.on_param_value(name.rstrip("\x00"), float(msg.param_value), int(msg.param_type))
             elif mtype == "ATTITUDE_QUATERNION":
                 q = np.array([msg.q2, msg.q3, msg.q4, msg.q1], dtype=float)
                 w = np.array([msg.rollspeed, msg.pitchspeed, msg.yawspeed], dtype=float)
@@ -259,9 +315,43 @@ class BridgeCore:
             self.log.append(f"bad {mtype}: {exc}")
         return []
 
+    def _on_version(self, t: float, info: AutopilotInfo) -> None:
+        first = self.px4 is None
+        self.px4, self.version_state = info, "known"
+        mode, error = resolve_mode(self.cfg.setpoint_mode, info)
+        if error:
+            self.fatal = error
+            self.mode = None
+            return
+        if first:
+            self.log.append(f"PX4 {info.text}; setpoint modes that work: {', '.join(usable_modes(info))}; "
+                            f"flying {mode}" + (" (auto)" if self.cfg.setpoint_mode == "auto" else ""))
+        if mode != self.mode:
+            self.mode = mode
+            if mode == "rates_scheduled" and self.sync is None:
+                self._start_schedule()
+
+    def _version_unanswered(self, req: P.CommandRequest) -> None:
+        if self.px4 is not None:
+            return
+        self.version_state = "unanswered"
+        if self.cfg.setpoint_mode == "auto":
+            _, self.fatal = resolve_mode("auto", None)
+        else:
+            self.log.append(f"PX4 did not answer AUTOPILOT_VERSION ({req.outcome}): its version is unknown; "
+                            f"flying {self.mode} as configured")
+
     def _on_link_event(self, t: float, ev: str) -> None:
         if ev == "found":
             self.log.append(f"link to system {self.cfg.target_system} up")
+            if self.px4 is None:
+                self.version_state = "requested"
+                self.tracker.submit(P.CommandRequest(
+                    P.MAV_CMD_REQUEST_MESSAGE, (float(mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION),) + (0.0,) * 6,
+                    label="REQUEST AUTOPILOT_VERSION",
+                    on_done=lambda r: None if r.outcome == "accepted" else self._version_unanswered(r)), t)
+            if self.sync is not None:
+                self.sync.start()
             for msg_id, rate in ((mavlink2.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, self.cfg.attitude_rate_hz),
                                  (mavlink2.MAVLINK_MSG_ID_HIGHRES_IMU, self.cfg.imu_rate_hz),
                                  (mavlink2.MAVLINK_MSG_ID_BATTERY_STATUS, self.cfg.battery_rate_hz)):
@@ -274,19 +364,25 @@ class BridgeCore:
             self.tracker.cancel_all("link lost")
             self.att_fc = None
             self._fold_last_sent = None
+            if self.sync is not None:
+                self.sync.on_link_lost()
 
     # --- setpoints ----------------------------------------------------------------------------------
     def _attitude_fresh(self, t: float) -> bool:
         return self.att_fc is not None and t - self.att_fc[0] <= self.cfg.attitude_max_age_s
 
     def setpoint_source(self) -> Setpoint | None:
-        return self.wrench if self.cfg.setpoint_mode == "actuator_control" else self.attitude_sp
+        if self.mode is None:
+            return None
+        return self.wrench if self.mode == "actuator_control" else self.attitude_sp
 
     def setpoint_fresh(self, t: float) -> bool:
+        if self.fatal:
+            return False
         sp = self.setpoint_source()
         if sp is None or sp.age(t) > self.cfg.setpoint_max_age_s:
             return False
-        return self.cfg.setpoint_mode == "actuator_control" or self._attitude_fresh(t)
+        return self.mode == "actuator_control" or self._attitude_fresh(t)
 
     def setpoint_age(self, t: float) -> float:
         sp = self.setpoint_source()
@@ -300,7 +396,7 @@ class BridgeCore:
             usec, ms = int(round(stamp * 1e6)), int(round(stamp * 1e3)) & 0xFFFFFFFF
         else:
             usec, ms = self._usec(t), self._ms(t)
-        if cfg.setpoint_mode == "actuator_control":
+        if self.mode == "actuator_control":
             thrust, torque = self.wrench.value
             c, sat = self.scaling.controls(thrust, torque)
             self.counts["saturated"] += int(sat)
@@ -312,7 +408,7 @@ class BridgeCore:
                                                                cfg.target_component, controls)
         R_des, f_over_m = self.attitude_sp.value
         R_fc = self.att_fc[1]
-        if cfg.setpoint_mode == "attitude":
+        if self.mode == "attitude":
             q, thrust = attitude_target(R_des, f_over_m, R_fc, alpha, self.scaling)
             self.last_controls = q + [thrust]
             return self.enc.set_attitude_target_encode(ms, cfg.target_system, cfg.target_component,
@@ -329,10 +425,62 @@ class BridgeCore:
         for ev in self.link.update(t):
             self._on_link_event(t, ev)
         fresh = self.setpoint_fresh(t)
+        self.offboard.arm_blocker = self.arm_blocker()
         for cmd in self.offboard.update(t, self.link.up, self.link.vehicle, self.link.last_heartbeat_t,
                                         fresh, self.setpoint_age(t)):
             self.tracker.submit(cmd, t)
-        return self._commands(t)
+        return self._commands(t) + self._param_messages(t)
+
+    # --- rates_scheduled: PX4's parameters follow the fold ------------------------------------------
+    def _param_messages(self, t: float) -> list:
+        s = self.sync
+        if s is None or not self.link.up:
+            return []
+        if s.originals_known:
+            armed = self.link.vehicle.armed
+            if self._was_armed and not armed:
+                self._landed_latch = True           # disarmed: restore, until a new stream starts
+                self.log.append("disarmed: restoring PX4's original parameters")
+            if not self.offboard.streaming:
+                self._landed_latch = False
+            self._was_armed = armed
+            if armed or (self.offboard.streaming and not self._landed_latch):
+                targets = self.schedule.update(t, self.fold.alpha_rad, armed, s.originals())
+                if targets is not None:
+                    s.set_targets(targets)
+            else:
+                self.schedule.reset()
+                s.restore_targets()
+        return [self._param_message(item) for item in s.poll(t)]
+
+    def _param_message(self, item: tuple):
+        cfg = self.cfg
+        if item[0] == "read":
+            return self.enc.param_request_read_encode(cfg.target_system, cfg.target_component,
+                                                      item[1].encode(), -1)
+        _, name, value, ptype = item
+        return self.enc.param_set_encode(cfg.target_system, cfg.target_component, name.encode(), value, ptype)
+
+    def backup(self) -> dict[str, float] | None:
+        """The originals while PX4 holds scheduled values (to survive a bridge that dies), else None."""
+        s = self.sync
+        if s is None or not s.originals_known:
+            return None
+        orig = s.originals()
+        changed = any(p.confirmed is not None and not same(p.confirmed, orig[n])
+                      for n, p in s.params.items() if n in orig)
+        pending = any(p.sent_value is not None for p in s.params.values())
+        return orig if changed or pending else None
+
+    def restore_now(self, t: float) -> list:
+        """Shutdown: PARAM_SETs bringing PX4 back to its originals (repeat until :meth:`restored`)."""
+        if self.sync is None or not self.sync.originals_known or not self.link.up:
+            return []
+        self.sync.restore_targets()
+        return [self._param_message(item) for item in self.sync.poll(t)]
+
+    def restored(self) -> bool:
+        return self.sync is None or not self.sync.originals_known or self.sync.in_sync()
 
     def _commands(self, t: float) -> list:
         if not self.link.up:
@@ -413,6 +561,12 @@ class BridgeCore:
             level, text = "warn", f"{v.mode_name}, {'armed' if v.armed else 'disarmed'}, no setpoint stream"
         else:
             level, text = "ok", f"{v.mode_name}, {'armed' if v.armed else 'disarmed'}, streaming"
+        if self.fatal:
+            level, text = "error", self.fatal
+        elif self.sync is not None and self.sync.failed():
+            level, text = "error", "PX4 parameters: " + "; ".join(self.sync.failed())
+        elif self.sync is not None and v.armed and not self.sync.in_sync() and level == "ok":
+            level, text = "warn", text + "; PX4 gains lag the fold"
         acks = ", ".join(f"{P.command_name(c)}={P.result_name(r)}@{t - ta:.1f}s"
                          for c, (r, ta) in self.tracker.last_acks.items())
         finished = [r for r in self.tracker.history if r.reliable][-4:]
@@ -426,9 +580,25 @@ class BridgeCore:
             last_commands="; ".join(f"{r.name}:{r.outcome}" for r in finished),
             pending_commands=len(self.tracker.pending()),
             fold_alpha_est_rad=f"{self.fold.alpha_rad:.4f}",
+            px4_version=self.px4.text if self.px4 else self.version_state,
+            usable_modes=" ".join(usable_modes(self.px4)) if self.px4 else "",
+            flying_mode=self.mode or "", **self._schedule_status(),
             last_controls="" if self.last_controls is None else " ".join(f"{c:.4f}" for c in self.last_controls),
             **self.counts)
         return level, text, values
+
+
+    def _schedule_status(self) -> dict:
+        s = self.sync
+        if s is None:
+            return {"param_sync": "off"}
+        state = ("FAILED" if s.failed() else "reading" if not s.originals_known
+                 else "in sync" if s.in_sync() else f"{len(s.out_of_sync())} pending")
+        k = self.schedule.factors
+        return {"param_sync": state, "k_roll": f"{k[0]:.3f}", "k_pitch": f"{k[1]:.3f}",
+                "k_clipped": str(self.schedule.clipped).lower(),
+                "geometry_alpha_rad": f"{self.schedule.geometry_alpha:.3f}",
+                "param_sets": s.sets_sent, "param_resends": s.resends}
 
 
 def battery_fields(msg) -> dict:

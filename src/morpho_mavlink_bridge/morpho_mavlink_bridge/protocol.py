@@ -37,8 +37,10 @@ MAV_CMD_DO_SET_SERVO = 183
 MAV_CMD_DO_SET_ACTUATOR = 187
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
+MAV_CMD_REQUEST_MESSAGE = 512
 
 COMMAND_NAMES = {
+    MAV_CMD_REQUEST_MESSAGE: "REQUEST_MESSAGE",
     MAV_CMD_NAV_LAND: "NAV_LAND",
     MAV_CMD_DO_SET_MODE: "DO_SET_MODE",
     MAV_CMD_DO_SET_SERVO: "DO_SET_SERVO",
@@ -550,6 +552,9 @@ class OffboardManager:
         self.auto_done = False
         self.requests: list[OperatorRequest] = []
         self.events: deque[tuple[float, str]] = deque(maxlen=32)
+        #: why arming must wait (set by the bridge each tick; None = it need not): an arm
+        #: request is refused with it, and auto_arm waits
+        self.arm_blocker: str | None = None
         self._submit: list[CommandRequest] = []
 
     # operator ----------------------------------------------------------------------------------
@@ -589,7 +594,7 @@ class OffboardManager:
                 self._advance(req, t, link_up)
         self.requests = [r for r in self.requests if not r.done]
 
-        if (self.cfg.auto_arm and not self.auto_done and link_up
+        if (self.cfg.auto_arm and not self.auto_done and link_up and self.arm_blocker is None
                 and self.stream_duration(t) >= self.cfg.pre_stream_s):
             self.auto_done = True
             self._log(t, "auto_arm: requesting OFFBOARD and arming (simulation)")
@@ -630,6 +635,10 @@ class OffboardManager:
                 req.finish(False, f"no fresh setpoint stream for {self.cfg.pre_stream_s:.1f} s "
                                   f"within {self.cfg.request_timeout_s:.1f} s: PX4 would refuse OFFBOARD")
         elif req.kind == "arm":
+            if self.arm_blocker is not None:
+                req.finish(False, f"not arming: {self.arm_blocker}")
+                self._log(t, f"arm refused: {self.arm_blocker}")
+                return
             self._command(req, MAV_CMD_COMPONENT_ARM_DISARM, arm_disarm(True), t)
         elif req.kind == "disarm":
             self._command(req, MAV_CMD_COMPONENT_ARM_DISARM, arm_disarm(False), t)

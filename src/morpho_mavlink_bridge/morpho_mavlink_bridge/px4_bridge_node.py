@@ -19,11 +19,15 @@ by one lock shared by the thread and the executor.
 from __future__ import annotations
 
 import math
+import os
 import select
 import socket
 import sys
 import threading
 import time
+from pathlib import Path
+
+import yaml
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
@@ -41,7 +45,9 @@ from morpho_msgs_py.node_params import ParameterError, declare, run_node
 from morpho_msgs_py.qos import qos_for
 
 from . import protocol as P
-from .core import FOLD_OUTPUTS, ODOMETRY_FRAMES, SETPOINT_MODES, BridgeConfig, BridgeCore
+from .core import ATTITUDE_INPUT_MODES, FOLD_OUTPUTS, ODOMETRY_FRAMES, BridgeConfig, BridgeCore
+from .fold_schedule import GEOMETRY_SCHEDULES
+from .px4_info import MODE_CHOICES
 from .mav import mavutil
 
 SERVICES = ("arm", "disarm", "offboard", "land")
@@ -71,7 +77,10 @@ def _declare_config(node: Node, d: BridgeConfig):
         setpoint_mode=declare(node, "setpoint_mode", d.setpoint_mode,
                               "actuator_control: /morpho/wrench/setpoint -> SET_ACTUATOR_CONTROL_TARGET "
                               "(PX4 <= v1.13); attitude_rates / attitude: /morpho/attitude/setpoint -> "
-                              "SET_ATTITUDE_TARGET (any PX4)", choices=SETPOINT_MODES),
+                              "SET_ATTITUDE_TARGET (any PX4); rates_scheduled: body rates, with PX4's "
+                              "MC_ROLLRATE_K / MC_PITCHRATE_K and CA_ROTOR* kept matched to the fold "
+                              "(PX4 v1.14+); auto: actuator_control up to v1.13, rates_scheduled from "
+                              "v1.14 (read from AUTOPILOT_VERSION)", choices=MODE_CHOICES),
         system_id=declare(node, "system_id", d.system_id, "our MAVLink system id", lo=1, hi=255),
         component_id=declare(node, "component_id", d.component_id,
                              "our MAVLink component id (191 = onboard computer)", lo=1, hi=255),
@@ -150,11 +159,33 @@ def _declare_config(node: Node, d: BridgeConfig):
         invert_yaw_control=declare(node, "invert_yaw_control", d.invert_yaw_control,
                                    "actuator_control: negate the yaw control, for PX4's stock quad_x "
                                    "mixer (motors 1, 2 CCW) on the MorphoCopter's reversed spins"),
+        geometry_schedule=declare(node, "geometry_schedule", d.geometry_schedule,
+                                  "rates_scheduled: CA_ROTOR* follow the fold while disarmed and stay "
+                                  "where the vehicle armed (prearm: stock PX4 applies them only disarmed), "
+                                  "follow it in flight too (inflight: a PX4 build that applies them armed), "
+                                  "or are left alone (off)", choices=GEOMETRY_SCHEDULES),
+        schedule_hysteresis_rad=declare(node, "schedule_hysteresis_rad", d.schedule_hysteresis_rad,
+                                        "rates_scheduled: reschedule when alpha moved this much [rad]",
+                                        lo=0.0, hi=0.5),
+        schedule_rate_hz=declare(node, "schedule_rate_hz", d.schedule_rate_hz,
+                                 "rates_scheduled: at most this many new schedules per second [Hz]",
+                                 lo=0.5, hi=50.0),
+        k_factor_max=declare(node, "k_factor_max", d.k_factor_max,
+                             "rates_scheduled: the gain factors stay within [1/this, this]", lo=1.0, hi=10.0),
+        param_timeout_s=declare(node, "param_timeout_s", d.param_timeout_s,
+                                "resend a PARAM_SET / PARAM_REQUEST_READ without PARAM_VALUE after this [s]",
+                                lo=0.05, hi=5.0),
+        param_retries=declare(node, "param_retries", d.param_retries,
+                              "resends before a parameter counts as failed", lo=0, hi=20),
     )
     extra = dict(
         url=url,
         fold_rate_hz=declare(node, "fold_rate_hz", 50.0, "fold command / fold state rate [Hz]", lo=5.0, hi=200.0),
         status_rate_hz=declare(node, "status_rate_hz", 2.0, "/morpho/px4/status rate [Hz]", lo=0.2, hi=20.0),
+        param_backup_file=declare(node, "param_backup_file", "",
+                                  "rates_scheduled: where PX4's original parameters are kept while it holds "
+                                  "scheduled ones, so a bridge restarted after a crash restores them "
+                                  "('' = $ROS_HOME/morpho/px4_params_sys<target_system>.yaml)"),
     )
     if 0.0 < c.odometry_rate_hz < 5.0:
         raise ParameterError(node.get_name(), "odometry_rate_hz", c.odometry_rate_hz,
@@ -203,6 +234,15 @@ class Px4BridgeNode(Node):
             self.core = BridgeCore(cfg, vehicle, self.now_s())
         except ValueError as exc:                     # a combination the core refuses
             raise ParameterError(self.get_name(), "(bridge parameters)", None, str(exc)) from None
+        self.exit_code = 0
+        self._backup_path = Path(extra["param_backup_file"] or _default_backup(cfg.target_system))
+        self._backup_written: dict | None = None
+        backup = _read_backup(self._backup_path, self)
+        if backup and self.core.sync is not None:
+            self.core.sync.adopt_originals(backup)
+            self._backup_written = backup
+            self.get_logger().warn(f"{self._backup_path}: PX4's original parameters from an earlier run that "
+                                   f"did not restore them ({len(backup)} values): restoring them")
         url = extra["url"]
         if url.kind == "udpin":
             _check_udp_port_free(self, url)
@@ -221,10 +261,11 @@ class Px4BridgeNode(Node):
         self.battery_pub = self.create_publisher(BatteryState, "/morpho/battery", qos_for("/morpho/battery"))
         self.status_pub = self.create_publisher(DiagnosticArray, "/morpho/px4/status", qos_for("/morpho/px4/status"))
         self.fold_pub = self.create_publisher(JointState, "/morpho/fold/state", qos_for("/morpho/fold/state"))
-        if cfg.setpoint_mode == "actuator_control":
+        # 'auto' takes both until AUTOPILOT_VERSION has chosen (the core ignores the other)
+        if cfg.setpoint_mode in ("actuator_control", "auto"):
             self.create_subscription(WrenchStamped, "/morpho/wrench/setpoint", self.on_wrench,
                                      qos_for("/morpho/wrench/setpoint"))
-        else:
+        if cfg.setpoint_mode in ATTITUDE_INPUT_MODES + ("auto",):
             self.create_subscription(MultiDOFJointTrajectory, "/morpho/attitude/setpoint", self.on_attitude,
                                      qos_for("/morpho/attitude/setpoint"))
         self.create_subscription(JointState, "/morpho/fold/setpoint", self.on_fold, qos_for("/morpho/fold/setpoint"))
@@ -335,9 +376,33 @@ class Px4BridgeNode(Node):
         self._stop.set()
         self._reader.join(timeout=2.0)
         try:
+            self._restore_params()
             self._srv_node.destroy_node()
         finally:
             self.conn.close()
+
+    def _restore_params(self, wait_s: float = 2.0) -> None:
+        """Exit: PX4's original parameters back (PARAM_SET until PARAM_VALUE confirms), then
+        the backup file goes. Wall-clock bounded: the clock may be gone with /clock."""
+        core = self.core
+        if core.sync is None or core.backup() is None:
+            return
+        deadline = time.monotonic() + wait_s
+        t0 = time.monotonic()
+        t_core = self.now_s()
+        while time.monotonic() < deadline and not core.restored():
+            t = t_core + (time.monotonic() - t0)
+            self._send(core.restore_now(t))
+            m = self.conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.05)
+            if m is not None:
+                core.on_mavlink(t, m)
+        if core.restored():
+            _remove_backup(self._backup_path)
+            print(f"[px4_bridge] exit: PX4's original parameters restored", file=sys.stderr, flush=True)
+        else:
+            print(f"[px4_bridge] exit: could NOT restore PX4's parameters within {wait_s:.0f} s "
+                  f"({'; '.join(core.sync.out_of_sync()[:4])}); originals kept in {self._backup_path}",
+                  file=sys.stderr, flush=True)
 
     # --- ROS inputs --------------------------------------------------------------------------
     def on_wrench(self, msg: WrenchStamped) -> None:
@@ -451,6 +516,22 @@ class Px4BridgeNode(Node):
 
     def on_tick(self) -> None:
         self._send(self.core.tick(self.now_s()))
+        if self.core.fatal and not self.exit_code:
+            self._exit_bad_config(self.core.fatal)
+        backup = self.core.backup()
+        if backup is not None and backup != self._backup_written:
+            _write_backup(self._backup_path, backup, self.core.cfg.target_system)
+            self._backup_written = backup
+        elif backup is None and self._backup_written is not None and self.core.restored():
+            _remove_backup(self._backup_path)
+            self._backup_written = None
+
+    def _exit_bad_config(self, why: str) -> None:
+        """A configuration the connected PX4 refuses: one error, exit 2."""
+        self.exit_code = 2
+        self._flush_log()
+        self.get_logger().error(f"px4_bridge: {why}")
+        self.context.try_shutdown()
 
     def on_heartbeat(self) -> None:
         self._send([self.core.heartbeat()])
@@ -469,6 +550,41 @@ class Px4BridgeNode(Node):
         level, text, values = self.core.status(t)
         self._flush_log()
         self.status_pub.publish(status_msg(t, "px4_bridge", level, text, values))
+
+
+def _default_backup(system_id: int) -> str:
+    home = os.environ.get("ROS_HOME") or os.path.join(os.path.expanduser("~"), ".ros")
+    return os.path.join(home, "morpho", f"px4_params_sys{int(system_id)}.yaml")
+
+
+def _read_backup(path: Path, node: Node) -> dict | None:
+    if not path.exists():
+        return None
+    try:
+        data = yaml.safe_load(path.read_text())
+        params = {str(k): float(v) for k, v in data["params"].items()}
+    except (OSError, yaml.YAMLError, KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise ParameterError(node.get_name(), "param_backup_file", str(path),
+                             f"unreadable ({exc}); fix or delete it after checking PX4's parameters") from None
+    if not all(math.isfinite(v) for v in params.values()):
+        raise ParameterError(node.get_name(), "param_backup_file", str(path), "holds a non-finite value")
+    return params
+
+
+def _write_backup(path: Path, params: dict, system_id: int) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text("# PX4's original parameters, written by px4_bridge while PX4 holds scheduled values;\n"
+                   "# a bridge that starts and finds this file restores them, then deletes it.\n"
+                   + yaml.safe_dump({"target_system": int(system_id), "params": dict(params)}, sort_keys=True))
+    os.replace(tmp, path)
+
+
+def _remove_backup(path: Path) -> None:
+    try:
+        path.unlink()
+    except FileNotFoundError:
+        pass
 
 
 def _check_udp_port_free(node: Node, url) -> None:

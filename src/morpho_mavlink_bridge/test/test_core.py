@@ -124,13 +124,16 @@ def test_link_up_requests_telemetry_rates_one_at_a_time(vehicle):
     core, px4 = make(vehicle)
     px4.run(0.05, ack=False)
     cmds = px4.of_type("COMMAND_LONG")
-    assert [m.command for _, m in cmds] == [P.MAV_CMD_SET_MESSAGE_INTERVAL]   # same id: queued
-    assert (cmds[0][1].param1, cmds[0][1].param2) == (31.0, 4000.0)          # ATTITUDE_QUATERNION 250 Hz
+    # AUTOPILOT_VERSION first (which PX4 is it?), then the rates; one SET_MESSAGE_INTERVAL
+    # at a time (same command id: queued)
+    assert [m.command for _, m in cmds] == [P.MAV_CMD_REQUEST_MESSAGE, P.MAV_CMD_SET_MESSAGE_INTERVAL]
+    assert cmds[0][1].param1 == 148.0                                        # AUTOPILOT_VERSION
+    assert (cmds[1][1].param1, cmds[1][1].param2) == (31.0, 4000.0)          # ATTITUDE_QUATERNION 250 Hz
     px4.rx.clear()
     px4.run(1.0)                                                             # ACK as they come
-    cmds = px4.of_type("COMMAND_LONG")
-    assert [(m.param1, m.param2) for _, m in cmds] == [(31.0, 4000.0), (105.0, 4000.0), (147.0, 1e6)]
-    assert [m.confirmation for _, m in cmds] == [1, 0, 0]     # the unanswered one was resent
+    cmds = [m for _, m in px4.of_type("COMMAND_LONG") if m.command == P.MAV_CMD_SET_MESSAGE_INTERVAL]
+    assert [(m.param1, m.param2) for m in cmds] == [(31.0, 4000.0), (105.0, 4000.0), (147.0, 1e6)]
+    assert [m.confirmation for m in cmds] == [1, 0, 0]        # the unanswered one was resent
 
 
 def test_setpoints_only_from_fresh_finite_wrenches(vehicle):

@@ -130,7 +130,8 @@ def run_node(factory: Callable[[], Node], args=None, spin: Callable | None = Non
     a loop of its own, e.g. the simulator waiting on its socket).
 
     Returns the process exit code: 0 normal shutdown, 2 bad parameter (a bad value, a
-    parameter the node does not know, an unreadable parameter file), 1 other failure.
+    parameter the node does not know, an unreadable parameter file, or a node's own
+    ``exit_code`` 2: a configuration found unusable at run time), 1 other failure.
     """
     return run_nodes([factory], args, spin)
 
@@ -174,6 +175,9 @@ def run_nodes(factories: list[Callable[[], Node]], args=None, spin: Callable | N
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0
     finally:
+        # a node that found its configuration unusable at run time (e.g. a setpoint mode the
+        # connected PX4 lacks) sets ``exit_code`` and shuts the context down
+        code = max([code] + [int(getattr(n, "exit_code", 0) or 0) for n in nodes])
         for node in reversed(nodes):
             try:
                 shutdown = getattr(node, "on_shutdown", None)

@@ -27,7 +27,7 @@
     rates_max_roll_pitch_rad_s: 3.839724  # 220 deg/s (MC_ROLLRATE_MAX)
     rates_max_yaw_rad_s: 3.490659         # 200 deg/s (MC_YAWRATE_MAX)
     # rates_scheduled: PX4's MC_ROLLRATE_K / MC_PITCHRATE_K and CA_ROTOR* follow the fold
-    geometry_schedule: "prearm"           # prearm (stock PX4 applies CA_ROTOR* only disarmed) | inflight | off
+    geometry_schedule: "auto"             # auto: inflight on PX4 1.16+, else prearm (1.14/1.15 apply CA_ROTOR* only disarmed) | prearm | inflight | off
     schedule_hysteresis_rad: 0.02         # reschedule when alpha moved this much
     schedule_rate_hz: 10.0                # at most this many new schedules per second
     k_factor_max: 4.0                     # gain factors within [1/4, 4]

@@ -89,7 +89,7 @@ class BridgeConfig:
     rates_max_yaw_rad_s: float = math.radians(200.0)
     invert_yaw_control: bool = False          # true for PX4's stock quad_x mixer (its spins are the vehicle's reversed); false: a mixer with the vehicle's spins (and the simulated PX4)
     # rates_scheduled: PX4's own parameters follow the fold (fold_schedule.py, param_sync.py)
-    geometry_schedule: str = "prearm"
+    geometry_schedule: str = "auto"
     schedule_hysteresis_rad: float = 0.02
     schedule_rate_hz: float = 10.0
     k_factor_max: float = 4.0
@@ -251,8 +251,10 @@ class BridgeCore:
         if self.mode is None:
             return "the setpoint mode is not chosen yet (waiting for AUTOPILOT_VERSION)"
         if self.sync is not None:
-            if self.sync.failed():
-                return "PX4 parameters could not be read or set: " + "; ".join(self.sync.failed())
+            failed = self.sync.failed()
+            if failed:
+                return "PX4 parameters could not be read or set: " + "; ".join(failed[:3]) + (
+                    f" (and {len(failed) - 3} more)" if len(failed) > 3 else "")
             if not self.sync.originals_known:
                 return "PX4's parameters are still being read"
             if not self.sync.in_sync():
@@ -330,6 +332,8 @@ class BridgeCore:
             self.mode = mode
             if mode == "rates_scheduled" and self.sync is None:
                 self._start_schedule()
+        if self.schedule is not None and self.cfg.geometry_schedule == "auto":
+            self.schedule.set_version(info.version)
 
     def _version_unanswered(self, req: P.CommandRequest) -> None:
         if self.px4 is not None:
@@ -451,7 +455,13 @@ class BridgeCore:
             else:
                 self.schedule.reset()
                 s.restore_targets()
-        return [self._param_message(item) for item in s.poll(t)]
+        out = [self._param_message(item) for item in s.poll(t)]
+        if s.params["CA_ROTOR_COUNT"].failed and not self.fatal:
+            version = self.px4.text if self.px4 else "(version unknown)"
+            self.fatal = (f"setpoint_mode rates_scheduled does not work on PX4 {version}: it has no "
+                          "CA_ROTOR_COUNT parameter (no control allocator; PX4 v1.14+ has one); "
+                          "modes that work: attitude_rates, attitude")
+        return out
 
     def _param_message(self, item: tuple):
         cfg = self.cfg
@@ -480,7 +490,10 @@ class BridgeCore:
         return [self._param_message(item) for item in self.sync.poll(t)]
 
     def restored(self) -> bool:
-        return self.sync is None or not self.sync.originals_known or self.sync.in_sync()
+        """PX4 confirmed its original value for every parameter the schedule touches."""
+        s = self.sync
+        return s is None or not s.originals_known or all(
+            same(p.confirmed, p.original) for n, p in s.params.items() if n in self.schedule.names)
 
     def _commands(self, t: float) -> list:
         if not self.link.up:
@@ -597,7 +610,7 @@ class BridgeCore:
         k = self.schedule.factors
         return {"param_sync": state, "k_roll": f"{k[0]:.3f}", "k_pitch": f"{k[1]:.3f}",
                 "k_clipped": str(self.schedule.clipped).lower(),
-                "geometry_alpha_rad": f"{self.schedule.geometry_alpha:.3f}",
+                "geometry_alpha_rad": f"{self.schedule.geometry_alpha:.3f}", "geometry_schedule": self.schedule.mode,
                 "param_sets": s.sets_sent, "param_resends": s.resends}
 
 

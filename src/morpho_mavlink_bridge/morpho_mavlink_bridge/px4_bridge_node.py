@@ -161,9 +161,10 @@ def _declare_config(node: Node, d: BridgeConfig):
                                    "mixer (motors 1, 2 CCW) on the MorphoCopter's reversed spins"),
         geometry_schedule=declare(node, "geometry_schedule", d.geometry_schedule,
                                   "rates_scheduled: CA_ROTOR* follow the fold while disarmed and stay "
-                                  "where the vehicle armed (prearm: stock PX4 applies them only disarmed), "
-                                  "follow it in flight too (inflight: a PX4 build that applies them armed), "
-                                  "or are left alone (off)", choices=GEOMETRY_SCHEDULES),
+                                  "where the vehicle armed (prearm: PX4 v1.14/v1.15 apply them only "
+                                  "disarmed), follow it in flight too (inflight: PX4 v1.16+ applies them "
+                                  "armed), auto = by the PX4 version, or are left alone (off)",
+                                  choices=GEOMETRY_SCHEDULES),
         schedule_hysteresis_rad=declare(node, "schedule_hysteresis_rad", d.schedule_hysteresis_rad,
                                         "rates_scheduled: reschedule when alpha moved this much [rad]",
                                         lo=0.0, hi=0.5),

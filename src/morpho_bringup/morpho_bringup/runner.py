@@ -48,7 +48,11 @@ class NodeSpec:
 
 
 class RunFailure(RuntimeError):
-    """The run could not continue; the message names the cause."""
+    """The run could not continue; the message names the cause, ``code`` the exit code."""
+
+    def __init__(self, message: str, code: int = 1):
+        super().__init__(message)
+        self.code = code
 
 
 def _free_udp_port() -> int:
@@ -114,6 +118,15 @@ class Process:
     def alive(self) -> bool:
         return self.proc.poll() is None
 
+    def error_line(self) -> str:
+        """The node's last ERROR or FATAL line (a refused configuration names itself there)."""
+        try:
+            lines = self.log_path.read_text(errors="replace").splitlines()
+        except OSError:
+            return "(no log)"
+        bad = [l for l in lines if "[ERROR]" in l or "[FATAL]" in l]
+        return bad[-1].split("]: ", 1)[-1].strip() if bad else (lines[-1] if lines else "(empty log)")
+
     def tail(self, n: int = 15) -> str:
         try:
             lines = self.log_path.read_text(errors="replace").splitlines()
@@ -144,6 +157,7 @@ def build_specs(args, run_dir: Path, cfg: Path, mission_path: Path, ports: dict)
         specs.append(NodeSpec("sim", "morpho_sim.sim_node", p("sim"), dict(
             vehicle, listen_port=ports["px4"], remote_port=ports["onboard"], speed=args.speed,
             seed=args.seed, initial_pos_ned=list(args.start_ned), use_sim_time=False,
+            px4_version=args.px4_version,
             stats_file=str((run_dir / "sim_stats.json").resolve())),
             ready_topic="/clock", watch_topic="/mocap/pose", sim_only=True, host="onboard"))
         if getattr(args, "faults_file", None):          # fault injection: <run>/faults.yaml
@@ -189,8 +203,13 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--out", type=Path, help="run directory (default runs/<stamp>)")
     ap.add_argument("--vehicle", type=Path, help="vehicle YAML (default: the shipped 4-2)")
     ap.add_argument("--controller", default="adaptive", choices=("adaptive", "fixed", "allocation"))
-    ap.add_argument("--setpoint-mode", default="actuator_control",
-                    choices=("actuator_control", "attitude_rates", "attitude"))
+    ap.add_argument("--setpoint-mode", default="auto",
+                    choices=("auto", "actuator_control", "attitude_rates", "attitude", "rates_scheduled"),
+                    help="how the bridge commands PX4 (docs/px4_bridge.md); auto: by the connected PX4's "
+                         "AUTOPILOT_VERSION, actuator_control up to v1.13, rates_scheduled from v1.14. A mode "
+                         "the PX4 does not have exits 2 naming the version and the modes that work")
+    ap.add_argument("--px4-version", default="1.13", choices=("1.13", "1.14", "1.15", "1.16"),
+                    help="the simulated PX4's version (simulation only; with --bench the real one answers)")
     ap.add_argument("--speed", type=float, default=1.0,
                     help="upper bound on simulated seconds per wall second (sim only); the simulator runs in "
                          "lockstep with the stack, so a machine that cannot keep up flies slower, never worse")
@@ -376,6 +395,9 @@ class Runner:
 
     def check_processes(self) -> None:
         for p in self.procs:
+            if not p.alive() and p.proc.returncode == EXIT_BAD_INPUT:
+                raise RunFailure(f"node '{p.spec.name}' refused its configuration: {p.error_line()}",
+                                 code=EXIT_BAD_INPUT)
             if not p.alive():
                 raise RunFailure(f"node '{p.spec.name}' exited with code {p.proc.returncode}; "
                                  f"last lines of {p.log_path}:\n{p.tail()}")
@@ -406,8 +428,17 @@ class Runner:
                         f"while their processes run: the link between the ground station and network namespace "
                         f"'{self.args.onboard_netns}' is down (node '{p.spec.name}' stopped publishing {topic})")
                 px4 = self.state["px4"]
-                if p.spec.name == "px4_bridge" and px4.get("link") in ("lost", "never") or (
-                        p.spec.name == "px4_bridge" and float(px4.get("heartbeat_age_s", 0.0) or 0.0) > 1.0):
+                link_down = p.spec.name == "px4_bridge" and (px4.get("link") in ("lost", "never") or float(
+                    px4.get("heartbeat_age_s", 0.0) or 0.0) > 1.0)
+                status_age = now - (self.recorder.last_rx_wall.get("/morpho/px4/status") or 0.0)
+                if link_down and not self.flying and status_age < self.silence_s:
+                    # the bridge is alive and says why: on the ground a lost link is the
+                    # operator's to fix (a cable, a reboot); nothing flies without it
+                    if not getattr(self, "_link_wait_logged", False):
+                        self._link_wait_logged = True
+                        self.log("MAVLink link to the flight controller lost while disarmed: waiting for it")
+                    continue
+                if link_down:
                     cause = (f"; the bridge hears no HEARTBEAT from the flight controller "
                              f"(link {px4.get('link', '?')}, {px4.get('heartbeat_age_s', '?')} s): MAVLink link lost")
                 where = "" if member is p.spec else f" (in process '{p.spec.name}')"
@@ -646,7 +677,7 @@ class Runner:
             except ValueError as exc:
                 metrics["sim"] = {"error": f"unreadable {stats}: {exc}"}
         metrics["controller"] = self.args.controller
-        metrics["setpoint_mode"] = self.args.setpoint_mode
+        metrics["setpoint_mode"] = self.state["px4"].get("flying_mode") or self.args.setpoint_mode
         metrics["failure"] = self.failure
         (self.run_dir / "metrics.json").write_text(json.dumps(metrics, indent=2))
         if not self.args.no_plots:
@@ -669,7 +700,7 @@ class Runner:
         except RunFailure as exc:
             self.failure = str(exc)
             self.log(f"FAILED: {exc}")
-            code = EXIT_FAIL
+            code = exc.code
             self.land_quietly()
         except KeyboardInterrupt:
             self.interrupted = True
@@ -752,6 +783,10 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     if args.bench:
         args.speed = 1.0
+        if "--px4-version" in (argv if argv is not None else sys.argv[1:]):
+            print("morpho run: --px4-version is the simulated PX4's; with --bench the real one says "
+                  "its version (AUTOPILOT_VERSION)", file=sys.stderr)
+            return EXIT_BAD_INPUT
     args.start_ned = None
     try:
         cfg, vehicle, world, mission, traj, save = _validate(args)

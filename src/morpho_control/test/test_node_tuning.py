@@ -18,9 +18,14 @@ def test_run_time_gain_change(processes, ros_probe, module, node, gain):
     assert ros_probe.spin_until(client.service_is_ready, 30.0), processes.log_text(proc)
 
     def set_value(value):
-        fut = client.call_async(SetParameters.Request(parameters=[Parameter(gain, value=value).to_parameter_msg()]))
-        assert ros_probe.spin_until(fut.done, 10.0)
-        return fut.result().results[0]
+        # a response can be lost while the server's response writer is still matching the
+        # client's reader (seen once on a loaded machine: service ready, no answer in 10 s);
+        # setting a parameter is idempotent, so ask again
+        for _ in range(3):
+            fut = client.call_async(SetParameters.Request(parameters=[Parameter(gain, value=value).to_parameter_msg()]))
+            if ros_probe.spin_until(fut.done, 10.0):
+                return fut.result().results[0]
+        raise AssertionError(f"no answer to set_parameters({gain}={value}) in 3 tries; " + processes.log_text(proc))
 
     ok = set_value(0.5)
     assert ok.successful, ok.reason

@@ -10,12 +10,16 @@
     lockstep: true                        # step only once the stack answered the previous sample
     lockstep_timeout_s: 1.0               # longest wall-clock wait for an answer (counted)
     clock_rate_hz: 50.0                   # /clock (the nodes' watchdog timers)
+    clock: "sim"                          # sim: /clock + lockstep | wall: real time, system-clock stamps (bench)
     max_lag_s: 0.1                        # beyond this, simulated time slows instead of catching up
     stats_file: ""                        # JSON figures at exit (morpho run: <run>/sim_stats.json)
     seed: 0
     system_id: 1
     component_id: 1
-    px4_version: "1.13"                   # 1.13: actuator-control offboard + DO_SET_SERVO; 1.14: neither
+    px4_version: "1.13"                   # 1.13: legacy mixer, actuator-control offboard + DO_SET_SERVO;
+                                          # 1.14 / 1.15: PX4's rate controller + control allocator, neither
+    ca_apply_armed: false                 # 1.14/1.15: CA_* changes while armed apply at once (modified PX4)
+    px4_params_file: ""                   # 1.14/1.15: '' = config/px4/morphocopter_4_2.params
     com_of_loss_t_s: 1.0                  # COM_OF_LOSS_T
     offboard_loss_action: "land"          # land | hold
     disarm_land_s: 2.0                    # COM_DISARM_LAND

@@ -105,6 +105,7 @@ def run_case(case: str, step_deg: float = 10.0, alpha_rad: float = math.pi / 2, 
     target = np.array([0.0, 0.0, -1.0])
     answers = {}
     state = {"imu": None}
+    held = None
 
     def to_sitl(msgs):
         for m in msgs or []:
@@ -129,11 +130,16 @@ def run_case(case: str, step_deg: float = 10.0, alpha_rad: float = math.pi / 2, 
         from_sitl(t)
         s = sitl.plant.state
         if state["imu"] is not None and k % 2 == 0:            # the position loop at 125 Hz
-            out = pos_ctrl.update(2 * sitl.dt, s.pos_ned, s.vel_ned, target, np.zeros(3), np.zeros(3), 0.0)
-            R_des = out.R_des
-            if armed_at is not None and t - armed_at >= t_step:
-                R_des = R_des @ _rx(math.radians(step_deg))
-            to_sitl(core.on_attitude_setpoint(t, t, R_des, out.f_des_ned / v.mass_kg))
+            stepped = armed_at is not None and t - armed_at >= t_step
+            if not stepped:
+                out = pos_ctrl.update(2 * sitl.dt, s.pos_ned, s.vel_ned, target, np.zeros(3), np.zeros(3), 0.0)
+                held = (out.R_des, out.f_des_ned / v.mass_kg)
+            else:
+                # the step: the hover attitude held, rolled by step_deg (no position loop
+                # fighting it), the same collective
+                held = (held[0] @ _rx(math.radians(step_deg)), held[1]) if not state.get("held") else held
+                state["held"] = True
+            to_sitl(core.on_attitude_setpoint(t, t, *held))
         if k % 2 == 0:
             to_sitl(core.tick(t))
         if k % 5 == 0:

@@ -239,7 +239,13 @@ class BridgeCore:
         return True
 
     def request(self, kind: str, t: float, on_done=None) -> P.OperatorRequest:
-        """Operator request (arm, disarm, offboard, land); answered through ``on_done``."""
+        """Operator request (arm, disarm, offboard, land); answered through ``on_done``.
+        With a mode this PX4 refuses, arm and offboard are answered at once (land and disarm
+        still go to PX4)."""
+        if self.fatal and kind in ("arm", "offboard"):
+            req = P.OperatorRequest(kind, float(t), on_done)
+            req.finish(False, f"not {'arming' if kind == 'arm' else 'entering OFFBOARD'}: {self.fatal}")
+            return req
         return self.offboard.request(kind, t, on_done)
 
     def arm_blocker(self) -> str | None:

@@ -194,8 +194,8 @@ def test_disarmed_the_geometry_follows_the_fold(vehicle):
     want = ca_rotor_params(0.8, vehicle)
     assert px4.params["CA_ROTOR0_PX"] == pytest.approx(want["CA_ROTOR0_PX"], abs=1e-6)
     assert px4.params["CA_ROTOR1_AY"] == pytest.approx(want["CA_ROTOR1_AY"], abs=1e-6)
-    # with the geometry at 0.8 the gain factors are those for a matching allocation
-    assert px4.params["MC_ROLLRATE_K"] == pytest.approx(rate_gain_factors(0.8, vehicle, 0.8)[0], rel=1e-6)
+    # with the geometry at the fold, PX4's own allocation compensates: the gains stay
+    assert px4.params["MC_ROLLRATE_K"] == pytest.approx(1.0, rel=1e-6)
 
 
 def test_lost_param_sets_are_resent_until_confirmed(vehicle):
@@ -213,7 +213,7 @@ def test_a_px4_that_never_confirms_blocks_arming_and_reports_it(vehicle):
     px4.silent = True
     px4.run(3.0, alpha=0.5)
     r = answers(core, "arm", px4, 0.05)
-    assert not r.success and "could not be read or set" in r.message and "MC_ROLLRATE_K" in r.message
+    assert not r.success and "could not be read or set" in r.message and "CA_ROTOR0_PX" in r.message
     level, text, _ = core.status(px4.t)
     assert level == "error" and "not confirmed" in text
 
@@ -262,14 +262,15 @@ def test_link_loss_while_disarmed_then_return_restores(vehicle):
 
 def test_shutdown_restores(vehicle):
     core, px4 = make(vehicle)
-    px4.run(1.5, alpha=0.6)
-    assert px4.params["MC_ROLLRATE_K"] != 1.0
+    px4.run(1.5, alpha=0.6)                                     # disarmed: the geometry follows
+    px0 = ca_rotor_params(0.0, vehicle)["CA_ROTOR0_PX"]
+    assert px4.params["CA_ROTOR0_PX"] != pytest.approx(px0, abs=1e-6)
     for _ in range(50):
         if core.restored():
             break
         px4.t += DT
         px4.deliver(core.restore_now(px4.t))
-    assert core.restored() and px4.params["MC_ROLLRATE_K"] == 1.0
+    assert core.restored() and px4.params["CA_ROTOR0_PX"] == pytest.approx(px0, abs=1e-6)
 
 
 # --- the model of PX4's allocation ------------------------------------------------------------------
@@ -290,11 +291,28 @@ def test_px4_mix_of_an_ideal_x_quad_is_px4s_quad_x_table():
     assert np.sign(mix[0, 0]) == -1 and np.sign(mix[0, 1]) == 1      # front-right: roll -, pitch +
 
 
-def test_gain_factors_are_one_unfolded_and_grow_as_authority_falls(vehicle):
+def test_gain_factors_are_one_unfolded_or_matched_and_follow_eq25_on_the_unfolded_geometry(vehicle):
     assert rate_gain_factors(0.0, vehicle) == pytest.approx((1.0, 1.0))
-    # with a matching allocation the FC roll authority falls as the arms close (rotors
-    # closer to the FC x axis' line): the factor grows monotonically over the range
-    ks = [rate_gain_factors(a, vehicle, a)[0] for a in np.linspace(0.3, math.pi / 2, 6)]
+    for a in (0.5, 1.0, math.pi / 2):                   # PX4 holds the true geometry: nothing to add
+        assert rate_gain_factors(a, vehicle, a) == pytest.approx((1.0, 1.0))
+    # the alpha = 0 geometry on a folded vehicle: eq. (25)'s ratio, inertia over authority per FC axis,
+    # recomputed here from the effectiveness and the inertia tensor directly
+    from morpho_model.geometry import effectiveness_matrix, inertia_tensor_frd
+    from morpho_model.px4_airframe import fc_from_body
+
+    span = vehicle.rotors.thrust_max_n - vehicle.rotors.thrust_min_n
+    mix0 = px4_mix(ca_rotor_params(0.0, vehicle))
+
+    def ratio(alpha):
+        R = fc_from_body(alpha)
+        A = (R @ effectiveness_matrix(alpha, vehicle)[1:4]) @ mix0[:, :2] * span
+        J = R @ inertia_tensor_frd(alpha, vehicle) @ R.T
+        return np.array([J[0, 0] / A[0, 0], J[1, 1] / A[1, 1]])
+
+    for a in (0.5, 1.0, 1.3):
+        assert rate_gain_factors(a, vehicle, 0.0) == pytest.approx(tuple(ratio(a) / ratio(0.0)), rel=1e-9)
+    # the roll authority of the unfolded allocation falls as the arms close: the factor grows
+    ks = [rate_gain_factors(a, vehicle, 0.0)[0] for a in (0.6, 1.0, 1.3, math.pi / 2)]
     assert all(b > a for a, b in zip(ks, ks[1:]))
 
 

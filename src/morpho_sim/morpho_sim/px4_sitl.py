@@ -8,25 +8,47 @@ the wall clock). The node puts this on UDP like PX4 SITL's offboard link.
 What it emulates (from PX4-Autopilot's Commander, mavlink_receiver and mc_* modules;
 DESIGN.md section 5):
 
+* **Versions** -- ``px4_version`` '1.13' (default) is PX4 with the legacy mixer
+  (``SYS_CTRL_ALLOC`` = 0); '1.14' and '1.15' are PX4's rate controller and control
+  allocator as v1.14/v1.15 have them (:mod:`morpho_sim.px4_allocation`, from CA_*
+  parameters); they differ only in the version they report. '1.16' is the 1.15 model with
+  CA_* changes applied while armed (v1.16's ControlAllocator dropped that guard).
 * **Setpoints** -- ``SET_ACTUATOR_CONTROL_TARGET`` group 0 (``px4_version`` '1.13' only:
   removed in v1.14), ``SET_ATTITUDE_TARGET`` with type_mask attitude (bit 7 clear) or body
   rates (bit 7 set, roll and pitch rate bits clear), thrust 0..1 unless bit 6. Non-finite
   or mis-addressed setpoints are ignored. Any accepted setpoint is the offboard signal.
-* **Mixing** -- :class:`morpho_control.mixer.Px4Mixer`: PX4's quad-X mixer with the fixed
-  alpha = 0 geometry; the plant then produces the true wrench at the current alpha.
+  1.14+: thrust ignored (bit 6) means thrust 0 and yaw rate ignored (bit 2) holds the yaw
+  rate, as PX4's zero-initialised setpoints do; in attitude mode body_yaw_rate is the yaw
+  feed-forward.
+* **Mixing** -- 1.13: :class:`morpho_control.mixer.Px4Mixer`: PX4's quad-X mixer with the fixed
+  alpha = 0 geometry. 1.14+: :class:`morpho_sim.px4_allocation.ControlAllocator`: PX4's
+  effectiveness from CA_ROTOR*, pseudo-inverse, normalisation and sequential
+  desaturation; CA_* changes take effect only while disarmed (pending until disarm; unless
+  ``ca_apply_armed``). Motor output u in [0, 1] -> thrust T_min + u (T_max - T_min). The
+  plant then produces the true wrench at the current alpha.
 * **Rate/attitude loops** (``attitude``/``attitude_rates``, and the hold/land fallbacks) --
   PX4's structure: quaternion attitude P control with reduced-attitude (tilt first, yaw
-  weighted by K_yaw/K_roll) and rate limits, then a PID rate controller with D on the
-  measured rate, integrator limits and frozen integration while the mixer saturates,
-  output as normalised torque. Both run on the flight controller's IMU, i.e. in the FC
-  frame (yawed alpha/2 from the body): PX4 does not know the fold.
+  weighted by K_yaw/K_roll; 1.14+: MC_YAW_WEIGHT) and rate limits, then a PID rate
+  controller with D on the measured rate, integrator limits and frozen integration while
+  the mixer saturates (1.14+: PX4's rate_control.cpp with P, I, D times K, FF, i_factor and
+  the allocator's per-axis saturation flags), output as normalised torque. Both run on the
+  flight controller's IMU, i.e. in the FC frame (yawed alpha/2 from the body): PX4 does not
+  know the fold.
+* **Parameters** -- :mod:`morpho_sim.px4_params`: PX4's names, types and defaults; 1.14+ start
+  from config/px4/morphocopter_4_2.params; PARAM_REQUEST_LIST/READ and PARAM_SET as PX4
+  answers them; every module takes a change at most once a second (``param_interval_s``);
+  ``com_of_loss_t_s``/``land_speed_mps`` are mirrored into COM_OF_LOSS_T/MPC_LAND_SPEED.
+* **AUTOPILOT_VERSION** -- MAV_CMD_REQUEST_MESSAGE(148) and REQUEST_AUTOPILOT_CAPABILITIES:
+  the message, then ACCEPTED; PX4's version packing and capability bits per version.
+  REQUEST_MESSAGE for a message without a stream here: DENIED.
 * **Commands** -- COMMAND_ACK with PX4's results: DO_SET_MODE (param1 & 1, param2 = main,
   param3 = sub) ACCEPTED or TEMPORARILY_REJECTED (OFFBOARD without a setpoint newer than
   COM_OF_LOSS_T; manual modes: no RC in SITL); COMPONENT_ARM_DISARM ACCEPTED or
   TEMPORARILY_REJECTED (disarm in the air unless forced with 21196); NAV_LAND; DO_SET_ACTUATOR
   ACCEPTED (drives the fold servo from ``fold_actuator_set``, NaN = leave);
-  DO_SET_SERVO ACCEPTED on '1.13', UNSUPPORTED on '1.14'; SET_MESSAGE_INTERVAL; anything
-  else UNSUPPORTED. Commands for another system/component are not answered.
+  DO_SET_SERVO ACCEPTED on '1.13', UNSUPPORTED from '1.14'; SET_MESSAGE_INTERVAL;
+  REQUEST_MESSAGE; anything else UNSUPPORTED. Commands for another system/component are not
+  answered (PX4 answers FAILED).
 * **Failsafes** -- OFFBOARD with no setpoint for ``com_of_loss_t_s`` switches to
   ``offboard_loss_action`` (AUTO.LAND: descend at MPC_LAND_SPEED, then disarm COM_DISARM_LAND
   after touchdown; or AUTO.LOITER: hold the position). Armed on the ground without taking
@@ -58,13 +80,44 @@ from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
 from morpho_control.frames import R_to_quat_xyzw, quat_xyzw_to_R, rot_z  # noqa: E402
 from morpho_control.mixer import Px4Mixer  # noqa: E402
 
+from . import px4_allocation as _v115  # noqa: E402
 from .plant import Plant  # noqa: E402
+from .px4_params import ParamProtocol, ParamSubscription, store_for  # noqa: E402
 from .sensors import Imu  # noqa: E402
 
 __all__ = ["SitlConfig", "Px4Sitl", "RateControl", "AttitudeControl", "PositionHold",
-           "NAV_OFFBOARD", "NAV_LOITER", "NAV_LAND", "PX4_VERSIONS", "FAULT_CLOCKS"]
+           "NAV_OFFBOARD", "NAV_LOITER", "NAV_LAND", "PX4_VERSIONS", "FAULT_CLOCKS",
+           "FIRMWARE_VERSIONS", "CAPABILITIES", "flight_sw_version"]
 
-PX4_VERSIONS = ("1.13", "1.14")
+PX4_VERSIONS = ("1.13", "1.14", "1.15", "1.16")
+
+#: The release each ``px4_version`` reports in AUTOPILOT_VERSION.
+FIRMWARE_VERSIONS = {"1.13": (1, 13, 3), "1.14": (1, 14, 3), "1.15": (1, 15, 4), "1.16": (1, 16, 0)}
+
+_C = mavlink2
+#: MAV_PROTOCOL_CAPABILITY bits of Mavlink::send_autopilot_capabilities(). 1024 is
+#: MAV_PROTOCOL_CAPABILITY_SET_ACTUATOR_TARGET in the MAVLink PX4 v1.13/v1.14 were built with
+#: (RESERVED3 in today's common.xml): PX4 kept setting it in v1.14 after removing the message;
+#: main dropped it in July 2023, before v1.15. PARAM_ENCODE_BYTEWISE and FLIGHT_TERMINATION
+#: arrived after v1.13.
+_CAP_COMMON = (_C.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | _C.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+               | _C.MAV_PROTOCOL_CAPABILITY_MISSION_INT | _C.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+               | _C.MAV_PROTOCOL_CAPABILITY_FTP | _C.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+               | _C.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED | _C.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+               | _C.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE | _C.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY)
+_CAP_SET_ACTUATOR_TARGET = 1024
+_CAP_114_ON = _C.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE | _C.MAV_PROTOCOL_CAPABILITY_FLIGHT_TERMINATION
+CAPABILITIES = {"1.13": _CAP_COMMON | _CAP_SET_ACTUATOR_TARGET,
+                "1.14": _CAP_COMMON | _CAP_SET_ACTUATOR_TARGET | _CAP_114_ON,
+                "1.15": _CAP_COMMON | _CAP_114_ON,
+                "1.16": _CAP_COMMON | _CAP_114_ON}     # 1.16: not checked beyond v1.15's set
+
+
+def flight_sw_version(px4_version: str) -> int:
+    """PX4's packing (version.c): major << 24 | minor << 16 | patch << 8 | FIRMWARE_VERSION_TYPE."""
+    major, minor, patch = FIRMWARE_VERSIONS[px4_version]
+    return (major << 24) | (minor << 16) | (patch << 8) | mavlink2.FIRMWARE_VERSION_TYPE_OFFICIAL
+
 LOSS_ACTIONS = ("land", "hold")
 FAULT_CLOCKS = ("armed", "sim")
 
@@ -84,6 +137,7 @@ _ATT_MASK_THROTTLE_IGNORE = 64
 _ATT_MASK_ATTITUDE_IGNORE = 128
 _ATT_MASK_ROLL_RATE_IGNORE = 1
 _ATT_MASK_PITCH_RATE_IGNORE = 2
+_ATT_MASK_YAW_RATE_IGNORE = 4
 
 _STREAMS = {  # message id -> name
     mavlink2.MAVLINK_MSG_ID_HEARTBEAT: "HEARTBEAT",
@@ -121,6 +175,9 @@ class SitlConfig:
     battery_cells: int = 4
     battery_capacity_mah: float = 3300.0
     fault_clock: str = "armed"           # fault time 0: first arming ('armed') or t = 0 ('sim')
+    ca_apply_armed: bool = False         # 1.14/1.15: apply CA_* changes while armed (a modified PX4)
+    airframe_file: str = ""              # 1.14/1.15: .params to start from ('' = config/px4/morphocopter_4_2.params)
+    param_interval_s: float = 1.0        # PX4 modules take parameter_update at most this often (0 = at once)
 
     def __post_init__(self):
         if self.px4_version not in PX4_VERSIONS:
@@ -140,6 +197,8 @@ class SitlConfig:
             raise ValueError("fold PWM endpoints must differ")
         if self.fault_clock not in FAULT_CLOCKS:
             raise ValueError(f"fault_clock must be one of {FAULT_CLOCKS}, got {self.fault_clock!r}")
+        if not (math.isfinite(self.param_interval_s) and self.param_interval_s >= 0.0):
+            raise ValueError("param_interval_s must be >= 0")
 
 
 # --- PX4-like controllers ---------------------------------------------------------------------
@@ -276,6 +335,7 @@ class _Setpoint:
     t: float
     kind: str            # actuator | attitude | rates
     values: tuple
+    yawspeed: float = math.nan     # 1.14/1.15 attitude: body_yaw_rate as yaw_sp_move_rate
 
 
 class Px4Sitl:
@@ -295,12 +355,35 @@ class Px4Sitl:
                 plant.disturbances.append(faults)
         self.plant.reset(cfg.initial_pos_ned, cfg.initial_yaw_rad, cfg.initial_alpha_rad)
         self.imu = Imu(rate_hz=cfg.control_rate_hz, noise=cfg.sensor_noise, seed=seed + 1)
+        self.legacy = cfg.px4_version == "1.13"          # legacy mixer; else the control allocator
+        #: CA_* changes while armed: stock v1.14/v1.15 keep them pending until disarm; v1.16's
+        #: ControlAllocator dropped that guard (and ``ca_apply_armed`` models a modified PX4)
+        self.ca_apply_armed = cfg.ca_apply_armed or cfg.px4_version == "1.16"
         self.mixer = Px4Mixer(vehicle)
         self.hover_throttle = self.mixer.hover_throttle
-        self.rate_ctrl = RateControl()
-        self.att_ctrl = AttitudeControl()
+        self.com_of_loss_t_s = cfg.com_of_loss_t_s
+        self.land_speed_mps = cfg.land_speed_mps
+        self.params, self.param_notes = store_for(cfg.px4_version, vehicle, cfg.airframe_file,
+                                                  {"COM_OF_LOSS_T": cfg.com_of_loss_t_s,
+                                                   "MPC_LAND_SPEED": cfg.land_speed_mps})
+        self._param_subs = {m: ParamSubscription(self.params, cfg.param_interval_s)
+                            for m in ("nav", "rate", "att", "sensors", "alloc")}
+        if self.legacy:
+            self.rate_ctrl = RateControl()
+            self.att_ctrl = AttitudeControl()
+        else:
+            self.rate_ctrl = _v115.RateControl(self.params)
+            self.att_ctrl = _v115.AttitudeControl(self.params)
+            self.ang_vel = _v115.AngularVelocityFilter(cfg.control_rate_hz, self.params["IMU_GYRO_CUTOFF"],
+                                                       self.params["IMU_DGYRO_CUTOFF"])
+            self.allocator = _v115.ControlAllocator(self.params)
+            self.last_outputs = np.zeros(self.allocator.n)
+            self.ca_applied: list[tuple[float, bool]] = []     # (time, armed) of each geometry update
+            self._ca_status = None
+            self._thrust_map()
         self.pos_ctrl = PositionHold(vehicle.mass_kg, vehicle.gravity_mps2)
         self.enc = mavlink2.MAVLink(None, srcSystem=cfg.system_id, srcComponent=cfg.component_id)
+        self.param_protocol = ParamProtocol(self.params, self.enc, cfg.system_id, cfg.component_id)
         self.dt = 1.0 / cfg.control_rate_hz
         self.t = 0.0
         self.armed = False
@@ -330,6 +413,8 @@ class Px4Sitl:
         self._crash_reported = False
         from morpho_control.fold import FoldServo
         self._servo_range = FoldServo(vehicle).servo_max
+        if not self.legacy:
+            self.events.extend((0.0, note) for note in self.param_notes)
 
     # --- helpers --------------------------------------------------------------------------
     @property
@@ -343,7 +428,7 @@ class Px4Sitl:
     def offboard_signal(self) -> bool:
         """PX4's offboard availability: a setpoint newer than COM_OF_LOSS_T."""
         sp = self.setpoint
-        return sp is not None and self.t - sp.t < self.cfg.com_of_loss_t_s
+        return sp is not None and self.t - sp.t < self.com_of_loss_t_s
 
     def _event(self, text: str, severity: int = mavlink2.MAV_SEVERITY_INFO) -> None:
         self.events.append((self.t, text))
@@ -382,6 +467,8 @@ class Px4Sitl:
                 self._on_attitude_target(msg)
             elif mtype in ("COMMAND_LONG", "COMMAND_INT"):
                 self._on_command(msg)
+            elif mtype in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
+                self.out.extend(self.param_protocol.handle(msg))
             elif mtype.startswith("UNKNOWN"):
                 self.counts["unknown"] += 1
         except (AttributeError, TypeError, ValueError, IndexError):
@@ -411,11 +498,15 @@ class Px4Sitl:
                 self.counts["ignored_setpoints"] += 1
                 return
             self.setpoint = _Setpoint(self.t, "attitude", (quat_xyzw_to_R([x, y, z, w]), thrust))
+            if not self.legacy and not mask & _ATT_MASK_YAW_RATE_IGNORE and math.isfinite(m.body_yaw_rate):
+                self.setpoint.yawspeed = float(m.body_yaw_rate)
         elif not mask & (_ATT_MASK_ROLL_RATE_IGNORE | _ATT_MASK_PITCH_RATE_IGNORE):
             rates = np.array([m.body_roll_rate, m.body_pitch_rate, m.body_yaw_rate], dtype=float)
             if not np.all(np.isfinite(rates)) or (thrust is not None and not math.isfinite(thrust)):
                 self.counts["ignored_setpoints"] += 1
                 return
+            if not self.legacy and mask & _ATT_MASK_YAW_RATE_IGNORE:
+                rates[2] = math.nan                      # mc_rate_control holds the current yaw rate
             self.setpoint = _Setpoint(self.t, "rates", (rates, thrust))
         else:
             self.counts["ignored_setpoints"] += 1
@@ -423,10 +514,13 @@ class Px4Sitl:
         self.counts["setpoints"] += 1
 
     def _on_command(self, m) -> None:
-        if not self._for_me(m.target_system, m.target_component):
+        cmd = int(m.command)
+        if cmd == mavlink2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:   # PX4 ignores its target component
+            if m.target_system not in (0, self.cfg.system_id):
+                return
+        elif not self._for_me(m.target_system, m.target_component):
             return
         self.counts["commands"] += 1
-        cmd = int(m.command)
         if m.get_type() == "COMMAND_INT":
             p = [float(v) for v in (m.param1, m.param2, m.param3, m.param4, m.x, m.y, m.z)]
         else:
@@ -454,6 +548,10 @@ class Px4Sitl:
                 self._ack(m, cmd, MAV_RESULT_ACCEPTED)
         elif cmd == mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL:
             self._ack(m, cmd, self._set_interval(p))
+        elif cmd == mavlink2.MAV_CMD_REQUEST_MESSAGE:
+            self._ack(m, cmd, self._request_message(_lround(p[0])))
+        elif cmd == mavlink2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+            self._ack(m, cmd, self._request_message(mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION))
         else:
             self._ack(m, cmd, MAV_RESULT_UNSUPPORTED)
 
@@ -522,6 +620,27 @@ class Px4Sitl:
         self._next_due[msg_id] = self.t
         return MAV_RESULT_ACCEPTED
 
+    def _request_message(self, msg_id) -> int:
+        """MavlinkReceiver::handle_request_message_command: the message (queued before the ACK)
+        and ACCEPTED, or DENIED when there is no such stream or nothing to send yet."""
+        if msg_id == mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            self.out.append(self.autopilot_version())
+            return MAV_RESULT_ACCEPTED
+        if msg_id in self._intervals and (self.last_imu is not None or msg_id not in (
+                mavlink2.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, mavlink2.MAVLINK_MSG_ID_HIGHRES_IMU)):
+            self.out.append(self._telemetry_message(msg_id))
+            return MAV_RESULT_ACCEPTED
+        return MAV_RESULT_DENIED
+
+    def autopilot_version(self):
+        """AUTOPILOT_VERSION as Mavlink::send_autopilot_capabilities() fills it (SITL: no board ids)."""
+        c = self.cfg
+        sw = flight_sw_version(c.px4_version)
+        uid2 = [0] * 18
+        uid2[0] = (c.system_id - 1) & 0xFF                  # SITL: + sysid - 1
+        return self.enc.autopilot_version_encode(CAPABILITIES[c.px4_version], sw, sw, 0, 0, [0] * 8, [0] * 8,
+                                                 [0] * 8, 0, 0, c.system_id - 1, uid2)
+
     def _servo_from_value(self, v: float) -> float:
         c = self.cfg
         s = (v - c.fold_value_at_alpha_min) / (c.fold_value_at_alpha_max - c.fold_value_at_alpha_min)
@@ -561,17 +680,21 @@ class Px4Sitl:
         pl = self.plant
         imu = self.imu.sample(self.t, pl.R_fc, pl.omega_fc, pl.specific_force_fc())
         self.last_imu = imu
+        self._apply_params()
         # failsafe: OFFBOARD without signal
         if self.nav == NAV_OFFBOARD and not self.offboard_signal():
             action = NAV_LAND if self.cfg.offboard_loss_action == "land" else NAV_LOITER
             self.failsafe = True
             self._event(f"Failsafe: no offboard signal, {_NAV_NAMES[action]}", mavlink2.MAV_SEVERITY_WARNING)
             self._set_nav(action, "offboard signal lost")
-        controls = np.zeros(4)
-        if self.armed:
-            controls = self._controls(imu, dt)
-        self.last_controls = controls
-        cmd = self.mixer.mix(controls) if self.armed else np.zeros(4)
+        if self.legacy:
+            controls = np.zeros(4)
+            if self.armed:
+                controls = self._controls(imu, dt)
+            self.last_controls = controls
+            cmd = self.mixer.mix(controls) if self.armed else np.zeros(4)
+        else:
+            cmd = self._control_v115(imu, dt)
         servo = self.servo_cmd_rad
         self.servo_cmd_rad = None
         pl.step(cmd, None, dt, servo_cmd_rad=servo)
@@ -620,12 +743,122 @@ class Px4Sitl:
             return np.zeros(4)                                     # armed on the ground: idle
         if self.nav == NAV_LAND and self.plant.on_ground:
             return np.zeros(4)
-        vz = self.cfg.land_speed_mps if self.nav == NAV_LAND else None
+        vz = self.land_speed_mps if self.nav == NAV_LAND else None
         R_sp, thrust_n = self.pos_ctrl.update(dt, s.pos_ned, s.vel_ned, self.hold_pos, self.hold_yaw, vz)
         rate_sp = self.att_ctrl.update(imu.R_fc, R_sp)
         torque = self.rate_ctrl.update(rate_sp, imu.gyro_frd, dt, landed, sat)
         thr = float(self.mixer.normalize(thrust_n, np.zeros(3))[3])
         return np.array([*torque, thr])
+
+    # --- parameters ------------------------------------------------------------------------------
+    def _apply_params(self) -> None:
+        """Each modelled PX4 module takes a parameter_update on its own 1 s interval subscription;
+        the control allocator only while disarmed (unless ``ca_apply_armed``)."""
+        t, p, subs = self.t, self.params, self._param_subs
+        if subs["nav"].poll(t):
+            self.com_of_loss_t_s = float(p["COM_OF_LOSS_T"])
+            self.land_speed_mps = float(p["MPC_LAND_SPEED"])
+        if self.legacy:
+            if subs["rate"].poll(t):
+                rc = self.rate_ctrl
+                k = np.array([p["MC_ROLLRATE_K"], p["MC_PITCHRATE_K"], p["MC_YAWRATE_K"]], dtype=float)
+                rc.kp = k * np.array([p["MC_ROLLRATE_P"], p["MC_PITCHRATE_P"], p["MC_YAWRATE_P"]], dtype=float)
+                rc.ki = k * np.array([p["MC_ROLLRATE_I"], p["MC_PITCHRATE_I"], p["MC_YAWRATE_I"]], dtype=float)
+                rc.kd = k * np.array([p["MC_ROLLRATE_D"], p["MC_PITCHRATE_D"], p["MC_YAWRATE_D"]], dtype=float)
+                rc.int_lim = np.array([p["MC_RR_INT_LIM"], p["MC_PR_INT_LIM"], p["MC_YR_INT_LIM"]], dtype=float)
+            if subs["att"].poll(t):
+                ac = self.att_ctrl
+                ac.kp = np.array([p["MC_ROLL_P"], p["MC_PITCH_P"], p["MC_YAW_P"]], dtype=float)
+                ac.rate_max = np.radians([p["MC_ROLLRATE_MAX"], p["MC_PITCHRATE_MAX"], p["MC_YAWRATE_MAX"]])
+                ac.yaw_w = float(np.clip(ac.kp[2] / ac.kp[0], 0.0, 1.0)) if ac.kp[0] != 0 else 0.0
+            return
+        if subs["rate"].poll(t):
+            self.rate_ctrl.configure(p)
+        if subs["att"].poll(t):
+            self.att_ctrl.configure(p)
+        if subs["sensors"].poll(t):
+            self.ang_vel.configure(p)
+        if (not self.armed or self.ca_apply_armed) and subs["alloc"].poll(t):
+            self.allocator.configure(p)
+            self._thrust_map()
+            self.ca_applied.append((t, self.armed))
+            self.events.append((t, f"control allocator: parameters applied ({self.allocator.n} rotors"
+                                   f"{', armed' if self.armed else ''})"))
+
+    @property
+    def ca_pending(self) -> bool:
+        """1.14/1.15: a parameter change the control allocator has not taken yet (armed: until disarm)."""
+        return not self.legacy and self._param_subs["alloc"].store.generation != self._param_subs["alloc"]._seen
+
+    # --- 1.14 / 1.15: rate controller + control allocator ---------------------------------------------
+    def _thrust_map(self) -> None:
+        """Collective thrust [N] = idle + gain * thrust command, for the allocator's current geometry,
+        at alpha = 0 (what the hold/land fallbacks' thrust in newtons maps to); and the hover command."""
+        from morpho_model.geometry import effectiveness_matrix
+
+        v = self.vehicle
+        n = min(self.allocator.n, 4)
+        up = effectiveness_matrix(0.0, v)[0]
+        span = v.rotors.thrust_max_n - v.rotors.thrust_min_n
+        col = np.zeros(4)
+        col[:n] = -self.allocator.mix[:n, 5]
+        self._thrust_idle_n = float(up[:n].sum() * v.rotors.thrust_min_n)
+        self._thrust_gain_n = float(up @ col * span)
+        if self._thrust_gain_n > 1e-9:
+            self.hover_throttle = (v.weight_n - self._thrust_idle_n) / self._thrust_gain_n
+
+    def _thrust_command(self, thrust_n: float) -> float:
+        g = self._thrust_gain_n
+        return min(1.0, max(0.0, (thrust_n - self._thrust_idle_n) / g)) if g > 1e-9 else 0.0
+
+    def _control_v115(self, imu, dt: float) -> np.ndarray:
+        """One gyro cycle of sensors -> mc_att_control -> mc_rate_control -> control_allocator;
+        returns the rotor thrust commands [N]."""
+        rate, accel = self.ang_vel.update(imu.gyro_frd, dt)
+        rc, alloc = self.rate_ctrl, self.allocator
+        if self._ca_status is not None:                  # the allocator's status from the last cycle
+            rc.set_saturation(*self._ca_status)
+            self._ca_status = None
+        if not self.armed:
+            rc.reset_integral()
+            rc.yaw_lpf.reset(0.0)
+            self.last_controls = np.zeros(4)
+            self.last_outputs = np.zeros(alloc.n)
+            return np.zeros(4)
+        torque, collective = self._setpoints_v115(imu, rate, accel, dt)
+        self.last_controls = np.array([*torque, collective])
+        u = alloc.allocate([torque[0], torque[1], torque[2], 0.0, 0.0, -collective])
+        self._ca_status = alloc.status(self.t)
+        self.last_outputs = u.copy()
+        v = self.vehicle
+        cmd = np.zeros(4)
+        k = min(alloc.n, 4)
+        cmd[:k] = v.rotors.thrust_min_n + u[:k] * (v.rotors.thrust_max_n - v.rotors.thrust_min_n)
+        return cmd
+
+    def _setpoints_v115(self, imu, rate, accel, dt: float):
+        """(torque setpoint, collective thrust 0..1) for the current mode."""
+        landed = self._landed()
+        rc, ac = self.rate_ctrl, self.att_ctrl
+        q = _v115.quat_from_R(imu.R_fc)
+        if self.nav == NAV_OFFBOARD and self.setpoint is not None:
+            sp = self.setpoint
+            if sp.kind == "attitude":
+                R_sp, thrust = sp.values
+                rate_sp = ac.update(q, _v115.quat_from_R(R_sp), sp.yawspeed)
+            else:
+                rate_sp, thrust = sp.values
+            thrust = 0.0 if thrust is None else float(thrust)   # PX4: zero-initialised setpoint
+            return rc.update(rate, rate_sp, accel, dt, landed), thrust
+        s = self.plant.state
+        if self.hold_pos is None:
+            self.hold_pos, self.hold_yaw = s.pos_ned.copy(), _yaw(self.plant.R_fc)
+        if (self.nav == NAV_LOITER and not self.took_off) or (self.nav == NAV_LAND and self.plant.on_ground):
+            return np.zeros(3), 0.0
+        vz = self.land_speed_mps if self.nav == NAV_LAND else None
+        R_sp, thrust_n = self.pos_ctrl.update(dt, s.pos_ned, s.vel_ned, self.hold_pos, self.hold_yaw, vz)
+        rate_sp = ac.update(q, _v115.quat_from_R(R_sp))
+        return rc.update(rate, rate_sp, accel, dt, landed), self._thrust_command(thrust_n)
 
     def _land_detector(self) -> None:
         if not self.armed:

@@ -12,6 +12,11 @@ Thin shell over :class:`morpho_sim.px4_sitl.Px4Sitl` (simulated PX4 flying the p
 * ``/clock``: the simulated time, at ``clock_rate_hz`` (only the nodes' watchdog timers run
   on it; the control loops take their time from the samples' stamps). ``/mocap/pose`` is
   stamped in simulated time, so every other node runs with ``use_sim_time:=true``.
+* ``clock`` 'wall' instead (rehearsing the bench path, ``morpho run --bench``, whose nodes run
+  on the wall clock and stamp on arrival): the simulation runs free at real time (speed 1,
+  no lockstep), ``/mocap/pose`` and the status are stamped with the ROS system clock (the
+  pose with its capture time: now minus its latency) and no ``/clock`` is published.
+  MAVLink time fields stay PX4's boot time (seconds since the node started), as on a real FC.
 * lockstep with the stack (:mod:`morpho_sim.lockstep`, like PX4 SITL with Gazebo): once
   the stack answers samples (setpoints carrying the sample's time; px4_bridge does so with
   ``imu_stamp`` fcu, the default under use_sim_time), physics advances only after the
@@ -56,6 +61,8 @@ from .faults import FaultInjector, FaultSchedule, load_fault_file, parse_fault_s
 from .lockstep import Lockstep, Pace
 from .mavlink_link import UdpMavlinkLink, mavlink2
 from .px4_sitl import FAULT_CLOCKS, LOSS_ACTIONS, PX4_VERSIONS, Px4Sitl, SitlConfig
+
+CLOCK_MODES = ("sim", "wall")
 from .sensors import Mocap
 
 
@@ -81,8 +88,17 @@ class SimNode(Node):
                 system_id=declare(self, "system_id", d.system_id, "PX4's MAVLink system id", lo=1, hi=255),
                 component_id=declare(self, "component_id", d.component_id, "PX4's component id", lo=1, hi=255),
                 px4_version=declare(self, "px4_version", d.px4_version,
-                                    "1.13: SET_ACTUATOR_CONTROL_TARGET and DO_SET_SERVO honoured; "
-                                    "1.14: both gone (as in PX4)", choices=PX4_VERSIONS),
+                                    "1.13: legacy mixer, SET_ACTUATOR_CONTROL_TARGET and DO_SET_SERVO honoured; "
+                                    "1.14, 1.15: PX4's rate controller and control allocator (CA_* parameters), "
+                                    "both commands gone (as in PX4); they differ in the version they report; "
+                                    "1.16: as 1.15, CA_* also applied while armed",
+                                    choices=PX4_VERSIONS),
+                ca_apply_armed=declare(self, "ca_apply_armed", d.ca_apply_armed,
+                                       "1.14/1.15: apply CA_* geometry changes while armed (a modified PX4; "
+                                       "stock PX4 keeps them pending until disarm)"),
+                airframe_file=declare(self, "px4_params_file", d.airframe_file,
+                                      "1.14/1.15: QGroundControl .params file PX4 starts from "
+                                      "('' = config/px4/morphocopter_4_2.params)"),
                 com_of_loss_t_s=declare(self, "com_of_loss_t_s", d.com_of_loss_t_s,
                                         "COM_OF_LOSS_T: offboard signal timeout [s]", lo=0.1, hi=60.0),
                 offboard_loss_action=declare(self, "offboard_loss_action", d.offboard_loss_action,
@@ -150,15 +166,26 @@ class SimNode(Node):
                                  lo=0.01, hi=5.0)
         self.clock_period_s = 1.0 / declare(self, "clock_rate_hz", 50.0, "/clock rate in simulated time [Hz] "
                                             "(the nodes' watchdog timers run on it)", lo=10.0, hi=1000.0)
+        self.clock_mode = declare(self, "clock", "sim", "sim: publish /clock, lockstep, stamps in simulated time; "
+                                  "wall: free-running at real time, stamps from the system clock, no /clock "
+                                  "(the bench path)", choices=CLOCK_MODES)
         use_lockstep = declare(self, "lockstep", True, "step physics only once the stack answered the previous "
                                "sample (bounded by lockstep_timeout_s)")
+        if self.clock_mode == "wall":
+            if use_lockstep or self.speed != 1.0:
+                self.get_logger().info("clock wall: running at real time (speed 1), lockstep off")
+            use_lockstep = False                       # the bench stack stamps on arrival: nothing to match
+            self.speed = 1.0
         self.lockstep = Lockstep(declare(self, "lockstep_timeout_s", 1.0, "longest wall-clock wait for the "
                                          "stack's answer before stepping anyway (counted) [s]", lo=0.01, hi=10.0))
         self.lockstep_on = use_lockstep
         self.stats_file = declare(self, "stats_file", "", "write the run's figures (real-time factor, lockstep, "
                                   "latencies) as JSON here when the node stops ('' = no file)")
 
-        self.sitl = Px4Sitl(vehicle, cfg, seed=seed, faults=self.faults)
+        try:
+            self.sitl = Px4Sitl(vehicle, cfg, seed=seed, faults=self.faults)
+        except (FileNotFoundError, ValueError) as exc:    # the airframe .params file
+            raise ParameterError(self.get_name(), "px4_params_file", cfg.airframe_file, str(exc)) from None
         impair = None
         if any(f.kind in ("mavlink_loss", "mavlink_cut") for f in self.faults.schedule):
             impair = lambda direction: self.faults.drop_packet(self.sitl.t, direction)  # noqa: E731
@@ -167,7 +194,8 @@ class SimNode(Node):
                                        impair=impair)
         except OSError as exc:
             raise ParameterError(self.get_name(), "listen_port", listen_port, f"cannot bind UDP: {exc}") from None
-        self.clock_pub = self.create_publisher(Clock, "/clock", qos_for("/clock"))
+        self.clock_pub = (self.create_publisher(Clock, "/clock", qos_for("/clock"))
+                          if self.clock_mode == "sim" else None)
         self.pose_pub = self.create_publisher(PoseStamped, mocap_topic, qos_for("/mocap/pose"))
         self.status_pub = self.create_publisher(DiagnosticArray, "/morpho/sim/status", qos_for("/morpho/sim/status"))
         self.pace = Pace(self.speed, self.max_lag_s, time.monotonic())
@@ -177,7 +205,7 @@ class SimNode(Node):
         self._armed_at: tuple[float, float] | None = None      # (wall, sim) at the first arming
         self.get_logger().info(f"simulated PX4 {cfg.px4_version}: UDP {host}:{listen_port} -> {remote_port}, "
                                f"speed {self.speed} (upper bound), lockstep {'on' if use_lockstep else 'off'}, "
-                               f"mocap {mocap_topic} ({self.convention})")
+                               f"mocap {mocap_topic} ({self.convention}), clock {self.clock_mode}")
 
     def _declare_faults(self, seed: int) -> FaultInjector:
         fault_file = declare(self, "fault_file", "", "fault file to inject ('' = none; see morpho_sim.faults)")
@@ -239,13 +267,14 @@ class SimNode(Node):
         sitl.step(1)
         if self.mocap.due(sitl.t):
             self.mocap.measure(sitl.t, pl.pivot_pos_ned, pl.R_fc)
-        if sitl.t + 1e-9 >= self._next_clock_t:     # the clock first: nodes then see the samples' time
-            self.clock_pub.publish(Clock(clock=convert.sec_to_stamp(sitl.t)))
-            self._next_clock_t = max(self._next_clock_t + self.clock_period_s, sitl.t)
+        if self.clock_pub is not None and sitl.t + 1e-9 >= self._next_clock_t:
+            self.clock_pub.publish(Clock(clock=convert.sec_to_stamp(sitl.t)))   # the clock first: nodes
+            self._next_clock_t = max(self._next_clock_t + self.clock_period_s, sitl.t)  # then see the samples' time
         for s in self.mocap.poll(sitl.t):
             pos = frames.position_from_ned(s.pos_ned, self.convention)
             q = frames.quat_from_ned_frd(s.quat_xyzw, self.convention)
-            self.pose_pub.publish(convert.pose_to_msg(s.stamp_s, pos, q, self.mocap_frame))
+            stamp = s.stamp_s if self.clock_pub is not None else self.wall_now() - (sitl.t - s.stamp_s)
+            self.pose_pub.publish(convert.pose_to_msg(stamp, pos, q, self.mocap_frame))
             self.lockstep.sent("mocap", int(round(s.stamp_s * 1e3)), time.monotonic())
         out = sitl.drain()
         if out:
@@ -276,9 +305,16 @@ class SimNode(Node):
     def _housekeeping(self, executor, now: float) -> None:
         executor.spin_once(timeout_sec=0.0)            # parameter services
         for text in self.lockstep.events:
-            self.get_logger().warn(text) if "timeout" in text else self.get_logger().info(text)
+            if "timeout" in text:
+                self.get_logger().warn(text)
+            else:
+                self.get_logger().info(text)
         self.lockstep.events.clear()
         self.publish_status()
+
+    def wall_now(self) -> float:
+        """The ROS system clock [s] (the node refuses use_sim_time, so this is the wall clock)."""
+        return self.get_clock().now().nanoseconds * 1e-9
 
     def figures(self) -> dict:
         """Real-time factor, lockstep state and latencies, crash: the run's figures."""
@@ -306,7 +342,9 @@ class SimNode(Node):
                   "lockstep": lock if isinstance(lock, str) else lock["engaged"],
                   "lockstep_timeouts": 0 if isinstance(lock, str) else lock["timeouts"],
                   "armed": str(self.sitl.armed).lower(), "mode": self.sitl.mode_name}
-        self.status_pub.publish(status_msg(f["t_sim_s"], "sim", level, text, values))
+        stamp = f["t_sim_s"] if self.clock_pub is not None else self.wall_now()
+        values["clock"] = self.clock_mode
+        self.status_pub.publish(status_msg(stamp, "sim", level, text, values))
 
     def on_shutdown(self) -> None:
         try:

@@ -157,10 +157,14 @@ def test_downlink_loss_stops_the_stream_and_px4_lands():
 
 
 def test_actuator_control_is_refused_by_px4_114():
+    # the bridge reads AUTOPILOT_VERSION at link-up and refuses the mode itself: nothing
+    # of it reaches PX4 (which would ignore SET_ACTUATOR_CONTROL_TARGET and refuse OFFBOARD)
     L = Loop("actuator_control", SitlConfig(px4_version="1.14"), command_retries=1, ack_timeout_s=0.2)
-    L.run(0.3)
+    L.run(0.5)
+    assert L.core.fatal and "SET_ACTUATOR_CONTROL_TARGET was removed in PX4 v1.14" in L.core.fatal
     L.request("offboard")
     L.run(2.5)
     r = L.answers["offboard"]
-    assert not r.success and "TEMPORARILY_REJECTED" in r.message
+    assert not r.success
+    assert not [typ for _, typ, _ in L.sent if typ == "SET_ACTUATOR_CONTROL_TARGET"]
     assert L.sitl.nav != NAV_OFFBOARD

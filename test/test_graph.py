@@ -64,6 +64,34 @@ def test_hover_with_fold_and_unfold(tmp_path):
     assert (out / "bag" / "metadata.yaml").is_file() and (out / "summary.txt").is_file()
 
 
+def test_rates_scheduled_on_px4_v115_keeps_px4s_gains_on_the_fold(tmp_path):
+    """The hover with a fold to pi/2 through every node against the simulated PX4 v1.15: the
+    bridge picks rates_scheduled itself, PX4's MC_ROLLRATE_K follows the fold (the alpha = 0
+    geometry stays: v1.15 applies CA_* only disarmed), and PX4 gets its values back at disarm."""
+    from morpho_bringup.flight_data import load_flight
+
+    out = tmp_path / "run"
+    r = run_morpho(["run", "--mission", str(REPO / "test/missions/hover_fold.yaml"), "--out", str(out),
+                    "--px4-version", "1.15", "--speed", GRAPH_SPEED, "--quiet", "--no-plots"], timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["mission"]["completed"] and m["setpoint_mode"] == "rates_scheduled"
+    tr = m["tracking"]
+    assert tr["samples"] > 500
+    assert tr["rmse_xy_m"] < 0.06 and tr["rmse_z_m"] < 0.06 and tr["max_err_m"] < 0.35   # as actuator_control's
+    bridge = (out / "logs" / "px4_bridge.log").read_text()
+    assert "PX4 1.15.4" in bridge and "flying rates_scheduled (auto)" in bridge
+    assert "disarmed: restoring PX4's original parameters" in bridge
+    px4 = [v for _, topic, v in load_flight(out / "bag").status if topic == "/morpho/px4/status" and "k_roll" in v]
+    armed = [v for v in px4 if v["armed"] == "true"]
+    folded = [v for v in armed if float(v["fold_alpha_est_rad"]) > 1.5]
+    assert folded, "no status while folded"
+    # at pi/2 on the alpha = 0 geometry eq. (25)'s roll factor is 9.1, clipped to k_factor_max 4
+    assert all(float(v["k_roll"]) == pytest.approx(4.0) for v in folded[3:])
+    assert any(v["param_sync"] == "in sync" for v in folded) and all(v["geometry_schedule"] == "prearm" for v in px4)
+    assert all(float(v["geometry_alpha_rad"]) == 0.0 for v in armed)
+
+
 def test_main_job_flies_the_gap_course(tmp_path):
     out = tmp_path / "gap"
     r = run_morpho(["run", "--out", str(out), "--speed", GRAPH_SPEED, "--quiet"], timeout=500)

@@ -99,7 +99,17 @@ class Operator:
         from diagnostic_msgs.msg import DiagnosticArray
 
         self.node.create_subscription(DiagnosticArray, "/morpho/px4/status", self._status, 10)
+        from sensor_msgs.msg import Imu
+
+        from morpho_msgs_py.qos import qos_for
+
+        self.imu_rx = time.monotonic()
+        self.node.create_subscription(Imu, "/morpho/imu", self._imu, qos_for("/morpho/imu"))
         self.calls = []
+        self.procs = []
+
+    def _imu(self, msg):
+        self.imu_rx = time.monotonic()
 
     def _status(self, msg):
         for st in msg.status:
@@ -116,6 +126,9 @@ class Operator:
             self.rclpy.spin_once(self.node, timeout_sec=0.05)
             if cond():
                 return
+            for name, proc in self.procs:
+                if proc.poll() is not None:
+                    raise AssertionError(f"{name} exited ({proc.returncode}) while waiting for {what}")
         raise AssertionError(f"timed out waiting for {what} (px4 status {self.px4})")
 
     def call(self, kind, timeout=30.0):
@@ -140,7 +153,7 @@ def rehearse(tmp_path, version, mode_args=(), expect_code=0, operator=True):
     px4_port = free_port()
     relay = Relay(px4_port)
     sim = subprocess.Popen([sys.executable, "-m", "morpho_sim.sim_node", "--ros-args",
-                            "-p", "clock:=wall", "-p", f"px4_version:={version}",
+                            "-p", "clock:=wall", "-p", f"px4_version:='{version}'",
                             "-p", f"listen_port:={px4_port}", "-p", f"remote_port:={relay.from_px4}"],
                            cwd=REPO, env=env, stdout=open(tmp_path / "sim.log", "wb"), stderr=subprocess.STDOUT,
                            start_new_session=True)
@@ -150,13 +163,21 @@ def rehearse(tmp_path, version, mode_args=(), expect_code=0, operator=True):
                                      *mode_args],
                            cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                            start_new_session=True)
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(iter(run.stdout.readline, "")), daemon=True)
+    reader.start()
     os.environ["ROS_DOMAIN_ID"], saved = env["ROS_DOMAIN_ID"], os.environ["ROS_DOMAIN_ID"]
     op = None
     try:
         if operator:
             op = Operator()
+            op.procs = [("the simulated PX4 (sim.log)", sim), ("morpho run", run)]
+            op.runner_lines = lines
             script(op, relay, run)
-        stdout, _ = run.communicate(timeout=300)
+        run.wait(timeout=300)
+        reader.join(timeout=10)
+        stdout = "".join(lines)
+        (tmp_path / "run.stdout").write_text(stdout)
     finally:
         os.environ["ROS_DOMAIN_ID"] = saved
         if op is not None:
@@ -177,12 +198,18 @@ def script(op, relay, run):
     # unlucky orders first, while the stack comes up
     op.wait_for(lambda: op.px4.get("link") == "up", 90.0, "the MAVLink link")
     op.call("offboard")                        # maybe before the setpoint stream: answered either way
+    # the runner supervises from here on (its nodes are up, it has seen the link)
+    op.wait_for(lambda: any("MAVLink heartbeat seen" in line for line in op.runner_lines), 90.0,
+                "the runner to see the link")
     op.call("land")                            # on the ground, disarmed
     op.call("disarm")                          # already disarmed
     relay.cut = True                           # the link goes between two calls
     op.wait_for(lambda: op.px4.get("link") == "lost", 15.0, "the bridge to see the link lost")
     r = op.call("arm")
     assert not r.success, r.message
+    # keep it cut until the IMU has been silent for 3 s: past the runner's 2 s silence rule,
+    # which must wait for the link on the ground instead of ending the session
+    op.wait_for(lambda: time.monotonic() - op.imu_rx > 3.0, 15.0, "3 s without IMU")
     relay.cut = False
     op.wait_for(lambda: op.px4.get("link") == "up", 15.0, "the link back")
     op.wait_for(lambda: op.px4.get("streaming") == "true", 30.0, "the setpoint stream")

@@ -119,13 +119,13 @@ class Process:
         return self.proc.poll() is None
 
     def error_line(self) -> str:
-        """The node's last ERROR or FATAL line (a refused configuration names itself there)."""
+        """The node's first ERROR or FATAL line (the refusal; what follows is the shutdown)."""
         try:
             lines = self.log_path.read_text(errors="replace").splitlines()
         except OSError:
             return "(no log)"
         bad = [l for l in lines if "[ERROR]" in l or "[FATAL]" in l]
-        return bad[-1].split("]: ", 1)[-1].strip() if bad else (lines[-1] if lines else "(empty log)")
+        return bad[0].split("]: ", 1)[-1].strip() if bad else (lines[-1] if lines else "(empty log)")
 
     def tail(self, n: int = 15) -> str:
         try:
@@ -449,6 +449,9 @@ class Runner:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             self.spin(0.05)
+            if not p.alive() and p.proc.returncode == EXIT_BAD_INPUT:
+                raise RunFailure(f"node '{p.spec.name}' refused its configuration: {p.error_line()}",
+                                 code=EXIT_BAD_INPUT)
             if not p.alive():
                 raise RunFailure(f"node '{p.spec.name}' exited during start-up (code {p.proc.returncode}); "
                                  f"last lines of {p.log_path}:\n{p.tail()}")

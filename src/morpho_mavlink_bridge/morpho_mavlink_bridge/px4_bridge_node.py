@@ -507,13 +507,20 @@ class Px4BridgeNode(Node):
     def on_periodic(self) -> None:
         """Each periodic task whose time has come (average rates exact, jitter below one
         timer period)."""
+        if not self.context.ok():                 # shutting down: the clock is gone
+            return
         t = self.now_s()
         with self.lock:
             for task in self._periodic:
                 period, due, fn = task
                 if t >= due - 1e-3:            # a tick on time by the 50 Hz /clock, not a hair early
                     task[1] = t + period if t - due > period else due + period
-                    fn()
+                    try:
+                        fn()
+                    except Exception:  # noqa: BLE001 - publishing after the context went down
+                        if self.context.ok():
+                            raise
+                        return
 
     def on_tick(self) -> None:
         self._send(self.core.tick(self.now_s()))

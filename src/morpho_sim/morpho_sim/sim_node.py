@@ -61,9 +61,9 @@ from .faults import FaultInjector, FaultSchedule, load_fault_file, parse_fault_s
 from .lockstep import Lockstep, Pace
 from .mavlink_link import UdpMavlinkLink, mavlink2
 from .px4_sitl import FAULT_CLOCKS, LOSS_ACTIONS, PX4_VERSIONS, Px4Sitl, SitlConfig
+from .sensors import Mocap
 
 CLOCK_MODES = ("sim", "wall")
-from .sensors import Mocap
 
 
 class SimNode(Node):

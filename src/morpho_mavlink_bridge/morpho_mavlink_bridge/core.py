@@ -192,6 +192,8 @@ class BridgeCore:
     # --- ROS-side inputs ------------------------------------------------------------------------
     def on_wrench(self, t: float, stamp_t: float, thrust_n: float, torque_frd) -> list | None:
         """A wrench setpoint received at ``t``: the messages to send now (None: rejected or stale)."""
+        if self.mode is not None and self.mode != "actuator_control":
+            return []                                   # not this mode's input ('auto' took both)
         tq = np.asarray(torque_frd, dtype=float).reshape(-1)
         if tq.shape != (3,) or not (np.all(np.isfinite(tq)) and math.isfinite(thrust_n)):
             self.counts["rejected_setpoints"] += 1
@@ -204,6 +206,8 @@ class BridgeCore:
 
     def on_attitude_setpoint(self, t: float, stamp_t: float, R_des: np.ndarray, f_over_m_ned) -> list | None:
         """An attitude setpoint received at ``t``: the messages to send now (None: rejected or stale)."""
+        if self.mode is not None and self.mode not in ATTITUDE_INPUT_MODES:
+            return []
         R = np.asarray(R_des, dtype=float)
         f = np.asarray(f_over_m_ned, dtype=float).reshape(-1)
         if R.shape != (3, 3) or f.shape != (3,) or not (np.all(np.isfinite(R)) and np.all(np.isfinite(f))):

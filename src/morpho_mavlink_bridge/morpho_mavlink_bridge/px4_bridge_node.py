@@ -263,12 +263,14 @@ class Px4BridgeNode(Node):
         self.status_pub = self.create_publisher(DiagnosticArray, "/morpho/px4/status", qos_for("/morpho/px4/status"))
         self.fold_pub = self.create_publisher(JointState, "/morpho/fold/state", qos_for("/morpho/fold/state"))
         # 'auto' takes both until AUTOPILOT_VERSION has chosen (the core ignores the other)
+        self._setpoint_subs = {}
         if cfg.setpoint_mode in ("actuator_control", "auto"):
-            self.create_subscription(WrenchStamped, "/morpho/wrench/setpoint", self.on_wrench,
-                                     qos_for("/morpho/wrench/setpoint"))
+            self._setpoint_subs["wrench"] = self.create_subscription(
+                WrenchStamped, "/morpho/wrench/setpoint", self.on_wrench, qos_for("/morpho/wrench/setpoint"))
         if cfg.setpoint_mode in ATTITUDE_INPUT_MODES + ("auto",):
-            self.create_subscription(MultiDOFJointTrajectory, "/morpho/attitude/setpoint", self.on_attitude,
-                                     qos_for("/morpho/attitude/setpoint"))
+            self._setpoint_subs["attitude"] = self.create_subscription(
+                MultiDOFJointTrajectory, "/morpho/attitude/setpoint", self.on_attitude,
+                qos_for("/morpho/attitude/setpoint"))
         self.create_subscription(JointState, "/morpho/fold/setpoint", self.on_fold, qos_for("/morpho/fold/setpoint"))
         if cfg.odometry_rate_hz > 0.0:
             self.create_subscription(Odometry, "/morpho/odometry", self.on_odometry, qos_for("/morpho/odometry"))
@@ -526,6 +528,10 @@ class Px4BridgeNode(Node):
         self._send(self.core.tick(self.now_s()))
         if self.core.fatal and not self.exit_code:
             self._exit_bad_config(self.core.fatal)
+        if self.core.mode is not None and len(self._setpoint_subs) == 2:
+            # 'auto' has chosen: the other setpoint topic costs a deserialisation per message
+            unused = "attitude" if self.core.mode == "actuator_control" else "wrench"
+            self.destroy_subscription(self._setpoint_subs.pop(unused))
         backup = self.core.backup()
         if backup is not None and backup != self._backup_written:
             _write_backup(self._backup_path, backup, self.core.cfg.target_system)

@@ -166,8 +166,11 @@ def build_specs(args, run_dir: Path, cfg: Path, mission_path: Path, ports: dict)
     if args.bench:
         bridge.update(fcu_url=args.fcu_url, auto_arm=False)
     else:
-        # the simulated PX4 has no EKF2 (its hold and land use the true state): no ODOMETRY
-        bridge.update(fcu_url=f"udpin:127.0.0.1:{ports['onboard']}", auto_arm=True, odometry_rate_hz=0.0)
+        # the simulated PX4 has no EKF2 (its hold and land use the true state): no ODOMETRY.
+        # Its parameters start from the airframe file every run: a backup of them belongs to
+        # this run, not to the bench's persistent one
+        bridge.update(fcu_url=f"udpin:127.0.0.1:{ports['onboard']}", auto_arm=True, odometry_rate_hz=0.0,
+                      param_backup_file=str((run_dir / "px4_param_backup.yaml").resolve()))
     specs += [
         NodeSpec("px4_bridge", "morpho_mavlink_bridge.px4_bridge_node", p("px4_bridge"), bridge,
                  ready_topic="/morpho/px4/status", watch_topic="/morpho/imu", host="onboard"),

@@ -81,7 +81,7 @@ def step_metrics(t: np.ndarray, y: np.ndarray, target: float) -> tuple[float, fl
 
 def run_case(case: str, step_deg: float = 10.0, alpha_rad: float = math.pi / 2, seed: int = 0,
              t_step: float = 4.0, t_after: float = 2.0) -> StepResult:
-    from morpho_control.frames import R_body_from_imu, quat_xyzw_to_R
+    from morpho_control.frames import R_body_from_imu
     from morpho_control.position import PositionController
     from morpho_mavlink_bridge.core import BridgeConfig, BridgeCore
     from morpho_model.vehicle import load_vehicle
@@ -103,9 +103,10 @@ def run_case(case: str, step_deg: float = 10.0, alpha_rad: float = math.pi / 2, 
     to_px4.robust_parsing = to_bridge.robust_parsing = True
     pos_ctrl = PositionController(v)
     target = np.array([0.0, 0.0, -1.0])
-    answers = {}
+    offboard = []                       # the OFFBOARD request's answer, once it came
+    arm_requested = False
     state = {"imu": None}
-    held = None
+    held, rolled = None, False
 
     def to_sitl(msgs):
         for m in msgs or []:
@@ -124,7 +125,7 @@ def run_case(case: str, step_deg: float = 10.0, alpha_rad: float = math.pi / 2, 
     total = t_step + t_after
     armed_at = None
     k = 0
-    while sitl.t < total + (armed_at or 30.0):
+    while sitl.t < 30.0 + total:               # arming takes ~2 s; the break below ends the flight
         sitl.step(1)
         t = sitl.t
         from_sitl(t)
@@ -134,11 +135,11 @@ def run_case(case: str, step_deg: float = 10.0, alpha_rad: float = math.pi / 2, 
             if not stepped:
                 out = pos_ctrl.update(2 * sitl.dt, s.pos_ned, s.vel_ned, target, np.zeros(3), np.zeros(3), 0.0)
                 held = (out.R_des, out.f_des_ned / v.mass_kg)
-            else:
-                # the step: the hover attitude held, rolled by step_deg (no position loop
-                # fighting it), the same collective
-                held = (held[0] @ _rx(math.radians(step_deg)), held[1]) if not state.get("held") else held
-                state["held"] = True
+            elif not rolled:
+                # the step: the last hover attitude, rolled by step_deg and held (no position
+                # loop fighting it), the same collective
+                held = (held[0] @ _rx(math.radians(step_deg)), held[1])
+                rolled = True
             to_sitl(core.on_attitude_setpoint(t, t, *held))
         if k % 2 == 0:
             to_sitl(core.tick(t))
@@ -146,16 +147,17 @@ def run_case(case: str, step_deg: float = 10.0, alpha_rad: float = math.pi / 2, 
             to_sitl(core.fold_tick(t)[0])
         if k % 250 == 0:
             to_sitl([core.heartbeat()])
-        if armed_at is None and core.link.up and core.offboard.stream_duration(t) > 1.2 and not answers:
-            core.request("offboard", t, on_done=lambda r: answers.setdefault("offboard", r))
-        if "offboard" in answers and "arm" not in answers and answers["offboard"].success:
-            core.request("arm", t, on_done=lambda r: answers.setdefault("arm", r))
-            answers["arm"] = None
+        if not offboard and core.link.up and core.offboard.stream_duration(t) > 1.2:
+            offboard.append(None)
+            core.request("offboard", t, on_done=lambda r: offboard.__setitem__(0, r))
+        if not arm_requested and offboard and offboard[0] is not None and offboard[0].success:
+            arm_requested = True
+            core.request("arm", t)
         if armed_at is None and sitl.armed:
             armed_at = t
         if armed_at is not None:
             r, p = _euler_rp(R_body_from_imu(sitl.plant.R_fc, alpha))
-            if t - armed_at >= t_step - 0.5:
+            if t - armed_at >= t_step - 0.5:       # 0.5 s before the step: the hover reference
                 if roll0 is None and t - armed_at >= t_step - 1e-9:
                     roll0, pitch0 = np.mean(rolls[-25:]), np.mean(pitches[-25:])
                 ts.append(t - armed_at - t_step)

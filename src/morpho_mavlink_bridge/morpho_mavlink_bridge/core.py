@@ -31,7 +31,7 @@ from morpho_control.fold import FoldServo
 from morpho_control.frames import R_to_quat_xyzw, quat_xyzw_to_R
 
 from . import protocol as P
-from .fold_schedule import GEOMETRY_SCHEDULES, FoldSchedule, ScheduleConfig
+from .fold_schedule import FoldSchedule, ScheduleConfig
 from .mav import encoder, mavlink2
 from .param_sync import ParamSync, SyncConfig, same
 from .px4_info import MODE_CHOICES, SETPOINT_MODES, AutopilotInfo, info_from_msg, resolve_mode, usable_modes
@@ -99,8 +99,7 @@ class BridgeConfig:
     def __post_init__(self):
         if self.setpoint_mode not in MODE_CHOICES:
             raise ValueError(f"setpoint_mode must be one of {MODE_CHOICES}")
-        if self.geometry_schedule not in GEOMETRY_SCHEDULES:
-            raise ValueError(f"geometry_schedule must be one of {GEOMETRY_SCHEDULES}")
+        self.schedule_config()                     # validates the rates_scheduled fields (ScheduleConfig's rules)
         if self.fold_output not in FOLD_OUTPUTS:
             raise ValueError(f"fold_output must be one of {FOLD_OUTPUTS}")
         if self.odometry_frame not in ODOMETRY_FRAMES:
@@ -111,6 +110,11 @@ class BridgeConfig:
             raise ValueError("watchdog_rate_hz must be >= 10 Hz (offboard sequence and setpoint-loss checks)")
         if not 0 < self.setpoint_max_age_s < self.setpoint_timeout_s:
             raise ValueError("setpoint_max_age_s must be > 0 and below setpoint_timeout_s")
+
+
+    def schedule_config(self) -> ScheduleConfig:
+        return ScheduleConfig(self.geometry_schedule, self.schedule_hysteresis_rad, self.schedule_rate_hz,
+                              self.k_factor_max)
 
 
 @dataclass
@@ -176,8 +180,7 @@ class BridgeCore:
 
     def _start_schedule(self) -> None:
         cfg = self.cfg
-        self.schedule = FoldSchedule(self.vehicle, ScheduleConfig(cfg.geometry_schedule, cfg.schedule_hysteresis_rad,
-                                                                  cfg.schedule_rate_hz, cfg.k_factor_max))
+        self.schedule = FoldSchedule(self.vehicle, cfg.schedule_config())
         self.sync = ParamSync(self.schedule.read_names, SyncConfig(cfg.param_timeout_s, cfg.param_retries))
         if self.link.up:
             self.sync.start()

@@ -13,7 +13,6 @@ round trip through float32.
 """
 from __future__ import annotations
 
-import math
 import struct
 from dataclasses import dataclass, field
 
@@ -117,9 +116,6 @@ class ParamSync:
     def restore_targets(self) -> None:
         self.set_targets(self.originals())
 
-    def targets(self) -> dict[str, float]:
-        return {n: p.target for n, p in self.params.items() if p.target is not None}
-
     def in_sync(self, names=None) -> bool:
         """Every target (of ``names``) confirmed by PX4."""
         ps = [self.params[n] for n in names] if names is not None else self.params.values()
@@ -178,7 +174,3 @@ class ParamSync:
                 self.sets_sent += 1
                 out.append(("set", p.name, encode_value(p.target, p.ptype), p.ptype))
         return out
-
-
-def is_finite_map(values: dict[str, float]) -> bool:
-    return all(math.isfinite(v) for v in values.values())

@@ -10,8 +10,6 @@ import pytest
 os.environ["MAVLINK20"] = "1"
 from pymavlink.dialects.v20 import common as mav  # noqa: E402
 
-from morpho_control.position import PositionController  # noqa: E402
-from morpho_mavlink_bridge.core import BridgeConfig, BridgeCore  # noqa: E402
 from morpho_mavlink_bridge.px4_info import info_from_msg  # noqa: E402
 from morpho_model.geometry import effectiveness_matrix  # noqa: E402
 from morpho_model.px4_airframe import ca_rotor_params, px4_mix  # noqa: E402
@@ -20,6 +18,8 @@ from morpho_sim.px4_allocation import ControlAllocator  # noqa: E402
 from morpho_sim.px4_params import (INT32, REAL32, MORPHOCOPTER_TUNE, airframe_file_text, airframe_path,  # noqa: E402
                                    f32, float_as_int32, int32_as_float, read_params_file)
 from morpho_sim.px4_sitl import NAV_OFFBOARD, Px4Sitl, SitlConfig  # noqa: E402
+
+from .test_px4_loop import Loop  # noqa: E402  (BridgeCore + the stand-in through MAVLink bytes)
 
 ACCEPTED, TEMP_REJECTED, DENIED, UNSUPPORTED = 0, 1, 2, 3
 
@@ -351,53 +351,6 @@ def test_attitude_steps_are_well_damped_at_alpha_0(vehicle):
 
 # --- the bridge flying the 1.15 stand-in ------------------------------------------------------------------
 
-class Loop:
-    """BridgeCore + the simulated PX4 through MAVLink bytes (test_px4_loop.Loop, reduced)."""
-
-    def __init__(self, mode, sitl_cfg):
-        self.v = load_vehicle()
-        self.sitl = Px4Sitl(self.v, sitl_cfg, seed=0)
-        self.core = BridgeCore(BridgeConfig(setpoint_mode=mode), self.v, 0.0)
-        self.to_px4, self.to_bridge = mav.MAVLink(None), mav.MAVLink(None)
-        self.to_px4.robust_parsing = self.to_bridge.robust_parsing = True
-        self.mode, self.t, self.imu = mode, 0.0, None
-        self.pos = PositionController(self.v)
-        self.target = np.array([0.0, 0.0, -1.0])
-        self.sent, self.answers = [], {}
-
-    def _to_px4(self, msgs):
-        for m in msgs:
-            self.sent.append(m.get_type())
-            for r in self.to_px4.parse_buffer(m.pack(self.core.enc)) or []:
-                self.sitl.handle(r)
-
-    def request(self, kind):
-        self.core.request(kind, self.t, on_done=lambda r: self.answers.__setitem__(kind, r))
-
-    def run(self, seconds, each=None):
-        for k in range(int(round(seconds / self.sitl.dt))):
-            self.sitl.step(1)
-            self.t = self.sitl.t
-            for m in self.sitl.drain():
-                for r in self.to_bridge.parse_buffer(m.pack(self.sitl.enc)) or []:
-                    for kind, payload in self.core.on_mavlink(self.t, r):
-                        if kind == "imu":
-                            self.imu = (self.t, payload)
-            if self.imu is not None and self.t - self.imu[0] < 0.05:
-                s = self.sitl.plant.state
-                out = self.pos.update(self.sitl.dt, s.pos_ned, s.vel_ned, self.target, np.zeros(3), np.zeros(3), 0.0)
-                self._to_px4(self.core.on_attitude_setpoint(self.t, self.t, out.R_des,
-                                                            out.f_des_ned / self.v.mass_kg) or [])
-            if k % 2 == 0:
-                self._to_px4(self.core.tick(self.t))
-            if k % 5 == 0:
-                self._to_px4(self.core.fold_tick(self.t)[0])
-            if k % 250 == 0:
-                self._to_px4([self.core.heartbeat()])
-            if each is not None:
-                each(self)
-
-
 def test_bridge_hovers_on_px4_115_in_attitude_rates():
     """Hover bound: the stack's position loop has kp = 4 s^-2, so a horizontal error e needs a
     sustained acceleration error of 4 e -- 2 cm is a 0.08 m/s^2 (0.5 deg) attitude-loop error on
@@ -426,7 +379,7 @@ def test_bridge_hovers_on_px4_115_in_attitude_rates():
     assert np.abs(e[:, :2]).max() < 0.02, np.abs(e[:, :2]).max()
     assert np.abs(e[:, 2]).max() < 0.12
     assert max(tilt) < 3.0 and np.abs(yaw).max() < 2.0
-    assert "SET_ATTITUDE_TARGET" in L.sent and not L.sitl.plant.state.crashed
+    assert "SET_ATTITUDE_TARGET" in [typ for _, typ, _ in L.sent] and not L.sitl.plant.state.crashed
     assert L.core.px4 is not None and L.core.px4.version == (1, 15, 4)      # it asked and was told
 
 
@@ -440,7 +393,7 @@ def test_px4_115_refuses_actuator_control_target(vehicle):
     L = Loop("actuator_control", SitlConfig(px4_version="1.15"))
     L.run(0.5)
     assert L.core.fatal and "removed in PX4 v1.14" in L.core.fatal
-    assert "SET_ACTUATOR_CONTROL_TARGET" not in L.sent and L.sitl.nav != NAV_OFFBOARD
+    assert "SET_ACTUATOR_CONTROL_TARGET" not in [typ for _, typ, _ in L.sent] and L.sitl.nav != NAV_OFFBOARD
 
 
 # --- the sim node's wall clock -----------------------------------------------------------------------------

@@ -124,3 +124,86 @@ def test_golden_bags_open_in_third_party_readers(name):
     for t in ("/mocap/pose", "/morpho/odometry", "/morpho/imu", "/morpho/wrench/setpoint",
               "/morpho/attitude/setpoint", "/morpho/trajectory/setpoint", "/morpho/fold/state"):
         assert seen.get(t, 0) > 0, t
+
+
+@pytest.mark.ros
+def test_best_effort_publishers_are_recorded(tmp_path):
+    """A mocap driver publishes best effort (vrpn_mocap's sensor-data QoS): a reliable
+    subscription would match nothing. The recorder matches the offered reliability as
+    `ros2 bag record` does: on a contract topic it subscribed reliably up front (it
+    re-subscribes), and on a topic it discovers."""
+    from conftest import RosProbe
+    from geometry_msgs.msg import PoseStamped
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    import yaml
+
+    from morpho_bringup.recorder import BagRecorder
+    from morpho_msgs_py import convert
+
+    probe = RosProbe("bag_recorder_be")
+    rec = BagRecorder(probe.node, tmp_path / "bag", transforms=False)
+    pub_node = probe.rclpy.create_node("bag_recorder_be_pub", context=probe.context)
+    probe.executor.add_node(pub_node)
+    best_effort = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+    topics = ("/mocap/pose", "/mocap/rigid_body_1/pose")
+    pubs = [pub_node.create_publisher(PoseStamped, t, best_effort) for t in topics]
+    try:
+        # a reliable reader never matches a best-effort writer: this waits for the re-subscription
+        assert probe.spin_until(lambda: all(p.get_subscription_count() > 0 for p in pubs), 30.0), \
+            {t: p.get_subscription_count() for t, p in zip(topics, pubs)}
+        for k in range(N):
+            for p in pubs:
+                p.publish(convert.pose_to_msg(1.0 + 0.01 * k, [k * 0.01, 0.0, 1.0], [0, 0, 0, 1.0], "mocap"))
+            probe.spin_for(0.004)
+        probe.spin_until(lambda: all(rec.counts[t].received >= N for t in topics), 5.0)
+    finally:
+        counts = rec.close()
+        pub_node.destroy_node()
+        probe.close()
+    for t in topics:
+        # best effort may drop a sample under load; none is what a reliable subscription gets
+        assert counts[t].written >= N - 2, (t, counts[t])
+    meta = yaml.safe_load((tmp_path / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    qos = {x["topic_metadata"]["name"]: str(x["topic_metadata"]["offered_qos_profiles"]).lower()
+           for x in meta["topics_with_message_count"]}
+    assert "best_effort" in qos["/mocap/rigid_body_1/pose"] or "reliability: 2" in qos["/mocap/rigid_body_1/pose"]
+
+
+def test_adapted_qos_follows_the_publishers():
+    pytest.importorskip("rclpy")
+    from rclpy.qos import DurabilityPolicy as D, QoSProfile, ReliabilityPolicy as R
+
+    from morpho_bringup.recorder import RECORD_QOS, adapted_qos, compatible
+
+    rel_tl = QoSProfile(depth=1, reliability=R.RELIABLE, durability=D.TRANSIENT_LOCAL)
+    be_vol = QoSProfile(depth=1, reliability=R.BEST_EFFORT, durability=D.VOLATILE)
+    assert adapted_qos([], RECORD_QOS) is RECORD_QOS
+    q = adapted_qos([rel_tl], RECORD_QOS)
+    assert (q.reliability, q.durability) == (R.RELIABLE, D.TRANSIENT_LOCAL)
+    q = adapted_qos([rel_tl, be_vol], RECORD_QOS)                  # one of each: what matches both
+    assert (q.reliability, q.durability) == (R.BEST_EFFORT, D.VOLATILE)
+    assert compatible(q, rel_tl) and compatible(q, be_vol)
+    assert not compatible(RECORD_QOS, be_vol) and not compatible(rel_tl, be_vol)
+
+
+def test_transforms_are_made_up_unless_a_real_tf_can_be_recorded(tmp_path):
+    """With patterns matching /tf but no tf2_msgs Python package (a wheel install), the
+    recorder still writes its own /tf; a topic whose message class is missing is skipped."""
+    pytest.importorskip("rclpy")
+    from conftest import RosProbe
+
+    from morpho_bringup.recorder import BagRecorder, _importable
+
+    assert _importable("nav_msgs/msg/Odometry") and not _importable("no_such_msgs/msg/X")
+    probe = RosProbe("bag_recorder_tf")
+    try:
+        rec = BagRecorder(probe.node, tmp_path / "bag", patterns=("*",))
+        try:
+            has_tf2 = _importable("tf2_msgs/msg/TFMessage")
+            assert (rec.tf is None) == has_tf2
+            if not has_tf2:
+                assert rec.connections["/tf"] is None and "/tf" not in rec.counts
+        finally:
+            rec.close()
+    finally:
+        probe.close()

@@ -80,6 +80,17 @@ def test_mocap_dropout_through_the_nodes(tmp_path):
     assert not sim_events(out, "^CRASH")
     m = json.loads((out / "metrics.json").read_text())
     assert m["mission"]["completed"] and m["failure"] is None
+    # the same story on /diagnostics, as rqt_robot_monitor would show it: the estimator ERROR
+    # (stale), the attitude controller ERROR (safe output), the position controller ERROR
+    # (odometry stale), each back to OK after the dropout
+    d = m["diagnostics"]
+    for node, message in (("state_estimator", "stale"), ("attitude_controller", "safe output"),
+                          ("position_controller", "odometry stale")):
+        errors = [c for c in d[node]["changes"] if c[1] == "error"]
+        assert errors and message in errors[0][2], (node, d[node])
+        assert t0 - 0.1 < errors[0][0] < t1 + 1.0, (node, errors, t0, t1)
+        assert d[node]["last"]["level"] == "ok", (node, d[node])
+    assert "diagnostics: state_estimator" in text and "-> ERROR" in text       # the runner read them too
 
 
 def test_mavlink_cut_px4_lands_and_the_run_fails_naming_the_bridge(tmp_path):

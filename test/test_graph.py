@@ -43,11 +43,17 @@ def children_of(pid: int) -> list[tuple[int, str]]:
 
 def test_hover_with_fold_and_unfold(tmp_path):
     out = tmp_path / "run"
+    # mocap as OptiTrack Motive streams it (Y up), simulated and read back; a QoS override
+    # passed through to the estimator
     r = run_morpho(["run", "--mission", str(REPO / "test/missions/hover_fold.yaml"), "--out", str(out),
-                    "--speed", GRAPH_SPEED, "--quiet", "--no-plots"], timeout=300)
+                    "--speed", GRAPH_SPEED, "--quiet", "--no-plots", "--mocap-convention", "yup",
+                    "--param", "state_estimator:qos_overrides./mocap/pose.subscription.depth=10"], timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
     m = json.loads((out / "metrics.json").read_text())
     assert m["mission"]["completed"]
+    est_log = (out / "logs" / "state_estimator.log").read_text()
+    assert "qos_overrides./mocap/pose.subscription.depth:=10" in est_log and "yup" in est_log
+    assert "(yup)" in (out / "logs" / "sim.log").read_text()     # published Y-up, flown: read back right
     tr = m["tracking"]
     # measured here: rmse xy 0.005 m, z 0.006 m, max 0.024 m on an idle machine; 0.030 / 0.019 /
     # 0.21 m with the other core busy (timer jitter). Thresholds sit above the loaded figures.
@@ -62,6 +68,11 @@ def test_hover_with_fold_and_unfold(tmp_path):
                   "/morpho/attitude/setpoint", "/morpho/trajectory/setpoint", "/morpho/fold/state"):
         assert rec[topic]["written"] > 100, topic
     assert (out / "bag" / "metadata.yaml").is_file() and (out / "summary.txt").is_file()
+    # every node reported on /diagnostics, and was OK at the end of a clean mission
+    d = m["diagnostics"]
+    assert set(d) >= {"sim", "px4_bridge", "state_estimator", "attitude_controller", "position_controller",
+                      "trajectory_generator"}, sorted(d)
+    assert all(v["last"]["level"] == "ok" for v in d.values()), d
 
 
 def test_rates_scheduled_on_px4_v115_keeps_px4s_gains_on_the_fold(tmp_path):

@@ -88,10 +88,12 @@ def test_bag_layout_and_third_party_mcap_reader(recorded):
         for schema, channel, message, decoded in reader.iter_decoded_messages():
             seen[channel.topic] = seen.get(channel.topic, 0) + 1
             assert schema.name in ("nav_msgs/msg/Odometry", "trajectory_msgs/msg/MultiDOFJointTrajectory",
-                                   "sensor_msgs/msg/JointState")
+                                   "sensor_msgs/msg/JointState", "tf2_msgs/msg/TFMessage")
             if channel.topic == "/morpho/odometry":
                 assert decoded.header.frame_id == "map_ned"
-    assert seen == {"/morpho/odometry": N, "/morpho/trajectory/setpoint": N, "/morpho/fold/state": N}
+    # the recorder's transforms: one /tf per odometry and per fold-state sample, /tf_static once
+    assert seen == {"/morpho/odometry": N, "/morpho/trajectory/setpoint": N, "/morpho/fold/state": N,
+                    "/tf": 2 * N, "/tf_static": 1}
 
 
 def test_flight_data_and_metrics_from_the_bag(recorded, capsys):

@@ -7,9 +7,12 @@
   <maintainer email="maintainers@morphocopter.invalid">MorphoCopter maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>morpho_config</exec_depend>
+
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -1,5 +1,6 @@
-"""`morpho bag info|metrics|plot|replay BAG`: inspect, measure, plot and regression-test any bag
-with the stack's topics (simulated, or recorded with ``ros2 bag record`` on a real system)."""
+"""`morpho bag info|metrics|plot|animate|replay BAG`: inspect, measure, plot, animate and
+regression-test any bag with the stack's topics (simulated, or recorded with ``ros2 bag record``
+on a real system)."""
 from __future__ import annotations
 
 import argparse
@@ -26,6 +27,30 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("bag", type=Path)
     pl.add_argument("--out", type=Path, required=True, help="directory for the PNGs")
     pl.add_argument("--world", type=Path, help="world YAML drawn under the X-Y path")
+    an = sub.add_parser("animate", help="render a run to an animated top view (GIF, or MP4 with ffmpeg)",
+                        description="Render a run as the map seen from above (east right, north up): walls, "
+                        "planned path, flown trail and the vehicle with its real footprint folding at the "
+                        "recorded alpha. The walls come from --world, else from the bag's /morpho/viz/world "
+                        "markers (recorded when the visualizer runs). Exit 0: written; 2: bad input.",
+                        epilog="examples:\n  morpho bag animate runs/20260101-120000 --out gap.gif\n"
+                        "  morpho bag animate runs/x/bag --out gap.gif --fps 20 --speed 1 --from 10 --to 25\n"
+                        "  morpho bag animate runs/x --out fold.png            # one still, at the deepest fold\n"
+                        "  morpho bag animate runs/x --out gap.mp4             # needs ffmpeg",
+                        formatter_class=argparse.RawDescriptionHelpFormatter)
+    an.add_argument("run", type=Path, metavar="RUN_OR_BAG", help="a `morpho run` directory or a bag (MCAP/sqlite3)")
+    an.add_argument("--out", type=Path, required=True, help="output file: .gif (Pillow), .mp4 (needs ffmpeg), "
+                    "or .png for one still at --at")
+    an.add_argument("--fps", type=float, default=15.0, help="frames per second of the video (1-60; default 15)")
+    an.add_argument("--speed", type=float, default=2.0, help="seconds of flight per second of video "
+                    "(0.05-100; default 2: a 40 s run is a 20 s video)")
+    an.add_argument("--dpi", type=int, default=80,
+                    help="resolution: the figure is 9.6 x 5.4 in (20-300; default 80: 768 x 432 pixels)")
+    an.add_argument("--from", dest="t_from", type=float, metavar="T",
+                    help="start at this time from the first odometry [s]")
+    an.add_argument("--to", dest="t_to", type=float, metavar="T", help="end at this time [s]")
+    an.add_argument("--at", type=float, metavar="T", help="time of a .png still [s] (default: the deepest fold)")
+    an.add_argument("--world", type=Path, help="world YAML for the walls (default: the bag's /morpho/viz/world)")
+    an.add_argument("--vehicle", type=Path, help="vehicle YAML (default: the shipped 4-2)")
     rp = sub.add_parser("replay", help="replay a node on the bag's inputs and compare with its recorded outputs",
                         description="Feed the bag's recorded inputs of NODE into its functional core (or, with "
                         "--dds, into the real node process over DDS) and compare what it computes with the "
@@ -114,6 +139,10 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.cmd == "replay":
         return replay_main(args)
+    if args.cmd == "animate":
+        from .animate import animate_main
+
+        return animate_main(args)
     from .flight_data import load_flight
     from .metrics import compute_metrics, loop_rate
 

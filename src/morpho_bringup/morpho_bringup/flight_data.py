@@ -15,6 +15,8 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 from scipy.spatial.transform import Rotation
 
+from morpho_msgs_py.diagnostics import level_name
+
 
 def _stamp(msg) -> float:
     return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
@@ -131,6 +133,7 @@ def load_flight(path: str | Path) -> FlightData:
                 for st in msg.status:
                     values = {kv.key: kv.value for kv in st.values}
                     values["_name"], values["_message"] = st.name, st.message
+                    values["_level"] = level_name(st.level)
                     status.append((_stamp(msg), conn.topic, values))
     finally:
         reader.close()

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from morpho_msgs_py.diagnostics import DIAGNOSTICS_TOPIC
+
 from .flight_data import FlightData
 
 RATE_TOPICS = ("/mocap/pose", "/morpho/odometry", "/morpho/imu", "/morpho/fold/state",
@@ -133,6 +135,26 @@ def mission_window(flight: FlightData) -> tuple[float | None, float | None]:
     return start, end
 
 
+_SEVERITY = {"ok": 0, "warn": 1, "stale": 2, "error": 3}
+
+
+def diagnostics_summary(flight: FlightData, t_start: float | None = None, t_end: float | None = None) -> dict:
+    """Per node, from /diagnostics within [t_start, t_end]: the worst level (error > stale >
+    warn > ok) with its first message and time, the last status, and every level change."""
+    out: dict = {}
+    for t, topic, values in flight.status:
+        if topic != DIAGNOSTICS_TOPIC or (t_start is not None and t < t_start) or (t_end is not None and t > t_end):
+            continue
+        name, level, message = values["_name"], values["_level"], values["_message"]
+        d = out.setdefault(name, {"worst": None, "last": None, "changes": []})
+        if d["worst"] is None or _SEVERITY.get(level, 3) > _SEVERITY.get(d["worst"]["level"], 3):
+            d["worst"] = {"level": level, "message": message, "t": round(t, 3)}
+        if d["last"] is None or d["last"]["level"] != level:
+            d["changes"].append([round(t, 3), level, message])
+        d["last"] = {"level": level, "message": message, "t": round(t, 3)}
+    return out
+
+
 def compute_metrics(flight: FlightData, vehicle=None, world=None) -> dict:
     """All metrics of a flight as a JSON-ready dict.
 
@@ -148,5 +170,7 @@ def compute_metrics(flight: FlightData, vehicle=None, world=None) -> dict:
     out["fold_events"] = fold_events(fsp.t, fsp.values["alpha_rad"])
     out["loop_rates"] = {t: loop_rate(flight.sample_times(t)) for t in RATE_TOPICS if t in flight.topics}
     out["mocap_dropouts"] = dropouts(flight.sample_times("/mocap/pose"))
+    if DIAGNOSTICS_TOPIC in flight.topics:         # bags recorded before /diagnostics have none
+        out["diagnostics"] = diagnostics_summary(flight, t_start, t_end)
     out["topics"] = {t: {"type": i["type"], "count": i["count"]} for t, i in sorted(flight.topics.items())}
     return out

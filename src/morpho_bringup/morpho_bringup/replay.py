@@ -1699,6 +1699,10 @@ def replay_dds(bag: str | Path, node: str, *, params_file=None, overrides: dict 
         pfile = cand if cand.exists() else None
     if pfile is not None:
         args += ["--params-file", str(pfile)]
+    if node == "state_estimator":      # the recorded poses, all of them (its default is best effort)
+        from morpho_msgs_py.qos import reliable_subscription
+
+        overrides = {**reliable_subscription(model.input_topics[0]), **overrides}
     for k, v in {**overrides, "use_sim_time": True}.items():
         args += ["-p", f"{k}:={_param_arg(v)}"]
     apply_to_this_process()   # this harness (if it has no DDS participant yet) and the node below

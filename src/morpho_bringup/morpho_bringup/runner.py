@@ -45,6 +45,7 @@ class NodeSpec:
     watch_topic: str | None = None      # once flowing, silence on it means the node hung
     sim_only: bool = False
     host: str = "ground"                # split deployment: "onboard" computer or "ground" station
+    essential: bool = True              # False: its exit is logged, the flight goes on (the visualizer)
 
 
 class RunFailure(RuntimeError):
@@ -152,12 +153,14 @@ class Process:
 def build_specs(args, run_dir: Path, cfg: Path, mission_path: Path, ports: dict) -> list[NodeSpec]:
     p = lambda name: str(cfg / "params" / f"{name}.yaml") if (cfg / "params" / f"{name}.yaml").exists() else None
     vehicle = {"vehicle_file": str(args.vehicle)} if args.vehicle else {}
+    from morpho_msgs_py.qos import reliable_subscription
+
     specs = []
     if not args.bench:
         specs.append(NodeSpec("sim", "morpho_sim.sim_node", p("sim"), dict(
             vehicle, listen_port=ports["px4"], remote_port=ports["onboard"], speed=args.speed,
             seed=args.seed, initial_pos_ned=list(args.start_ned), use_sim_time=False,
-            px4_version=args.px4_version,
+            px4_version=args.px4_version, mocap_convention=args.mocap_convention,
             stats_file=str((run_dir / "sim_stats.json").resolve())),
             ready_topic="/clock", watch_topic="/mocap/pose", sim_only=True, host="onboard"))
         if getattr(args, "faults_file", None):          # fault injection: <run>/faults.yaml
@@ -175,7 +178,10 @@ def build_specs(args, run_dir: Path, cfg: Path, mission_path: Path, ports: dict)
         NodeSpec("px4_bridge", "morpho_mavlink_bridge.px4_bridge_node", p("px4_bridge"), bridge,
                  ready_topic="/morpho/px4/status", watch_topic="/morpho/imu", host="onboard"),
         NodeSpec("state_estimator", "morpho_control.state_estimator_node", p("state_estimator"),
-                 {"mocap_topic": args.mocap_topic}, ready_topic="/morpho/odometry",
+                 # the simulator's mocap is reliable: take every pose (bench: sensor-data QoS)
+                 {"mocap_topic": args.mocap_topic, "mocap_convention": args.mocap_convention,
+                  **({} if args.bench else reliable_subscription(args.mocap_topic))},
+                 ready_topic="/morpho/odometry",
                  watch_topic="/morpho/odometry"),
         NodeSpec("attitude_controller", "morpho_control.attitude_controller_node", p("attitude_controller"),
                  dict(vehicle, controller=args.controller), ready_topic="/morpho/wrench/setpoint",
@@ -187,7 +193,39 @@ def build_specs(args, run_dir: Path, cfg: Path, mission_path: Path, ports: dict)
                       world_file=str(args.world) if args.world else "", margin_m=0.0),
                  ready_topic="/morpho/trajectory/status", watch_topic="/morpho/fold/setpoint"),
     ]
+    if not args.no_viz:     # for RViz2 / Foxglove and the bag; never in the control path
+        specs.append(NodeSpec("visualizer", "morpho_bringup.visualizer_node", p("visualizer"),
+                              dict(vehicle, mission_file=str(mission_path),
+                                   world_file=str(args.world) if args.world else ""),
+                              ready_topic="/morpho/viz/vehicle", watch_topic=None, essential=False))
+    for node, name, value in parse_params(args.param):
+        spec = next((s for s in specs if s.name == node), None)
+        if spec is None:
+            raise ConfigError("<command line>", "--param", f"{node}:{name}",
+                              f"no node {node!r} in this run (nodes: {[s.name for s in specs]})")
+        spec.overrides[name] = value
     return specs
+
+
+def parse_params(items: list[str]) -> list[tuple[str, str, object]]:
+    """``--param NODE:NAME=VALUE`` items as (node, name, value); VALUE is parsed as YAML, as
+    ``-p name:=value`` would be. ConfigError names the malformed item."""
+    import yaml
+
+    out = []
+    for item in items:
+        node, sep, rest = item.partition(":")
+        name, eq, text = rest.partition("=")
+        if not (sep and eq and node and name):
+            raise ConfigError("<command line>", "--param", item, "must be NODE:NAME=VALUE")
+        try:
+            value = yaml.safe_load(text) if text else ""
+        except yaml.YAMLError as exc:
+            raise ConfigError("<command line>", "--param", item, f"VALUE is not YAML: {exc}") from None
+        if not isinstance(value, (bool, int, float, str)):
+            raise ConfigError("<command line>", "--param", item, "VALUE must be a number, boolean or string")
+        out.append((node, name, value))
+    return out
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -222,9 +260,23 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--max-error", type=float, default=0.25,
                     help="largest position tracking error [m] a successful run may have")
     ap.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    ap.add_argument("--no-viz", action="store_true",
+                    help="do not start the visualizer (markers for RViz2/Foxglove, about 5 %% of a core); "
+                         "the bag still gets /tf and /tf_static")
     ap.add_argument("--bench", action="store_true", help="real vehicle: no simulator, no auto-arm")
     ap.add_argument("--fcu-url", default="udpin:0.0.0.0:14540", help="pymavlink URL of the flight controller (bench)")
-    ap.add_argument("--mocap-topic", default="/mocap/pose", help="PoseStamped topic of the mocap rigid body")
+    ap.add_argument("--mocap-topic", default="/mocap/pose",
+                    help="topic of the mocap rigid body, e.g. /vrpn_mocap/morpho/pose (docs/bring-your-own.md)")
+    ap.add_argument("--mocap-convention", default="enu", choices=("enu", "ned", "yup"),
+                    help="axes of the mocap world and body: enu (z up, FLU body: Vicon, Qualisys, Motive "
+                         "streaming Z up), yup (OptiTrack Motive's default Y up: x north, y up, z east), "
+                         "ned. In simulation the simulated mocap publishes in it too")
+    ap.add_argument("--param", action="append", default=[], metavar="NODE:NAME=VALUE",
+                    help="set one parameter of one node (repeatable; VALUE is YAML), e.g. "
+                         "state_estimator:qos_overrides./mocap/pose.subscription.reliability=reliable or "
+                         "state_estimator:mocap_message=mocap4r2_rigid_bodies; applied after the params "
+                         "files and the runner's own settings. An unknown node exits 2 here, an unknown "
+                         "parameter makes the node exit 2 naming it")
     ap.add_argument("--quiet", action="store_true", help="no progress lines")
     ap.add_argument("--container", action="store_true",
                     help="run px4_bridge, state_estimator, attitude_controller, position_controller and "
@@ -367,7 +419,7 @@ class Runner:
 
         from morpho_msgs_py.node_params import make_executor
 
-        from .recorder import BagRecorder
+        from .recorder import DEFAULT_PATTERNS, BagRecorder
         from .watch import GraphWatch
 
         from rclpy.signals import SignalHandlerOptions
@@ -380,11 +432,20 @@ class Runner:
             Parameter("use_sim_time", value=not self.args.bench)])
         self.executor = make_executor()          # the nodes' executor (EventsExecutor by default)
         self.executor.add_node(self.node)
-        self.recorder = BagRecorder(self.node, self.run_dir / "bag")
-        self.watch = GraphWatch(self.node, self.state, self.recorder)
+        # the bench's mocap topic (e.g. /vrpn_mocap/morpho/pose) is recorded too
+        self.recorder = BagRecorder(self.node, self.run_dir / "bag",
+                                    patterns=tuple(dict.fromkeys(DEFAULT_PATTERNS + (self.args.mocap_topic,))),
+                                    vehicle=self.vehicle)
+        self.watch = GraphWatch(self.node, self.state, self.recorder, on_level_change=self.on_level_change)
         from .flight_checks import AttitudeWatch
 
         self.attitude_watch = AttitudeWatch()
+
+    def on_level_change(self, node: str, old: str | None, new: str, message: str) -> None:
+        """A node's /diagnostics level changed: worth a line while flying, into or out of
+        WARN or ERROR (before take-off every node passes through STALE and WARN on its way up)."""
+        if self.flying and ({old, new} & {"warn", "error"}):
+            self.log(f"diagnostics: {node} {old or '-'} -> {new.upper()}: {message}")
 
     def spin(self, seconds: float) -> None:
         deadline = time.monotonic() + seconds
@@ -398,6 +459,12 @@ class Runner:
 
     def check_processes(self) -> None:
         for p in self.procs:
+            if not p.alive() and not p.spec.essential:
+                if not getattr(p, "exit_logged", False):
+                    p.exit_logged = True
+                    self.log(f"{p.spec.name} exited (code {p.proc.returncode}); the flight goes on without it; "
+                             f"last lines of {p.log_path}:\n{p.tail()}")
+                continue
             if not p.alive() and p.proc.returncode == EXIT_BAD_INPUT:
                 raise RunFailure(f"node '{p.spec.name}' refused its configuration: {p.error_line()}",
                                  code=EXIT_BAD_INPUT)

@@ -15,7 +15,7 @@ when the IMU is stale it publishes nothing (the bridge then stops forwarding and
 
 Compute on arrival: each IMU sample is answered at once with a wrench stamped with the
 sample's stamp; setpoint freshness compares stamps. The only timer is a 10 Hz watchdog that
-reports a stale IMU (no output then).
+reports a stale IMU (no output then); the status goes to ``/diagnostics`` at 2 Hz.
 """
 from __future__ import annotations
 
@@ -33,6 +33,7 @@ from morpho_msgs_py import convert
 from morpho_msgs_py.diagnostics import status_values
 from morpho_msgs_py.node_params import clock_ready, ParameterError, declare, declare_specs, run_node
 from morpho_msgs_py.qos import qos_for
+from morpho_msgs_py.status_pub import StatusPublisher
 
 from .params import VEHICLE_FILE, attitude_gains, attitude_specs, build_attitude_loop
 
@@ -58,6 +59,8 @@ class AttitudeControllerNode(Node):
         self.create_subscription(DiagnosticArray, "/morpho/px4/status", self.on_status, qos_for("/morpho/px4/status"))
         self.imu_stale_reported = False
         self.create_timer(0.1, self.on_watchdog)
+        self.status_pub = StatusPublisher(self)
+        self.create_timer(0.5, self.on_diagnostics)
         if self.mode == "allocation":
             self.get_logger().info("allocation: publishing B(0) T_alloc, the wrench PX4's fixed mixer turns into T_alloc")
 
@@ -117,6 +120,12 @@ class AttitudeControllerNode(Node):
         if age > self.imu_timeout:
             self.imu_stale_reported = True
             self.get_logger().error(f"IMU stale ({age:.2f} s): no wrench output")
+
+
+    def on_diagnostics(self) -> None:
+        if clock_ready(self):
+            t = self.now_s()
+            self.status_pub.publish(t, *self.loop.status(t))
 
 
 def main(args=None) -> int:

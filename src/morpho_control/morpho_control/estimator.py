@@ -41,6 +41,10 @@ STATUS_OK = "ok"
 STATUS_PREDICTING = "predicting"
 STATUS_STALE = "stale"
 STATUS_FROZEN = "frozen"
+#: The diagnostic level of each status (morpho_msgs_py.status_pub): no pose yet is STALE
+#: (nothing to judge), a bridged dropout WARN, odometry stopped ERROR.
+STATUS_LEVEL = {STATUS_UNINITIALISED: "stale", STATUS_OK: "ok", STATUS_PREDICTING: "warn",
+                STATUS_STALE: "error", STATUS_FROZEN: "error"}
 
 
 @dataclass(frozen=True)

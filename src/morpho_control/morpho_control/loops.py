@@ -94,6 +94,19 @@ class PositionLoop:
     def odometry_fresh(self, t: float) -> bool:
         return self.odom is not None and t - self.odom[0] <= self.odometry_timeout_s
 
+    def status(self, t: float) -> tuple[str, str, dict]:
+        """(level, message, values) for the node's diagnostics at time ``t``."""
+        values = {"armed": _tristate(self.armed),
+                  "odometry_age_s": _age(t, self.odom), "setpoint_age_s": _age(t, self.setpoint)}
+        if self.odom is None:
+            return "stale", "no odometry yet", values
+        if not self.odometry_fresh(t):
+            return "error", "odometry stale: no attitude setpoints", values
+        if self.hold is not None:
+            values["hold_ned"] = str(np.round(self.hold.pos_ned, 3).tolist())
+            return "warn", "no trajectory setpoint: holding position", values
+        return "ok", "tracking", values
+
     def step_s(self, t: float) -> float:
         """Integration step at ``t`` (:func:`_step_s`)."""
         step, self._t_last = _step_s(self._t_last, t, self.dt), t
@@ -123,6 +136,15 @@ class PositionLoop:
         out = self.ctrl.update(self.step_s(t), pos, vel, target.pos_ned, target.vel_ned, target.acc_ned,
                                target.yaw_rad)
         return AttitudeCommand(out.R_des, out.f_des_ned / self.ctrl.mass_kg)
+
+
+def _tristate(flag: bool | None) -> str:
+    return "unknown" if flag is None else str(flag).lower()
+
+
+def _age(t: float, sample) -> str:
+    """Age of a ``(stamp, ...)`` input at ``t`` [s], '' before the first one."""
+    return "" if sample is None else f"{t - sample[0]:.3f}"
 
 
 def _extrapolated(sp: PositionTargets, dt: float) -> PositionTargets:
@@ -209,6 +231,21 @@ class AttitudeLoop:
 
     def on_armed(self, armed: bool) -> None:
         self.armed = bool(armed)
+
+    def status(self, t: float) -> tuple[str, str, dict]:
+        """(level, message, values) for the node's diagnostics at time ``t``."""
+        values = {"armed": _tristate(self.armed), "alpha_rad": f"{self.alpha_rad:.3f}",
+                  "mode": self.ctrl.mode, "imu_age_s": _age(t, self.imu), "setpoint_age_s": _age(t, self.setpoint)}
+        if self.imu is None:
+            return "stale", "no IMU yet", values
+        if t - self.imu[0] > self.imu_timeout_s:
+            return "error", "IMU stale: no wrench output", values
+        if self.setpoint is None:
+            return "stale", "no attitude setpoint yet", values
+        if self.in_failsafe:
+            values["failsafe_since_s"] = f"{self.failsafe_since:.3f}"
+            return "error", "attitude setpoint stale: safe output (damped descent)", values
+        return "ok", "tracking", values
 
     def safe_setpoint(self, t: float, R_fc: np.ndarray, accel_fc_frd):
         """The damped-descent safe output (class docstring): R_des level, f_des (NED)."""

@@ -91,7 +91,14 @@ _E = EstimatorParams()
 ESTIMATOR_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("mocap_convention", "enu", "world/body convention of the mocap pose: enu (z up, FLU body), ned, or "
               "yup (x north, y up, z east)", choices=CONVENTIONS),
-    ParamSpec("mocap_topic", "/mocap/pose", "PoseStamped topic of the mocap rigid body"),
+    ParamSpec("mocap_topic", "/mocap/pose", "topic of the mocap rigid body (vrpn_mocap: "
+              "/vrpn_mocap/<tracker>/pose; mocap4r2: /rigid_bodies)"),
+    ParamSpec("mocap_message", "pose_stamped", "message on mocap_topic: pose_stamped (geometry_msgs/PoseStamped: "
+              "vrpn_mocap, NatNet drivers, the simulator) or mocap4r2_rigid_bodies (mocap4r2_msgs/RigidBodies, "
+              "needs mocap4r2_msgs installed; the body named mocap_rigid_body)",
+              choices=("pose_stamped", "mocap4r2_rigid_bodies")),
+    ParamSpec("mocap_rigid_body", "1", "with mocap_message mocap4r2_rigid_bodies: the rigid_body_name to follow "
+              "(mocap4r2's OptiTrack driver names a body by its Motive streaming ID)"),
     ParamSpec("marker_on_lower_arm", True, "the rigid body is defined on the lower arm (yawed +alpha/2 from the "
               "body frame)"),
     ParamSpec("pos_noise_m", _E.pos_noise_m, "mocap position noise, 1 sigma [m]", 1e-5, 0.5),
@@ -103,6 +110,9 @@ ESTIMATOR_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("predict_s", _E.predict_s, "sample age beyond which odometry is a prediction [s]", 0.001, 1.0),
     ParamSpec("stale_s", _E.stale_s, "sample age beyond which odometry stops [s]", 0.002, 10.0),
     ParamSpec("watchdog_rate_hz", 50.0, "rate of dropout prediction and staleness checks [Hz]", 5.0, 1000.0),
+    ParamSpec("publish_tf", True, "broadcast map -> base_link (ENU / FLU) on /tf with every odometry sample, "
+              "where tf2_msgs is installed (a ROS 2 install; the PyPI wheels have none, and the recorder "
+              "writes /tf into the bags instead)"),
 )
 
 

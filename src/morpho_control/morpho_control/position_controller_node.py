@@ -9,7 +9,7 @@ armed (PX4 status from the bridge), so nothing winds up on the ground.
 Compute on arrival: each odometry sample is answered at once with an attitude setpoint
 stamped with the sample's stamp (the trajectory setpoint is taken to that time along its
 velocity and acceleration, :class:`morpho_control.loops.PositionLoop`). The only timer is a
-10 Hz watchdog that reports odometry gone stale.
+10 Hz watchdog that reports odometry gone stale; the status goes to ``/diagnostics`` at 2 Hz.
 """
 from __future__ import annotations
 
@@ -26,6 +26,7 @@ from morpho_msgs_py import convert
 from morpho_msgs_py.diagnostics import status_values
 from morpho_msgs_py.node_params import clock_ready, ParameterError, declare, declare_specs, run_node
 from morpho_msgs_py.qos import qos_for
+from morpho_msgs_py.status_pub import StatusPublisher
 
 from .loops import PositionTargets
 from .params import VEHICLE_FILE, build_position_loop, position_gains, position_specs
@@ -51,6 +52,8 @@ class PositionControllerNode(Node):
                                  qos_for("/morpho/trajectory/setpoint"))
         self.create_subscription(DiagnosticArray, "/morpho/px4/status", self.on_status, qos_for("/morpho/px4/status"))
         self.create_timer(0.1, self.on_watchdog)
+        self.status_pub = StatusPublisher(self)
+        self.create_timer(0.5, self.on_diagnostics)
 
     def _set_gain(self, name: str, value: float) -> None:
         self.values[name] = float(value)
@@ -102,6 +105,12 @@ class PositionControllerNode(Node):
         if not self.loop.odometry_fresh(self.now_s()):
             self.get_logger().error("odometry stale: attitude setpoints stopped")
             self.was_publishing = False
+
+
+    def on_diagnostics(self) -> None:
+        if clock_ready(self):
+            t = self.now_s()
+            self.status_pub.publish(t, *self.loop.status(t))
 
 
 def main(args=None) -> int:

@@ -5,23 +5,34 @@ Thin shell over :mod:`morpho_control.estimator`: converts the mocap convention a
 the lower arm), publishes odometry on every accepted sample, bridges dropouts by
 prediction from a watchdog timer, and stops publishing when the mocap is stale or frozen
 (the position controller then fails safe). Rejected samples are logged, never forwarded.
+
+Mocap is subscribed with the sensor-data QoS (best effort), which matches best-effort and
+reliable drivers alike; QoS overrides are enabled on that subscription
+(``qos_overrides.<mocap_topic>.subscription.reliability`` etc.). The input is a
+PoseStamped, or with ``mocap_message:=mocap4r2_rigid_bodies`` one body of mocap4r2's
+RigidBodies (mocap4r2_msgs imported only then). Where tf2_msgs is installed, each
+published odometry sample also goes out as ``map -> base_link`` on ``/tf`` (ENU / FLU, REP-105).
 """
 from __future__ import annotations
 
 import sys
 
-from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from morpho_msgs_py import convert, frames
-from morpho_msgs_py.diagnostics import status_msg
+from morpho_msgs_py import convert, frames, viz
 from morpho_msgs_py.node_params import ParameterError, clock_ready, declare_specs, run_node
-from morpho_msgs_py.qos import qos_for
+from morpho_msgs_py.qos import MOCAP_SUBSCRIPTION, TF, overridable, qos_for
+from morpho_msgs_py.status_pub import StatusPublisher
 
-from .estimator import STATUS_OK, STATUS_PREDICTING, MocapEstimator, StatusLog
+try:
+    from tf2_msgs.msg import TFMessage
+except ImportError:     # no tf2_msgs wheel on PyPI: no live /tf there (bags get theirs from the recorder)
+    TFMessage = None
+
+from .estimator import STATUS_LEVEL, STATUS_PREDICTING, MocapEstimator, StatusLog
 from .params import ESTIMATOR_SPECS, estimator_params
 
 
@@ -39,14 +50,29 @@ class StateEstimatorNode(Node):
         watchdog_hz = v["watchdog_rate_hz"]
 
         self.pub = self.create_publisher(Odometry, "/morpho/odometry", qos_for("/morpho/odometry"))
-        self.status_pub = self.create_publisher(DiagnosticArray, "/morpho/estimator/status",
-                                                qos_for("/morpho/estimator/status"))
-        self.create_subscription(PoseStamped, mocap_topic, self.on_pose, qos_for("/mocap/pose"))
+        self.tf_pub = None
+        if v["publish_tf"] and TFMessage is not None:
+            self.tf_pub = self.create_publisher(TFMessage, "/tf", TF)
+        self.status_pub = StatusPublisher(self, "/morpho/estimator/status")
+        self.rigid_body = v["mocap_rigid_body"]
+        if v["mocap_message"] == "mocap4r2_rigid_bodies":
+            try:
+                from mocap4r2_msgs.msg import RigidBodies
+            except ImportError:
+                raise ParameterError(self.get_name(), "mocap_message", v["mocap_message"],
+                                     "mocap4r2_msgs is not installed (apt install "
+                                     "ros-jazzy-mocap4r2-msgs)") from None
+            self.mocap_sub = self.create_subscription(RigidBodies, mocap_topic, self.on_rigid_bodies, MOCAP_SUBSCRIPTION,
+                                     qos_overriding_options=overridable())
+        else:
+            self.mocap_sub = self.create_subscription(PoseStamped, mocap_topic, self.on_pose, MOCAP_SUBSCRIPTION,
+                                     qos_overriding_options=overridable())
         self.create_subscription(JointState, "/morpho/fold/state", self.on_fold, qos_for("/morpho/fold/state"))
         self.create_timer(1.0 / watchdog_hz, self.on_watchdog)
         self.create_timer(0.5, self.on_status)
         self.status_log = StatusLog()
-        self.get_logger().info(f"mocap {mocap_topic} ({self.convention}) -> /morpho/odometry")
+        self.get_logger().info(f"mocap {mocap_topic} ({v['mocap_message']}, {self.convention}, QoS "
+                               f"{self.mocap_sub.qos_profile.reliability.name.lower()}) -> /morpho/odometry")
 
     def now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -60,6 +86,17 @@ class StateEstimatorNode(Node):
         if self.marker_on_lower_arm:
             self.est.set_alpha(alpha)
 
+    def on_rigid_bodies(self, msg) -> None:
+        try:
+            sample = convert.rigid_body_pose_from_msg(msg, self.rigid_body)
+        except convert.NonFiniteMessage as exc:
+            self.est.counts["non_finite"] += 1
+            self.get_logger().warn(f"mocap pose rejected: {exc}", throttle_duration_sec=1.0)
+            return
+        if sample is None:      # not tracked in this frame: the watchdog bridges or goes stale
+            return
+        self.on_sample(*sample)
+
     def on_pose(self, msg: PoseStamped) -> None:
         try:
             t, pos, q = convert.pose_from_msg(msg)
@@ -67,6 +104,9 @@ class StateEstimatorNode(Node):
             self.est.counts["non_finite"] += 1
             self.get_logger().warn(f"mocap pose rejected: {exc}", throttle_duration_sec=1.0)
             return
+        self.on_sample(t, pos, q)
+
+    def on_sample(self, t: float, pos, q) -> None:
         ok, why = self.est.on_pose(t, frames.position_to_ned(pos, self.convention),
                                    frames.quat_to_ned_frd(q, self.convention))
         if not ok:
@@ -84,6 +124,9 @@ class StateEstimatorNode(Node):
     def publish(self, e) -> None:
         self.pub.publish(convert.odometry_to_msg(convert.OdometryData(
             e.t, e.pos_ned, e.quat_xyzw, e.vel_ned, e.omega_frd, e.pos_var_m2, e.vel_var)))
+        if self.tf_pub is not None:
+            self.tf_pub.publish(TFMessage(transforms=[
+                viz.transform_stamped(e.t, viz.body_transform(e.pos_ned, e.quat_xyzw))]))
 
     def on_watchdog(self) -> None:
         if not clock_ready(self):   # use_sim_time before the first /clock
@@ -104,9 +147,7 @@ class StateEstimatorNode(Node):
         if not clock_ready(self):   # use_sim_time before the first /clock
             return
         e = self.est.estimate(self.now_s())
-        level = "ok" if e.status == STATUS_OK else ("warn" if e.status == STATUS_PREDICTING else "error")
-        self.status_pub.publish(status_msg(self.now_s(), "state_estimator", level, e.status,
-                                           dict(age_s=f"{e.age_s:.3f}", **self.est.counts)))
+        self.status_pub.publish(self.now_s(), STATUS_LEVEL[e.status], e.status, dict(age_s=f"{e.age_s:.3f}", **self.est.counts))
 
 
 def main(args=None) -> int:

@@ -19,7 +19,8 @@ def declared(node_class):
     rclpy.init(context=ctx)
     try:
         node = node_class(context=ctx)
-        names = set(node._parameters) - BUILTIN
+        # rclpy declares qos_overrides.* for subscriptions that enable QoS overrides
+        names = {n for n in node._parameters if not n.startswith("qos_overrides.")} - BUILTIN
         node.destroy_node()
         return names
     finally:
@@ -37,6 +38,23 @@ def test_the_node_declares_exactly_its_spec(module, cls, specs):
     node_class = getattr(importlib.import_module(module), cls)
     expected = {s.name for s in specs} | ({VEHICLE_FILE.name} if "controller" in module else set())
     assert declared(node_class) == expected
+
+
+def test_the_estimator_takes_qos_overrides_on_its_mocap_subscription():
+    import rclpy
+
+    from morpho_control.state_estimator_node import StateEstimatorNode
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        node = StateEstimatorNode(context=ctx)
+        qos = {n for n in node._parameters if n.startswith("qos_overrides.")}
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)
+    assert qos == {f"qos_overrides./mocap/pose.subscription.{p}"
+                   for p in ("reliability", "history", "depth", "durability")}
 
 
 def test_the_builders_make_the_loops_from_spec_values():

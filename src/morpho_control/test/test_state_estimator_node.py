@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from scipy.spatial.transform import Rotation
 
 from morpho_msgs_py import convert
@@ -86,3 +87,78 @@ def test_bad_parameter_stops_the_node_naming_it(processes):
     assert node.wait(timeout=30) == 2
     log = processes.log_text(node)
     assert "mocap_convention" in log and "zup" in log
+
+
+# A best-effort publisher like vrpn_mocap's (sensor_data_qos: true, REP-2003's sensor data).
+BEST_EFFORT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5, reliability=ReliabilityPolicy.BEST_EFFORT,
+                         durability=DurabilityPolicy.VOLATILE)
+
+
+def _publish_until_odometry(ros_probe, pub, got, make_msg, n_max=600):
+    """Publish poses 1/120 s apart until odometry arrives; the number sent."""
+    now = lambda: ros_probe.node.get_clock().now().nanoseconds * 1e-9  # noqa: E731
+    for k in range(n_max):
+        pub.publish(make_msg(now(), k))
+        ros_probe.spin_for(1 / 120)
+        if len(got) >= 20:
+            return k + 1
+    return n_max
+
+
+def test_best_effort_yup_driver_is_received(processes, ros_probe):
+    # vrpn_mocap streaming an OptiTrack Motive body with Y up: topic /vrpn_mocap/<body>/pose,
+    # best effort, frame 'world', x north, y up, z east; body x forward, y up, z right
+    topic = "/vrpn_mocap/morpho/pose"
+    args = NODE + ["--ros-args", "-p", "marker_on_lower_arm:=false", "-p", f"mocap_topic:={topic}",
+                   "-p", "mocap_convention:=yup", "-p", "stale_s:=10.0", "-p", "predict_s:=1.0"]
+    node = processes.start(args, "state_estimator")
+    got = []
+    ros_probe.node.create_subscription(Odometry, "/morpho/odometry", got.append, qos_for("/morpho/odometry"))
+    pub = ros_probe.node.create_publisher(PoseStamped, topic, BEST_EFFORT)
+    assert ros_probe.spin_until(lambda: pub.get_subscription_count() > 0, 30.0), processes.log_text(node)
+    # 2 m north, 1.5 m up, 0.5 m east; yawed 90 deg to the east: about Y-up's y (up) by -90 deg
+    q_yup = Rotation.from_euler("y", -90, degrees=True).as_quat()
+    sent = _publish_until_odometry(ros_probe, pub, got,
+                                   lambda t, k: convert.pose_to_msg(t, [2.0, 1.5, 0.5 + 1e-4 * k], q_yup, "world"))
+    assert len(got) >= 20, f"{sent} best-effort poses, {len(got)} odometry\n" + processes.log_text(node)
+    d = convert.odometry_from_msg(got[-1])
+    assert d.pos_ned[0] == pytest.approx(2.0, abs=0.01)                 # north
+    assert d.pos_ned[1] == pytest.approx(0.5 + 1e-4 * sent, abs=0.01)   # east
+    assert d.pos_ned[2] == pytest.approx(-1.5, abs=0.01)                # down = -up
+    yaw = Rotation.from_quat(d.quat_xyzw).as_euler("ZYX")
+    assert yaw[0] == pytest.approx(math.pi / 2, abs=1e-3) and abs(yaw[1]) < 1e-3 and abs(yaw[2]) < 1e-3
+    assert ros_probe.spin_until(lambda: "QoS best_effort" in processes.log_text(node), 10.0)
+
+
+def test_qos_override_makes_the_subscription_reliable(processes, ros_probe):
+    # --ros-args -p qos_overrides./mocap/pose.subscription.reliability:=reliable is applied:
+    # the reliable subscription no longer matches a best-effort publisher, and says so
+    args = NODE + ["--ros-args", "-p", "marker_on_lower_arm:=false",
+                   "-p", "qos_overrides./mocap/pose.subscription.reliability:=reliable"]
+    node = processes.start(args, "state_estimator")
+    got = []
+    ros_probe.node.create_subscription(Odometry, "/morpho/odometry", got.append, qos_for("/morpho/odometry"))
+    assert ros_probe.spin_until(lambda: "QoS reliable" in processes.log_text(node), 30.0), processes.log_text(node)
+    # the graph sees it reliable (earlier tests' estimators may linger in discovery, best effort)
+    reliable_sub = lambda: [i for i in ros_probe.node.get_subscriptions_info_by_topic("/mocap/pose")  # noqa: E731
+                            if i.node_name == "state_estimator"
+                            and i.qos_profile.reliability == ReliabilityPolicy.RELIABLE]
+    assert ros_probe.spin_until(lambda: bool(reliable_sub()), 30.0)
+    node.terminate()
+    node.wait(timeout=10)
+
+
+def test_qos_override_for_a_topic_without_overrides_is_an_error(processes):
+    # rclpy alone would accept and ignore it
+    node = processes.start(NODE + ["--ros-args", "-p", "qos_overrides./morpho/imu.subscription.reliability:="
+                                   "best_effort"], "bad")
+    assert node.wait(timeout=30) == 2
+    log = processes.log_text(node)
+    assert "qos_overrides./morpho/imu.subscription.reliability" in log
+    assert "qos_overrides./mocap/pose.subscription.reliability" in log      # what does take overrides
+
+
+def test_mocap4r2_without_its_messages_is_refused(processes):
+    node = processes.start(NODE + ["--ros-args", "-p", "mocap_message:=mocap4r2_rigid_bodies"], "bad")
+    assert node.wait(timeout=30) == 2
+    assert "mocap4r2_msgs is not installed" in processes.log_text(node)

@@ -580,7 +580,9 @@ class BridgeCore:
     def status(self, t: float) -> tuple[str, str, dict]:
         v = self.link.vehicle
         if not self.link.up:
-            level, text = "error", f"link {self.link.state}"
+            # never heard PX4: nothing to judge yet (STALE); a link that was up and is lost: ERROR
+            level = "stale" if self.link.state == P.LINK_NEVER else "error"
+            text = f"link {self.link.state}"
         elif self.offboard.offboard_believed and not self.offboard.streaming:
             level, text = "error", f"{v.mode_name} without a fresh setpoint"
         elif not self.offboard.streaming:

@@ -29,7 +29,6 @@ from pathlib import Path
 
 import yaml
 
-from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
@@ -40,9 +39,9 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from morpho_model.config import ConfigError
 from morpho_model.vehicle import load_vehicle
 from morpho_msgs_py import convert
-from morpho_msgs_py.diagnostics import status_msg
 from morpho_msgs_py.node_params import ParameterError, declare, run_node
 from morpho_msgs_py.qos import qos_for
+from morpho_msgs_py.status_pub import StatusPublisher
 
 from . import protocol as P
 from .core import ATTITUDE_INPUT_MODES, FOLD_OUTPUTS, ODOMETRY_FRAMES, BridgeConfig, BridgeCore
@@ -260,7 +259,7 @@ class Px4BridgeNode(Node):
 
         self.imu_pub = self.create_publisher(Imu, "/morpho/imu", qos_for("/morpho/imu"))
         self.battery_pub = self.create_publisher(BatteryState, "/morpho/battery", qos_for("/morpho/battery"))
-        self.status_pub = self.create_publisher(DiagnosticArray, "/morpho/px4/status", qos_for("/morpho/px4/status"))
+        self.status_pub = StatusPublisher(self, "/morpho/px4/status")
         self.fold_pub = self.create_publisher(JointState, "/morpho/fold/state", qos_for("/morpho/fold/state"))
         # 'auto' takes both until AUTOPILOT_VERSION has chosen (the core ignores the other)
         self._setpoint_subs = {}
@@ -563,7 +562,7 @@ class Px4BridgeNode(Node):
         t = self.now_s()
         level, text, values = self.core.status(t)
         self._flush_log()
-        self.status_pub.publish(status_msg(t, "px4_bridge", level, text, values))
+        self.status_pub.publish(t, level, text, values)
 
 
 def _default_backup(system_id: int) -> str:

@@ -113,6 +113,18 @@ def pose_from_msg(msg: PoseStamped):
     return stamp_to_sec(msg.header.stamp), np.array(p, dtype=float), np.array(q)
 
 
+def rigid_body_pose_from_msg(msg, name: str):
+    """(t, position, quaternion xyzw) of the body ``name`` in a mocap4r2_msgs/RigidBodies
+    message (header + rigidbodies[].rigid_body_name/.pose), or None when it is absent (the
+    body is not tracked in this frame)."""
+    for rb in msg.rigidbodies:
+        if rb.rigid_body_name == name:
+            p = _xyz(rb.pose.position, f"RigidBodies[{name}].pose.position")
+            q = _unit_quat(rb.pose.orientation, f"RigidBodies[{name}].pose.orientation")
+            return stamp_to_sec(msg.header.stamp), np.array(p, dtype=float), np.array(q)
+    return None
+
+
 def pose_to_msg(t: float, pos, q_xyzw, frame_id: str) -> PoseStamped:
     msg = PoseStamped()
     header = msg.header

@@ -5,6 +5,9 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
 from .convert import sec_to_stamp
 
+#: The standard topic every node's status also goes to (REP-107 / ROS diagnostics).
+DIAGNOSTICS_TOPIC = "/diagnostics"
+
 LEVELS = {"ok": DiagnosticStatus.OK, "warn": DiagnosticStatus.WARN,
           "error": DiagnosticStatus.ERROR, "stale": DiagnosticStatus.STALE}
 
@@ -25,7 +28,18 @@ def status_values(msg: DiagnosticArray, name: str | None = None) -> dict:
     for st in msg.status:
         if name is None or st.name == name:
             out = {kv.key: kv.value for kv in st.values}
-            out["level"] = int.from_bytes(st.level, "little") if isinstance(st.level, bytes) else int(st.level)
+            out["level"] = _level_int(st.level)
             out["message"] = st.message
             return out
     return {}
+
+
+def _level_int(level) -> int:
+    return int.from_bytes(level, "little") if isinstance(level, bytes) else int(level)
+
+
+def level_name(level) -> str:
+    """'ok' | 'warn' | 'error' | 'stale' of a DiagnosticStatus level (an int, or the byte rclpy gives)."""
+    names = {_level_int(v): k for k, v in LEVELS.items()}
+    n = _level_int(level)
+    return names.get(n, f"level {n}")

@@ -339,3 +339,17 @@ def quat_to_ned_frd(q_xyzw, convention: str) -> np.ndarray:
 
 def quat_from_ned_frd(q_xyzw_ned_frd, convention: str) -> np.ndarray:
     return _quat_change_frames(q_xyzw_ned_frd, _ROT_FROM, convention, False)
+
+
+def body_pose_frd_to_flu(R_frd, origin_frd) -> tuple[np.ndarray, np.ndarray]:
+    """A frame fixed in the body (a part: an arm, the flight controller, a rotor), its pose
+    given FRD-style (parent and child both x forward, y right, z down) -> the same pose
+    FLU-style, as ROS tools (REP-103) see ``base_link`` and its children.
+
+    With F = FRD_FROM_FLU (its own inverse): R_flu = F R_frd F, origin_flu = F origin_frd.
+    A yaw of +psi FRD (clockwise seen from above) becomes a yaw of -psi FLU: the same
+    physical turn.
+    """
+    F = FRD_FROM_FLU
+    R = F @ np.asarray(R_frd, dtype=float) @ F
+    return R, F @ np.asarray(origin_frd, dtype=float)

@@ -71,15 +71,22 @@ def on_set(node: Node, handlers: dict[str, Callable[[Any], None]], specs: dict[s
 
 
 #: Parameters rclpy itself may receive that no node of ours declares.
-_BUILTIN_PREFIXES = ("use_sim_time", "qos_overrides.", "start_type_description_service")
+_BUILTIN_PREFIXES = ("use_sim_time", "start_type_description_service")
 
 
 def reject_undeclared(node: Node) -> None:
     """A parameter given to the node (file or -p) that it never declared is an error: it
-    would otherwise be silently ignored (a misspelt gain flies with the default)."""
+    would otherwise be silently ignored (a misspelt gain flies with the default). That
+    includes ``qos_overrides.*``: rclpy declares those only for the topics whose
+    subscription enables overrides, and ignores the rest."""
     for name, param in getattr(node, "_parameter_overrides", {}).items():
         if name.startswith(_BUILTIN_PREFIXES) or node.has_parameter(name):
             continue
+        if name.startswith("qos_overrides."):
+            known = sorted(n for n in node._parameters if n.startswith("qos_overrides."))
+            raise ParameterError(node.get_name(), name, param.value,
+                                 "no subscription of this node on that topic takes QoS overrides; "
+                                 "these do: " + (", ".join(known) or "none"))
         raise ParameterError(node.get_name(), name, param.value,
                              "unknown parameter (misspelt?); known: " + ", ".join(sorted(node._parameters)))
 

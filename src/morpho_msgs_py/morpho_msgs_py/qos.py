@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos_overriding_options import QoSOverridingOptions, QoSPolicyKind
 
 from .topics import topic
 
@@ -18,6 +19,11 @@ PROFILES = {
     "status": QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL),
+    # /diagnostics: one topic, a publisher per node; a reader keeps several so that statuses
+    # arriving together from different nodes do not replace each other
+    "diagnostics": QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20,
+                              reliability=ReliabilityPolicy.RELIABLE,
+                              durability=DurabilityPolicy.TRANSIENT_LOCAL),
     "clock": QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                         reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE),
@@ -27,3 +33,35 @@ PROFILES = {
 def qos_for(name: str) -> QoSProfile:
     """The QoS profile of a contract topic."""
     return PROFILES[topic(name).qos]
+
+
+#: What the estimator subscribes mocap poses with: REP-2003's sensor-data profile (best
+#: effort, keep last 5). Mocap drivers publish best effort (vrpn_mocap's default
+#: ``sensor_data_qos``) or reliable (mocap4r2, our simulator); a best-effort subscription
+#: matches both, a reliable one matches only the latter.
+MOCAP_SUBSCRIPTION = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5,
+                                reliability=ReliabilityPolicy.BEST_EFFORT,
+                                durability=DurabilityPolicy.VOLATILE)
+
+
+def overridable() -> QoSOverridingOptions:
+    """QoS overrides for a subscription: ``qos_overrides.<topic>.subscription.<policy>``
+    (reliability, history, depth, durability) become parameters of the node, settable with
+    ``--ros-args -p`` or a params file, as on any rclcpp/rclpy node that enables them."""
+    return QoSOverridingOptions([QoSPolicyKind.RELIABILITY, QoSPolicyKind.HISTORY,
+                                 QoSPolicyKind.DEPTH, QoSPolicyKind.DURABILITY])
+
+
+def reliable_subscription(topic_name: str) -> dict:
+    """The parameter override that makes an overridable subscription on ``topic_name``
+    reliable: for a simulator or a bag replay, whose reliable publisher should lose nothing
+    to best-effort delivery (under load, shared memory drops best-effort samples)."""
+    return {f"qos_overrides.{topic_name}.subscription.reliability": "reliable"}
+
+
+#: What tf2's broadcasters offer: /tf reliable, volatile, depth 100; /tf_static reliable,
+#: transient local, depth 1 (late joiners get the fixed frames).
+TF = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                durability=DurabilityPolicy.VOLATILE)
+TF_STATIC = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL)

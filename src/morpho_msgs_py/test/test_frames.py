@@ -46,3 +46,21 @@ def test_identity_attitudes_and_headings():
 def test_unknown_convention():
     with pytest.raises(ValueError, match="unknown mocap convention"):
         f.position_to_ned([0, 0, 0], "zup")
+
+
+def test_body_pose_frd_to_flu():
+    """A part's pose in the body, FRD-style -> FLU-style: the same physical frame."""
+    # +30 deg yaw FRD (clockwise from above, toward the right) is -30 deg yaw FLU
+    R_frd = Rotation.from_euler("z", 30, degrees=True).as_matrix()
+    R_flu, t_flu = f.body_pose_frd_to_flu(R_frd, [0.1, 0.2, -0.03])
+    assert Rotation.from_matrix(R_flu).as_euler("ZYX", degrees=True) == pytest.approx([-30, 0, 0])
+    assert t_flu.tolist() == pytest.approx([0.1, -0.2, 0.03])     # right -> -y, above (z -0.03) -> +z
+    # any pose: a point p_child maps to the same physical point both ways
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        R = Rotation.random(random_state=rng).as_matrix()
+        t, p_child_frd = rng.normal(size=3), rng.normal(size=3)
+        R2, t2 = f.body_pose_frd_to_flu(R, t)
+        p_parent_frd = R @ p_child_frd + t
+        assert R2 @ f.vec_frd_to_flu(p_child_frd) + t2 == pytest.approx(f.vec_frd_to_flu(p_parent_frd))
+        assert np.linalg.det(R2) == pytest.approx(1.0)

@@ -17,8 +17,10 @@ NODES = {
     "trajectory_generator": ["morpho_trajectory/morpho_trajectory/trajectory_generator_node.py"],
     "sim": ["morpho_sim/morpho_sim/sim_node.py"],
     "runner": ["morpho_bringup/morpho_bringup/watch.py"],
+    "visualizer": ["morpho_bringup/morpho_bringup/visualizer_node.py"],
 }
-PARAM_TOPICS = {"mocap_topic": "/mocap/pose"}     # subscriptions whose topic is a parameter
+# subscriptions whose topic is a parameter or a constant
+PARAM_TOPICS = {"mocap_topic": "/mocap/pose", "DIAGNOSTICS_TOPIC": "/diagnostics"}
 
 
 def subscriptions(node: str) -> set[str]:

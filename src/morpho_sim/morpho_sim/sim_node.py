@@ -45,7 +45,6 @@ import time
 from pathlib import Path
 
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -53,9 +52,9 @@ from rosgraph_msgs.msg import Clock
 from morpho_model.config import ConfigError
 from morpho_model.vehicle import load_vehicle
 from morpho_msgs_py import convert, frames
-from morpho_msgs_py.diagnostics import status_msg
 from morpho_msgs_py.node_params import ParameterError, declare, run_node
 from morpho_msgs_py.qos import qos_for
+from morpho_msgs_py.status_pub import StatusPublisher
 
 from .faults import FaultInjector, FaultSchedule, load_fault_file, parse_fault_spec
 from .lockstep import Lockstep, Pace
@@ -197,7 +196,7 @@ class SimNode(Node):
         self.clock_pub = (self.create_publisher(Clock, "/clock", qos_for("/clock"))
                           if self.clock_mode == "sim" else None)
         self.pose_pub = self.create_publisher(PoseStamped, mocap_topic, qos_for("/mocap/pose"))
-        self.status_pub = self.create_publisher(DiagnosticArray, "/morpho/sim/status", qos_for("/morpho/sim/status"))
+        self.status_pub = StatusPublisher(self, "/morpho/sim/status")
         self.pace = Pace(self.speed, self.max_lag_s, time.monotonic())
         self._next_clock_t = 0.0
         self._n_events = 0
@@ -344,7 +343,7 @@ class SimNode(Node):
                   "armed": str(self.sitl.armed).lower(), "mode": self.sitl.mode_name}
         stamp = f["t_sim_s"] if self.clock_pub is not None else self.wall_now()
         values["clock"] = self.clock_mode
-        self.status_pub.publish(status_msg(stamp, "sim", level, text, values))
+        self.status_pub.publish(stamp, level, text, values)
 
     def on_shutdown(self) -> None:
         try:

@@ -31,9 +31,10 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from morpho_model.config import ConfigError
 from morpho_model.vehicle import load_vehicle
 from morpho_msgs_py import convert
-from morpho_msgs_py.diagnostics import status_msg, status_values
+from morpho_msgs_py.diagnostics import status_values
 from morpho_msgs_py.node_params import clock_ready, ParameterError, declare, run_node
 from morpho_msgs_py.qos import qos_for
+from morpho_msgs_py.status_pub import StatusPublisher
 
 from .mission import load_mission, resolved_yaw_alpha
 from .safety import check_clearance
@@ -107,8 +108,7 @@ class TrajectoryGeneratorNode(Node):
         self.sp_pub = self.create_publisher(MultiDOFJointTrajectory, "/morpho/trajectory/setpoint",
                                             qos_for("/morpho/trajectory/setpoint"))
         self.fold_pub = self.create_publisher(JointState, "/morpho/fold/setpoint", qos_for("/morpho/fold/setpoint"))
-        self.status_pub = self.create_publisher(DiagnosticArray, "/morpho/trajectory/status",
-                                                qos_for("/morpho/trajectory/status"))
+        self.status_pub = StatusPublisher(self, "/morpho/trajectory/status")
         self.odom_sub = self.create_subscription(Odometry, "/morpho/odometry", self.on_odom,
                                                  qos_for("/morpho/odometry"))
         self.table: SetpointTable | None = None
@@ -200,9 +200,9 @@ class TrajectoryGeneratorNode(Node):
         now = self.now_s()
         t = 0.0 if self.clock is None else self.clock.t
         dur = self.trajectory.duration_s
-        self.status_pub.publish(status_msg(now, "trajectory_generator", "ok", self.state, {
+        self.status_pub.publish(now, "ok", self.state, {
             "state": self.state, "t_s": f"{min(t, dur):.3f}", "duration_s": f"{dur:.3f}",
-            "progress": f"{min(1.0, t / dur) if dur > 0 else 1.0:.3f}"}))
+            "progress": f"{min(1.0, t / dur) if dur > 0 else 1.0:.3f}"})
 
 
 def main(args=None) -> int:

@@ -187,6 +187,10 @@ def main(argv: list[str] | None = None) -> int:
             for t, r in m["loop_rates"].items():
                 print(f"  {t:32s} {r['rate_hz']:7.1f} Hz, missed {r['missed_periods']}")
             print(f"  mocap dropouts: {len(m['mocap_dropouts'])}")
+            for node, d in sorted(m.get("diagnostics", {}).items()):   # from /diagnostics, over the mission
+                w = d["worst"]
+                print(f"  diagnostics {node:22s} worst {w['level'].upper():5s} ({w['message']}, t {w['t']:.2f} s), "
+                      f"{len(d['changes'])} level change(s), last {d['last']['level'].upper()}")
         return 0
     from .plots import plot_flight
 

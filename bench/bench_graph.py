@@ -461,6 +461,8 @@ def main(argv=None) -> int:
     ap.add_argument("--speed", type=float, default=1.0, help="morpho run --speed (upper bound on the real-time factor)")
     ap.add_argument("--container", action="store_true",
                     help="fly with `morpho run --container`: the five onboard nodes in one process")
+    ap.add_argument("--no-viz", action="store_true",
+                    help="fly with `morpho run --no-viz`: without the visualizer (markers for RViz2/Foxglove)")
     ap.add_argument("--keep", type=Path, default=None, metavar="DIR",
                     help="put the two run directories (bags, logs, sim_stats.json) under DIR and keep them "
                          "(default: a temporary directory, deleted at the end)")
@@ -497,7 +499,7 @@ def main(argv=None) -> int:
         else:
             what_a, extra_a = "the gap course (config/worlds/gap_course.yaml, planned)", []
         print(f"\nflight A: {what_a}, actuator_control, speed {a.speed:g}", flush=True)
-        box = ["--container"] if a.container else []
+        box = (["--container"] if a.container else []) + (["--no-viz"] if a.no_viz else [])
         fa = Flight("flight A", work / "flight_a", [*extra_a, "--setpoint-mode", "actuator_control",
                                                     "--speed", str(a.speed), *box])
         flights.append(fa)

@@ -37,7 +37,7 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow,
 REPO = Path(__file__).resolve().parents[1]
 MISSION = REPO / "test" / "missions" / "hover_1m.yaml"
 ONBOARD_NODES = ("sim", "px4_bridge", "attitude_controller")
-GROUND_NODES = ("state_estimator", "position_controller", "trajectory_generator")
+GROUND_NODES = ("state_estimator", "position_controller", "trajectory_generator", "visualizer")
 
 
 @pytest.fixture(scope="module")

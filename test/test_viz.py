@@ -214,3 +214,34 @@ def test_params_file_is_the_specs_defaults():
     data = yaml.safe_load((Path(__file__).resolve().parents[1] / "config" / "params" / "visualizer.yaml").read_text())
     values = data["/**"]["ros__parameters"]
     assert values == {s.name: s.default for s in scene.VISUALIZER_SPECS}
+
+
+RVIZ = Path(__file__).resolve().parents[1] / "config" / "rviz" / "morpho.rviz"
+
+
+def test_rviz_config_shows_every_marker_topic_with_matching_qos():
+    # RViz2 matches a subscription only if its durability is compatible: a transient-local
+    # display on a volatile publisher shows nothing, a volatile one misses latched markers
+    import yaml
+    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+
+    from morpho_msgs_py.qos import qos_for
+    from morpho_msgs_py.topics import TOPICS
+
+    cfg = yaml.safe_load(RVIZ.read_text())
+    vm = cfg["Visualization Manager"]
+    assert vm["Global Options"]["Fixed Frame"] == "map"
+    displays = vm["Displays"]
+    assert any(d["Class"] == "rviz_default_plugins/TF" for d in displays)
+    shown = {}
+    for d in displays:
+        if d["Class"] == "rviz_default_plugins/MarkerArray":
+            shown[d["Topic"]["Value"]] = d["Topic"]
+    marker_topics = {n for n, t in TOPICS.items() if t.type == "visualization_msgs/msg/MarkerArray"}
+    assert set(shown) == marker_topics
+    for name, topic in shown.items():
+        q = qos_for(name)
+        latched = q.durability == DurabilityPolicy.TRANSIENT_LOCAL
+        assert topic["Durability Policy"] == ("Transient Local" if latched else "Volatile"), name
+        assert topic["Reliability Policy"] == ("Reliable" if q.reliability == ReliabilityPolicy.RELIABLE
+                                               else "Best Effort"), name

@@ -75,6 +75,8 @@ def test_drawn_footprint_is_the_real_one():
     (["--out", "x.gif", "--dpi", "1000"], "--dpi"),
     (["--out", "/nonexistent/dir/x.gif"], "--out"),
     (["--out", "x.gif", "--from", "50", "--to", "60"], "--from/--to"),
+    (["--out", "x.gif", "--from", "nan"], "--from"),
+    (["--out", "x.png", "--at", "inf"], "--at"),
 ])
 def test_bad_options_exit_2_naming_the_option(tmp_path, capsys, args, field):
     args = [a if not a.startswith("x.") else str(tmp_path / a) for a in args]
@@ -97,6 +99,9 @@ def test_bad_bags(tmp_path, capsys):
     (tmp_path / "junk").mkdir()                              # a directory that is no bag
     assert bag_main(["animate", str(tmp_path / "junk"), "--out", str(tmp_path / "x.gif")]) == 2
     assert "morpho bag animate:" in capsys.readouterr().err
+    (tmp_path / "notabag.mcap").write_bytes(b"not an mcap file")      # a file that is no bag
+    assert bag_main(["animate", str(tmp_path / "notabag.mcap"), "--out", str(tmp_path / "x.gif")]) == 2
+    assert "not a readable rosbag2" in capsys.readouterr().err
     # a bag without odometry: nothing to draw, said as such
 
     from rosbags.rosbag2 import Writer

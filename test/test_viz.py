@@ -245,3 +245,12 @@ def test_rviz_config_shows_every_marker_topic_with_matching_qos():
         assert topic["Durability Policy"] == ("Transient Local" if latched else "Volatile"), name
         assert topic["Reliability Policy"] == ("Reliable" if q.reliability == ReliabilityPolicy.RELIABLE
                                                else "Best Effort"), name
+
+
+def test_visualizer_status_levels():
+    from morpho_bringup.scene import visualizer_status
+
+    assert visualizer_status(5.0, None, 1.0)[0] == "stale"
+    assert visualizer_status(5.0, 4.5, 1.0) == ("ok", "drawing")
+    level, message = visualizer_status(5.0, 3.5, 1.0)
+    assert level == "warn" and "1.5 s" in message

@@ -361,13 +361,15 @@ def test_foxglove_layout_topics_and_frames_are_in_the_bag(decoded):
 
 def test_visualizer_status_on_diagnostics(decoded, bag, capsys):
     # /diagnostics decoded by the third-party reader: the visualizer's own status, STALE
-    # before the first odometry, then OK; and `morpho bag metrics` reads it from there
+    # before the first odometry, OK while it flows, WARN once it stopped (the publisher ends
+    # 1.5 s before the recording; odometry_stale_s is 1 s); `morpho bag metrics` reads it
     from morpho_bringup.bag_cli import main
 
     statuses = [st for _, msg in decoded["/diagnostics"] for st in msg.status if st.name == "visualizer"]
     levels = [st.level for st in statuses]
-    assert levels and levels[-1] == 0 and statuses[-1].message == "drawing"
+    assert levels[0] == 3 and 0 in levels
     assert 3 not in levels[levels.index(0):]          # never STALE again once drawing
+    assert levels[-1] == 1 and "frozen" in statuses[-1].message
     assert main(["metrics", str(bag)]) == 0
     out = capsys.readouterr().out
-    assert "diagnostics visualizer" in out and "last OK" in out
+    assert "diagnostics visualizer" in out and "last WARN" in out

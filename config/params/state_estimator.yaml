@@ -1,8 +1,10 @@
 # state_estimator (morpho_control): /mocap/pose -> /morpho/odometry
 /**:
   ros__parameters:
-    mocap_topic: /mocap/pose
-    mocap_convention: enu          # enu (z up, FLU body) | ned | yup
+    mocap_topic: /mocap/pose       # vrpn_mocap: /vrpn_mocap/<tracker>/pose; mocap4r2: /rigid_bodies
+    mocap_message: pose_stamped    # pose_stamped | mocap4r2_rigid_bodies
+    mocap_rigid_body: "1"          # mocap4r2: the rigid_body_name to follow
+    mocap_convention: enu          # enu (z up, FLU body) | ned | yup (OptiTrack Motive's default)
     marker_on_lower_arm: true      # rigid body defined on the lower arm (yawed +alpha/2)
     pos_noise_m: 0.002
     accel_noise_mps2: 4.0
@@ -13,3 +15,4 @@
     predict_s: 0.02
     stale_s: 0.25
     watchdog_rate_hz: 50.0         # dropout prediction and staleness checks
+    publish_tf: true               # map -> base_link on /tf where tf2_msgs is installed

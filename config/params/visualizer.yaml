@@ -13,3 +13,4 @@
     trail_max_points: 5000
     path_footprint_spacing_m: 0.4  # footprint outlines along the planned path (0 = none)
     show_setpoint: true            # mark /morpho/trajectory/setpoint
+    odometry_stale_s: 1.0          # older odometry: status WARN (the picture is frozen) [s]

@@ -302,15 +302,19 @@ def animate_main(args) -> int:
 
     try:
         check_options(args.out, args.fps, args.speed, args.dpi)
+        for name, value in (("--from", args.t_from), ("--to", args.t_to), ("--at", args.at)):
+            if value is not None and not math.isfinite(value):
+                raise ConfigError("<command line>", name, value, "must be a finite number of seconds")
         bag = resolve_bag(args.run)
         vehicle = load_vehicle(args.vehicle)
+        flight = load_flight(bag)           # first: a file that is no bag fails here, exit 2
         if args.world:
             from morpho_trajectory.world import load_world
 
             walls = walls_from_world(load_world(args.world))
         else:
             walls = walls_from_bag(bag)
-        track = track_from_flight(load_flight(bag), vehicle)
+        track = track_from_flight(flight, vehicle)
         if args.out.suffix.lower() != ".png":
             frame_times(track, args.fps, args.speed, args.t_from, args.t_to)     # a bad range fails here
     except (FileNotFoundError, ValueError, ConfigError) as exc:

@@ -139,17 +139,19 @@ _SEVERITY = {"ok": 0, "warn": 1, "stale": 2, "error": 3}
 
 
 def diagnostics_summary(flight: FlightData, t_start: float | None = None, t_end: float | None = None) -> dict:
-    """Per node, from /diagnostics within [t_start, t_end]: the worst level (error > stale >
-    warn > ok) with its first message and time, the last status, and every level change."""
+    """Per node, from /diagnostics within [t_start, t_end]: the first status, the worst level
+    (error > stale > warn > ok) with its first message and time, the last status, and every
+    level change after the first status ([t, new level, message])."""
     out: dict = {}
     for t, topic, values in flight.status:
         if topic != DIAGNOSTICS_TOPIC or (t_start is not None and t < t_start) or (t_end is not None and t > t_end):
             continue
         name, level, message = values["_name"], values["_level"], values["_message"]
-        d = out.setdefault(name, {"worst": None, "last": None, "changes": []})
+        d = out.setdefault(name, {"first": {"level": level, "message": message, "t": round(t, 3)},
+                                  "worst": None, "last": None, "changes": []})
         if d["worst"] is None or _SEVERITY.get(level, 3) > _SEVERITY.get(d["worst"]["level"], 3):
             d["worst"] = {"level": level, "message": message, "t": round(t, 3)}
-        if d["last"] is None or d["last"]["level"] != level:
+        if d["last"] is not None and d["last"]["level"] != level:
             d["changes"].append([round(t, 3), level, message])
         d["last"] = {"level": level, "message": message, "t": round(t, 3)}
     return out

@@ -519,6 +519,9 @@ class Runner:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             self.spin(0.05)
+            if not p.alive() and not p.spec.essential:
+                self.check_processes()      # logs it once; the run goes on without it
+                return
             if not p.alive() and p.proc.returncode == EXIT_BAD_INPUT:
                 raise RunFailure(f"node '{p.spec.name}' refused its configuration: {p.error_line()}",
                                  code=EXIT_BAD_INPUT)

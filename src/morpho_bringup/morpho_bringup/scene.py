@@ -32,7 +32,19 @@ VISUALIZER_SPECS = (
     ParamSpec("path_footprint_spacing_m", 0.4, "footprint outlines drawn along the planned path every this "
               "many metres (0 = none) [m]", 0.0, 100.0),
     ParamSpec("show_setpoint", True, "subscribe /morpho/trajectory/setpoint and mark the setpoint"),
+    ParamSpec("odometry_stale_s", 1.0, "odometry older than this makes the status WARN: the picture is "
+              "frozen [s]", 0.05, 60.0),
 )
+
+
+def visualizer_status(t: float, last_odometry_t: float | None, stale_s: float) -> tuple[str, str]:
+    """(level, message) of the visualizer's diagnostics at ``t``: STALE before any odometry,
+    WARN when the newest is older than ``stale_s`` (the viewers show a frozen vehicle), OK."""
+    if last_odometry_t is None:
+        return "stale", "no odometry yet"
+    if t - last_odometry_t > stale_s:
+        return "warn", f"no odometry for {t - last_odometry_t:.1f} s: the picture is frozen"
+    return "ok", "drawing"
 
 
 def world_boxes(world) -> list[tuple[str, tuple, tuple]]:

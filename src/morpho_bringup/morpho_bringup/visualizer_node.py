@@ -19,7 +19,8 @@ Thin shell over :mod:`morpho_bringup.scene` (what is drawn) and :mod:`morpho_msg
   the current alpha on ``/tf`` with each vehicle update and the fixed frames on
   ``/tf_static`` (latched), the robot_state_publisher part; the estimator broadcasts
   ``map -> base_link``. Without tf2_msgs (the PyPI wheels) the recorder writes both into the bags.
-* its status (STALE until odometry arrives, then OK) goes to ``/diagnostics`` at 2 Hz.
+* its status (STALE until odometry arrives, WARN when odometry stopped, else OK;
+  :func:`morpho_bringup.scene.visualizer_status`) goes to ``/diagnostics`` at 2 Hz.
 
 A bad file or parameter stops the node with exit code 2 naming it, like every node.
 """
@@ -47,7 +48,7 @@ try:
 except ImportError:     # no tf2_msgs wheel on PyPI: no live /tf there (bags get theirs from the recorder)
     TFMessage = None
 
-from .scene import VISUALIZER_SPECS, ShapeCache, Trail, load_path, world_boxes
+from .scene import VISUALIZER_SPECS, ShapeCache, Trail, load_path, visualizer_status, world_boxes
 
 VEHICLE, WORLD, PATH, TRAIL = "/morpho/viz/vehicle", "/morpho/viz/world", "/morpho/viz/path", "/morpho/viz/trail"
 #: the inputs: the newest sample is all a picture needs; best effort matches any publisher
@@ -116,6 +117,7 @@ class VisualizerNode(Node):
         self.create_timer(1.0 / v["rate_hz"], self.on_timer)
         self.create_timer(1.0 / v["trail_rate_hz"], self.on_trail_timer)
         self.status_pub = StatusPublisher(self)
+        self.odometry_stale_s = v["odometry_stale_s"]
         self.create_timer(0.5, self.on_status)
         self.last_odom_t = None
         self.tf_pub = None
@@ -172,7 +174,7 @@ class VisualizerNode(Node):
         if odom is None:            # nothing new: the viewers keep the last picture
             return
         self.trail.add(odom.pos_ned)
-        self.last_odom_t = odom.t
+        self.last_odom_t = self.now_s()      # when it came (its stamp may be on another clock)
         shape = self.shapes.at(self.alpha)
         self.pubs[VEHICLE].publish(self.markers.update(odom.t, odom.pos_ned, odom.quat_xyzw, shape,
                                                        self.setpoint_ned))
@@ -185,12 +187,10 @@ class VisualizerNode(Node):
             return
         t = self.now_s()
         values = {"alpha_rad": f"{self.alpha:.3f}", "rejected": self.counts["rejected"],
-                  "trail_points": len(self.trail.points), "latched_sent": str(self.latched_sent).lower()}
-        if self.last_odom_t is None:
-            self.status_pub.publish(t, "stale", "no odometry yet", values)
-        else:
-            values["odometry_age_s"] = f"{t - self.last_odom_t:.3f}"
-            self.status_pub.publish(t, "ok", "drawing", values)
+                  "trail_points": len(self.trail.points), "latched_sent": str(self.latched_sent).lower(),
+                  "odometry_age_s": "" if self.last_odom_t is None else f"{t - self.last_odom_t:.3f}"}
+        level, message = visualizer_status(t, self.last_odom_t, self.odometry_stale_s)
+        self.status_pub.publish(t, level, message, values)
 
     def on_trail_timer(self) -> None:
         if not (self.trail.changed and len(self.trail.points) >= 2 and clock_ready(self)):

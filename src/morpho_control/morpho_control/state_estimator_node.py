@@ -94,6 +94,9 @@ class StateEstimatorNode(Node):
             self.get_logger().warn(f"mocap pose rejected: {exc}", throttle_duration_sec=1.0)
             return
         if sample is None:      # not tracked in this frame: the watchdog bridges or goes stale
+            self.get_logger().warn(f"mocap frame without rigid body {self.rigid_body!r} (mocap_rigid_body); "
+                                   f"it has {[rb.rigid_body_name for rb in msg.rigidbodies]}",
+                                   throttle_duration_sec=2.0)
             return
         self.on_sample(*sample)
 

@@ -19,11 +19,12 @@ PROFILES = {
     "status": QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL),
-    # /diagnostics: one topic, a publisher per node; a reader keeps several so that statuses
-    # arriving together from different nodes do not replace each other
+    # /diagnostics: volatile, as diagnostic_updater publishes it (tools match it; no replay of
+    # old statuses to late joiners); one topic, a publisher per node: a reader keeps several
+    # so that statuses arriving together from different nodes do not replace each other
     "diagnostics": QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20,
                               reliability=ReliabilityPolicy.RELIABLE,
-                              durability=DurabilityPolicy.TRANSIENT_LOCAL),
+                              durability=DurabilityPolicy.VOLATILE),
     "clock": QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                         reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE),

@@ -77,11 +77,13 @@ TOPICS: dict[str, Topic] = {t.name: t for t in (
     Topic("/morpho/viz/trail", "visualization_msgs/msg/MarkerArray", "map (ENU)", "1 Hz (trail_rate_hz)",
           "visualizer", "RViz2, Foxglove", "setpoint"),
     Topic("/tf", "tf2_msgs/msg/TFMessage", "map -> base_link -> upper_arm, lower_arm, fc (ENU / FLU)",
-          "odometry and fold-state rate", "recorder (written into every bag)", "Foxglove, RViz2 (bag replay)",
+          "odometry and fold-state rate", "recorder (written into every bag); live where tf2_msgs is installed: "
+          "state_estimator (map -> base_link), visualizer (the arms)", "Foxglove, RViz2",
           "sensor"),
     Topic("/tf_static", "tf2_msgs/msg/TFMessage",
           "map -> map_ned, base_link -> base_link_frd, fc -> imu_frd, arms -> rotor_0..3", "once, latched",
-          "recorder (written into every bag)", "Foxglove, RViz2 (bag replay)", "status"),
+          "recorder (written into every bag); live where tf2_msgs is installed: visualizer", "Foxglove, RViz2",
+          "status"),
     Topic("/clock", "rosgraph_msgs/msg/Clock", "-", "50 Hz (sim only)", "sim",
           "all nodes (use_sim_time: their watchdog timers)", "clock"),
 )}

@@ -50,9 +50,6 @@ NS_ARMS, NS_ROTORS, NS_FOOTPRINT, NS_BODY, NS_LABEL, NS_SETPOINT = (
 NS_WALLS, NS_WALL_NAMES, NS_BOUNDS, NS_START_GOAL = "walls", "wall_names", "bounds", "start_goal"
 NS_PATH, NS_WAYPOINTS, NS_PATH_FOOTPRINTS, NS_TRAIL = "path", "waypoints", "path_footprints", "trail"
 
-#: rebuild the vehicle's point lists when alpha moved more than this [rad]
-ALPHA_EPS_RAD = 1e-3
-
 _ROT_X_PI = (1.0, 0.0, 0.0, 0.0)                          # FLU <-> FRD: 180 deg about x
 _MAP_NED_IN_MAP = tuple(frames.matrix_to_quat(frames.NED_FROM_ENU).tolist())   # 180 deg about (1, 1, 0)
 
@@ -104,8 +101,7 @@ def part_transforms(shape) -> list[Tf]:
     """
     parts = getattr(shape, "parts", shape)
     out = []
-    for child in (FRAME_UPPER_ARM, FRAME_LOWER_ARM, FRAME_FC):
-        pose = parts[child]
+    for child, pose in parts.items():      # the model's part names are the frame ids
         R, t = frames.body_pose_frd_to_flu(pose.R, pose.origin)
         out.append(_tf(FRAME_BASE_LINK, child, R, t))
     return out
@@ -117,8 +113,7 @@ def static_transforms(rotor_mounts) -> list[Tf]:
     out = [Tf(FRAME_MAP, FRAME_MAP_NED, (0.0, 0.0, 0.0), _MAP_NED_IN_MAP),
            Tf(FRAME_BASE_LINK, FRAME_BASE_LINK_FRD, (0.0, 0.0, 0.0), _ROT_X_PI),
            Tf(FRAME_FC, FRAME_IMU_FRD, (0.0, 0.0, 0.0), _ROT_X_PI)]
-    for child in ROTOR_FRAMES:
-        arm, pose = rotor_mounts[child]
+    for child, (arm, pose) in rotor_mounts.items():
         R, t = frames.body_pose_frd_to_flu(pose.R, pose.origin)
         out.append(_tf(arm, child, R, t))
     return out

@@ -62,3 +62,29 @@ def test_malformed_messages_are_rejected():
     empty.points = []
     with pytest.raises(c.NonFiniteMessage):
         c.trajectory_setpoint_from_msg(empty)
+
+
+def _rigid_bodies(t, bodies):
+    """A stand-in with mocap4r2_msgs/RigidBodies' fields (header, rigidbodies[].rigid_body_name,
+    .pose.position, .pose.orientation): the message package is not installable here."""
+    from types import SimpleNamespace as NS
+
+    from geometry_msgs.msg import Point, Quaternion
+
+    header = NS(stamp=c.sec_to_stamp(t))
+    return NS(header=header, rigidbodies=[
+        NS(rigid_body_name=name, pose=NS(position=Point(x=p[0], y=p[1], z=p[2]),
+                                         orientation=Quaternion(x=q[0], y=q[1], z=q[2], w=q[3])))
+        for name, p, q in bodies])
+
+
+def test_rigid_body_pose_is_picked_by_name():
+    q = Rotation.from_euler("z", 30, degrees=True).as_quat()
+    msg = _rigid_bodies(12.5, [("3", [9.0, 9.0, 9.0], [0, 0, 0, 1]), ("1", [1.0, 2.0, 0.5], q)])
+    t, pos, quat = c.rigid_body_pose_from_msg(msg, "1")
+    assert t == pytest.approx(12.5) and pos.tolist() == [1.0, 2.0, 0.5]
+    assert np.allclose(quat, q)
+    assert c.rigid_body_pose_from_msg(msg, "7") is None          # not tracked in this frame
+    bad = _rigid_bodies(1.0, [("1", [math.nan, 0.0, 0.0], [0, 0, 0, 1])])
+    with pytest.raises(c.NonFiniteMessage, match=r"RigidBodies\[1\]"):
+        c.rigid_body_pose_from_msg(bad, "1")

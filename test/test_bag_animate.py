@@ -1,7 +1,6 @@
 """`morpho bag animate`: the top view of a run (a golden bag), its footprint at the recorded
 fold angle, and one error naming the option for bad input."""
 import math
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -85,9 +84,11 @@ def test_bad_options_exit_2_naming_the_option(tmp_path, capsys, args, field):
     assert field in err and err.count("\n") == 1
 
 
-def test_mp4_without_ffmpeg(tmp_path, capsys):
-    if shutil.which("ffmpeg"):
-        pytest.skip("ffmpeg is installed here")
+def test_mp4_without_ffmpeg(tmp_path, capsys, monkeypatch):
+    # a machine without ffmpeg, whether or not this one has it: the check runs everywhere
+    from morpho_bringup import animate
+
+    monkeypatch.setattr(animate.shutil, "which", lambda name: None)
     assert bag_main(["animate", str(BAG), "--out", str(tmp_path / "x.mp4")]) == 2
     err = capsys.readouterr().err
     assert "ffmpeg" in err and ".gif" in err

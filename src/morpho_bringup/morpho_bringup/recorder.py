@@ -123,12 +123,17 @@ class TransformWriter:
     recorded odometry and fold state. Called under the recorder's lock."""
 
     def __init__(self, writer: Writer, typestore, vehicle):
-        from morpho_model.parts import rotor_mounts_frd
+        # imported once here, not per message (about 185 a second in flight)
+        from nav_msgs.msg import Odometry
+        from sensor_msgs.msg import JointState
 
-        from morpho_msgs_py import viz
+        from morpho_model.parts import part_poses_frd, rotor_mounts_frd
+
+        from morpho_msgs_py import convert, viz
 
         self.writer, self.ts, self.vehicle = writer, typestore, vehicle
-        self.viz = viz
+        self.viz, self.convert, self.part_poses_frd = viz, convert, part_poses_frd
+        self._Odometry, self._JointState = Odometry, JointState
         self.static = viz.static_transforms(rotor_mounts_frd(vehicle))
         self.tf_conn = writer.add_connection(TF, TF_TYPE, typestore=typestore,
                                              offered_qos_profiles=[bag_qos(TF_QOS)])
@@ -162,22 +167,15 @@ class TransformWriter:
             self.written[TF_STATIC] += 1
         if topic not in ("/morpho/odometry", "/morpho/fold/state"):
             return
-        from morpho_msgs_py import convert
-
+        convert = self.convert
         try:
             if topic == "/morpho/odometry":
-                from nav_msgs.msg import Odometry
-
-                o = convert.odometry_from_msg(deserialize_message(data, Odometry))
+                o = convert.odometry_from_msg(deserialize_message(data, self._Odometry))
                 t, tfs = o.t, [self.viz.body_transform(o.pos_ned, o.quat_xyzw)]
             else:
-                from sensor_msgs.msg import JointState
-
-                from morpho_model.parts import part_poses_frd
-
-                t, alpha, _ = convert.fold_from_msg(deserialize_message(data, JointState))
+                t, alpha, _ = convert.fold_from_msg(deserialize_message(data, self._JointState))
                 if alpha != self._last_alpha:
-                    self._parts, self._last_alpha = part_poses_frd(alpha, self.vehicle), alpha
+                    self._parts, self._last_alpha = self.part_poses_frd(alpha, self.vehicle), alpha
                 tfs = self.viz.part_transforms(self._parts)
         except (convert.NonFiniteMessage, ValueError):
             self.rejected += 1          # recorded as received; it has no transform

@@ -31,7 +31,6 @@ import sys
 import rclpy
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
@@ -40,7 +39,7 @@ from morpho_model.config import ConfigError
 from morpho_model.vehicle import load_vehicle
 from morpho_msgs_py import convert, viz
 from morpho_msgs_py.node_params import ParameterError, clock_ready, declare_specs, run_node
-from morpho_msgs_py.qos import TF, TF_STATIC, qos_for
+from morpho_msgs_py.qos import NEWEST, TF, TF_STATIC, qos_for
 from morpho_msgs_py.status_pub import StatusPublisher
 
 try:
@@ -51,10 +50,6 @@ except ImportError:     # no tf2_msgs wheel on PyPI: no live /tf there (bags get
 from .scene import VISUALIZER_SPECS, ShapeCache, Trail, load_path, visualizer_status, world_boxes
 
 VEHICLE, WORLD, PATH, TRAIL = "/morpho/viz/vehicle", "/morpho/viz/world", "/morpho/viz/path", "/morpho/viz/trail"
-#: the inputs: the newest sample is all a picture needs; best effort matches any publisher
-NEWEST = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
-                    durability=DurabilityPolicy.VOLATILE)
-
 
 def newest(sub):
     """The newest message waiting on ``sub`` (a subscription no executor takes from), or None."""

@@ -66,3 +66,9 @@ TF = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=Reliabil
                 durability=DurabilityPolicy.VOLATILE)
 TF_STATIC = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+#: A viewer's inputs (the visualizer): the newest sample is all a picture needs; best effort
+#: matches any publisher.
+NEWEST = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
+                    durability=DurabilityPolicy.VOLATILE)

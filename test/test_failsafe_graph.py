@@ -86,9 +86,10 @@ def test_mocap_dropout_through_the_nodes(tmp_path):
     d = m["diagnostics"]
     for node, message in (("state_estimator", "stale"), ("attitude_controller", "safe output"),
                           ("position_controller", "odometry stale")):
-        errors = [c for c in d[node]["changes"] if c[1] == "error"]
-        assert errors and message in errors[0][2], (node, d[node])
-        assert t0 - 0.1 < errors[0][0] < t1 + 1.0, (node, errors, t0, t1)
+        # an ERROR of that kind inside the dropout window (a busy machine may add an earlier
+        # brief one, e.g. a late attitude setpoint: that is reported too, and not this test's)
+        errors = [c for c in d[node]["changes"] if c[1] == "error" and t0 - 0.1 < c[0] < t1 + 1.0]
+        assert errors and message in errors[0][2], (node, d[node], t0, t1)
         assert d[node]["last"]["level"] == "ok", (node, d[node])
     assert "diagnostics: state_estimator" in text and "-> ERROR" in text       # the runner read them too
 

@@ -78,7 +78,7 @@ class AttitudeControllerNode(Node):
         except convert.NonFiniteMessage as exc:
             self.get_logger().warn(f"attitude setpoint rejected: {exc}", throttle_duration_sec=1.0)
             return
-        self.loop.on_setpoint(sp.t, sp.R_des, sp.f_des_over_m_ned)
+        self.loop.on_setpoint(sp.t, sp.R_des, sp.f_des_over_m_ned, sp.vel_ned)
 
     def on_imu(self, msg) -> None:
         try:

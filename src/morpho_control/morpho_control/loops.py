@@ -18,7 +18,8 @@ import numpy as np
 
 from .attitude import AttitudeController
 from .frames import R_body_from_imu, quat_xyzw_to_R
-from .position import PositionController
+from .landing import GROUND_CONTACT, LANDED, MAYBE_LANDED, ImuVelocity, TouchdownDetector
+from .position import PositionController, desired_rotation
 
 
 @dataclass
@@ -33,10 +34,12 @@ class PositionTargets:
 
 @dataclass
 class AttitudeCommand:
-    """Output of the position loop: R_des (body FRD -> NED) and f_des / m (NED)."""
+    """Output of the position loop: R_des (body FRD -> NED), f_des / m (NED), and the
+    odometry velocity it answers (NED; the attitude loop learns its accelerometer bias from it)."""
 
     R_des: np.ndarray
     f_des_over_m_ned: np.ndarray
+    vel_ned: np.ndarray | None = None
 
 
 def _step_s(last: float | None, t: float, nominal: float) -> float:
@@ -135,7 +138,7 @@ class PositionLoop:
             self.ctrl.reset()
         out = self.ctrl.update(self.step_s(t), pos, vel, target.pos_ned, target.vel_ned, target.acc_ned,
                                target.yaw_rad)
-        return AttitudeCommand(out.R_des, out.f_des_ned / self.ctrl.mass_kg)
+        return AttitudeCommand(out.R_des, out.f_des_ned / self.ctrl.mass_kg, vel)
 
 
 def _tristate(flag: bool | None) -> str:
@@ -160,6 +163,7 @@ class WrenchCommand:
     thrust_n: float
     torque_frd: np.ndarray
     failsafe: bool
+    landed: bool = False
 
 
 class AttitudeLoop:
@@ -168,12 +172,15 @@ class AttitudeLoop:
     * no IMU newer than ``imu_timeout_s``: no output (only :meth:`tick` at a later time can
       see that; each IMU sample is fresh when it arrives);
     * no attitude setpoint yet: no output; one older than ``setpoint_timeout_s``: the safe
-      output, a damped descent: level at the current body yaw, with the thrust that brings
-      the vertical speed to ``failsafe_descent_mps`` (estimated by integrating the IMU's
-      specific force from the moment the setpoints stopped, every sample once over its
-      own interval, so that the landing shock is never skipped; without accelerometer data,
-      ``failsafe_thrust_fraction`` of the weight), and idle thrust after
-      ``failsafe_idle_after_s`` (on the ground by then; PX4's land detector disarms);
+      output, a damped descent to the ground from any height: level at the current body
+      yaw, with the thrust that brings the vertical speed to ``failsafe_descent_mps``
+      (:class:`morpho_control.landing.VerticalSpeed`: the accelerometer integrated from the
+      last measured vertical speed, its bias learnt from the setpoints' odometry velocity;
+      every sample once over its own interval, so the landing shock is never skipped);
+      touchdown detected as PX4 does (:class:`morpho_control.landing.TouchdownDetector`),
+      the thrust spooled down, then idle, for PX4's land detector to disarm. Without
+      accelerometer data: ``failsafe_thrust_fraction`` of the weight, and idle after
+      ``failsafe_idle_after_s``;
     * ``allocation`` mode outputs B(0) T_alloc, the wrench PX4's fixed alpha = 0 mixer
       turns into the allocated rotor thrusts T_alloc;
     * the integration step is the IMU interval, at most ``2 / rate_hz`` (``rate_hz``: the
@@ -195,8 +202,14 @@ class AttitudeLoop:
         self.failsafe_gain_1_s = failsafe_gain_1_s
         self.failsafe_idle_after_s = failsafe_idle_after_s
         self.failsafe_since: float | None = None
-        self.vz_est_mps = 0.0   # vertical speed (NED, down +) integrated during the failsafe
-        self._vz_int_t: float | None = None   # time of the last IMU sample integrated into it
+        self.vspeed = ImuVelocity()
+        self.failsafe_drift_gain_1_s = 1.0    # horizontal velocity damping of the safe descent
+        self.failsafe_max_tilt_rad = math.radians(10.0)
+        self.touchdown = TouchdownDetector()
+        self.failsafe_spool_s = 1.0          # weight / s: the thrust ramp down once in ground contact
+        self._fs_up_n: float | None = None    # the safe output's last upward force
+        self._fs_t: float | None = None
+        self._a_ned = np.zeros(3)
         self.imu = None         # (rx_t, quat_fc_xyzw, omega_fc_frd, accel_fc_frd or None)
         self.setpoint = None    # (rx_t, R_des, f_des_over_m)
         self.alpha_rad = 0.0
@@ -207,23 +220,26 @@ class AttitudeLoop:
     def on_imu(self, t: float, quat_fc_xyzw, omega_fc_frd, accel_fc_frd=None) -> WrenchCommand | None:
         """One IMU sample stamped ``t``: the wrench for it (see :meth:`tick`)."""
         accel = None if accel_fc_frd is None else np.asarray(accel_fc_frd, float)
-        self.imu = (t, np.asarray(quat_fc_xyzw, float), np.asarray(omega_fc_frd, float), accel)
-        if self.in_failsafe and accel is not None:
-            self._integrate_vz(t, quat_xyzw_to_R(self.imu[1]), accel)
-        return self.tick(t)
+        q = np.asarray(quat_fc_xyzw, float)
+        self.imu = (t, q, np.asarray(omega_fc_frd, float), accel)
+        R_fc = quat_xyzw_to_R(q)
+        if accel is not None:
+            # specific force + gravity, NED: what ImuVelocity integrates
+            a = R_fc @ accel
+            a[2] += self.ctrl.vehicle.gravity_mps2
+            self._a_ned = a
+            self.vspeed.on_accel(t, a)
+        return self.tick(t, R_fc)
 
-    def _integrate_vz(self, t_sample: float, R_fc: np.ndarray, accel_fc_frd: np.ndarray) -> None:
-        """vz_est += a_down dt over the interval since the previous sample (at most 50 ms: a
-        gap in the IMU stream is not integrated as if the last reading had lasted)."""
-        v = self.ctrl.vehicle
-        a_down = float((R_fc @ accel_fc_frd)[2]) + v.gravity_mps2   # specific force + gravity, NED
-        if self._vz_int_t is not None:
-            dt = min(max(t_sample - self._vz_int_t, 0.0), 0.05)
-            self.vz_est_mps += a_down * dt
-        self._vz_int_t = t_sample
+    @property
+    def vz_est_mps(self) -> float:
+        """The safe descent's vertical speed estimate (NED, down +) [m/s]."""
+        return self.vspeed.vz_mps
 
-    def on_setpoint(self, t: float, R_des, f_des_over_m_ned) -> None:
+    def on_setpoint(self, t: float, R_des, f_des_over_m_ned, vel_ned=None) -> None:
         self.setpoint = (t, np.asarray(R_des, float), np.asarray(f_des_over_m_ned, float))
+        if vel_ned is not None:
+            self.vspeed.on_velocity(t, vel_ned)
 
     def on_fold(self, alpha_rad: float) -> None:
         if math.isfinite(alpha_rad):
@@ -243,54 +259,89 @@ class AttitudeLoop:
         if self.setpoint is None:
             return "stale", "no attitude setpoint yet", values
         if self.in_failsafe:
-            values["failsafe_since_s"] = f"{self.failsafe_since:.3f}"
+            values.update(failsafe_since_s=f"{self.failsafe_since:.3f}", descent_stage=self.touchdown.stage,
+                          vz_est_mps=f"{self.vz_est_mps:.3f}", accel_bias_mps2=str(np.round(self.vspeed.bias_mps2, 4).tolist()))
+            if self.touchdown.stage == LANDED:
+                return "error", "attitude setpoint stale: landed by the safe descent, idle", values
             return "error", "attitude setpoint stale: safe output (damped descent)", values
         return "ok", "tracking", values
 
-    def safe_setpoint(self, t: float, R_fc: np.ndarray, accel_fc_frd):
+    def safe_setpoint(self, t: float, R_fc: np.ndarray, accel_fc_frd, omega_fc=None):
         """The damped-descent safe output (class docstring): R_des level, f_des (NED)."""
         R_body = R_body_from_imu(R_fc, self.alpha_rad)
         yaw = math.atan2(R_body[1, 0], R_body[0, 0])
         c, s = math.cos(yaw), math.sin(yaw)
         R_des = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
         v = self.ctrl.vehicle
-        if t - self.failsafe_since > self.failsafe_idle_after_s:
-            return R_des, np.array([0.0, 0.0, -1e-3 * v.weight_n])
+        idle = np.array([0.0, 0.0, -1e-3 * v.weight_n])
         if accel_fc_frd is None:
+            if t - self.failsafe_since > self.failsafe_idle_after_s:
+                return R_des, idle
             return R_des, np.array([0.0, 0.0, -self.failsafe_thrust_fraction * v.weight_n])
-        a_cmd = self.failsafe_gain_1_s * (self.failsafe_descent_mps - self.vz_est_mps)
-        up = v.mass_kg * (v.gravity_mps2 - a_cmd)
-        up = min(max(up, 0.5 * v.weight_n), 1.3 * v.weight_n)
-        return R_des, np.array([0.0, 0.0, -up])
+        dt = 0.0 if self._fs_t is None else max(0.0, t - self._fs_t)
+        self._fs_t = t
+        rate = 0.0 if omega_fc is None else float(np.max(np.abs(omega_fc)))
+        prev = self._fs_up_n if self._fs_up_n is not None else v.weight_n
+        stage = self.touchdown.update(t, self.vz_est_mps, prev / v.weight_n, rate,
+                                      float(self._a_ned[2] - self.vspeed.bias_mps2[2]))
+        if stage == LANDED:
+            self._fs_up_n = 0.0
+            return R_des, idle
+        if stage in (GROUND_CONTACT, MAYBE_LANDED):
+            up = max(0.0, prev - v.weight_n * dt / self.failsafe_spool_s)   # spool down
+        else:
+            a_cmd = self.failsafe_gain_1_s * (self.failsafe_descent_mps - self.vz_est_mps)
+            up = v.mass_kg * (v.gravity_mps2 - a_cmd)
+            up = min(max(up, 0.5 * v.weight_n), 1.3 * v.weight_n)
+        self._fs_up_n = up
+        up = max(up, 1e-3 * v.weight_n)
+        if stage in (GROUND_CONTACT, MAYBE_LANDED):
+            return R_des, np.array([0.0, 0.0, -up])
+        # damp the horizontal drift: tilt against the estimated horizontal velocity (<= max tilt)
+        f_h = -v.mass_kg * self.failsafe_drift_gain_1_s * self.vspeed.vel_ned[:2]
+        n, n_max = float(np.hypot(*f_h)), up * math.tan(self.failsafe_max_tilt_rad)
+        if n > n_max:
+            f_h *= n_max / n
+        f = np.array([f_h[0], f_h[1], -up])
+        return desired_rotation(f, yaw), f
 
     def step_s(self, t: float) -> float:
         """Integration step at ``t`` (:func:`_step_s`)."""
         step, self._t_last = _step_s(self._t_last, t, self.dt), t
         return step
 
-    def tick(self, t: float) -> WrenchCommand | None:
+    def tick(self, t: float, R_fc: np.ndarray | None = None) -> WrenchCommand | None:
         """The output at time ``t`` from the newest inputs (None: no fresh IMU or no setpoint yet)."""
         if self.imu is None or t - self.imu[0] > self.imu_timeout_s or self.setpoint is None:
             return None
         _, q_fc, w_fc, accel = self.imu
-        R_fc = quat_xyzw_to_R(q_fc)
+        if R_fc is None:
+            R_fc = quat_xyzw_to_R(q_fc)
         if t - self.setpoint[0] <= self.setpoint_timeout_s:
             R_des, f_des = self.setpoint[1], self.setpoint[2] * self.ctrl.vehicle.mass_kg
             if self.in_failsafe:
                 self.events.append(f"{t:.3f}: setpoints back, leaving the safe output")
+                self.vspeed.stop()
             self.in_failsafe = False
         else:
             if not self.in_failsafe:
-                self.events.append(f"{t:.3f}: attitude setpoint stale, safe output (damped descent)")
                 self.failsafe_since = t
-                self.vz_est_mps = 0.0
-                self._vz_int_t = None
+                self.vspeed.start(t)
+                self.touchdown.reset(t)
+                self._fs_up_n, self._fs_t = None, None
+                self.events.append(f"{t:.3f}: attitude setpoint stale, safe output (damped descent from "
+                                   f"v {np.round(self.vspeed.vel_ned, 2).tolist()} m/s, accelerometer bias "
+                                   f"{np.round(self.vspeed.bias_mps2, 3).tolist()} m/s^2)")
             self.in_failsafe = True
-            R_des, f_des = self.safe_setpoint(t, R_fc, accel)
+            stage = self.touchdown.stage
+            R_des, f_des = self.safe_setpoint(t, R_fc, accel, w_fc)
+            if self.touchdown.stage != stage:
+                self.events.append(f"{t:.3f}: safe descent: {self.touchdown.stage}")
         if self.armed is False:
             self.ctrl.reset()
         out = self.ctrl.update(self.step_s(t), R_fc, w_fc, self.alpha_rad, R_des, f_des)
+        landed = self.in_failsafe and self.touchdown.stage == LANDED
         if out.rotor_thrusts_n is not None:
             w = self.B0 @ out.rotor_thrusts_n
-            return WrenchCommand(float(w[0]), w[1:], self.in_failsafe)
-        return WrenchCommand(out.thrust_n, np.asarray(out.torque_frd, float), self.in_failsafe)
+            return WrenchCommand(float(w[0]), w[1:], self.in_failsafe, landed)
+        return WrenchCommand(out.thrust_n, np.asarray(out.torque_frd, float), self.in_failsafe, landed)

@@ -59,8 +59,8 @@ def attitude_specs(vehicle) -> tuple[ParamSpec, ...]:
         ParamSpec("failsafe_thrust_fraction", 0.9, "safe output thrust without accelerometer data, fraction of "
                   "the weight", 0.0, 1.0),
         ParamSpec("failsafe_descent_mps", 0.5, "safe output: descent speed held from the IMU [m/s]", 0.1, 3.0),
-        ParamSpec("failsafe_idle_after_s", 10.0, "safe output: idle thrust after this long (on the ground) [s]",
-                  1.0, 120.0),
+        ParamSpec("failsafe_idle_after_s", 10.0, "safe output without accelerometer data: idle thrust after this "
+                  "long [s] (with it, the touchdown detector decides)", 1.0, 120.0),
     ) + tuple(
         ParamSpec(f"gains.{axis}.{name}", float(default), f"attitude gain {name} for {axis} at alpha = 0 (eq. 23)",
                   0.0, 100.0, tunable=True)

@@ -80,7 +80,7 @@ class PositionControllerNode(Node):
             self.loop.events.clear()
         if cmd is not None:
             self.pub.publish(convert.attitude_setpoint_to_msg(
-                convert.AttitudeSetpoint(o.t, cmd.R_des, cmd.f_des_over_m_ned)))
+                convert.AttitudeSetpoint(o.t, cmd.R_des, cmd.f_des_over_m_ned, cmd.vel_ned)))
             if not self.was_publishing:
                 self.was_publishing = True
                 self.get_logger().info("attitude setpoints flowing")

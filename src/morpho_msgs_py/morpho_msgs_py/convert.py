@@ -230,13 +230,27 @@ def imu_from_msg(msg: Imu):
 
 # --- fold: /morpho/fold/state and /morpho/fold/setpoint ----------------------------------------
 
-def fold_to_msg(t: float, alpha_rad: float, alpha_rate_rad_s: float = 0.0) -> JointState:
+def fold_to_msg(t: float, alpha_rad: float, alpha_rate_rad_s: float = 0.0, source: str = "") -> JointState:
+    """JointState of ``fold_joint``. ``source`` goes into header.frame_id and says where alpha
+    comes from (``FOLD_SOURCES``: px4_output, command_model, mocap); '' = not said."""
     msg = JointState()
     _set_stamp(msg.header.stamp, t)
+    msg.header.frame_id = source
     msg.name = [FOLD_JOINT]
     msg.position = [float(alpha_rad)]
     msg.velocity = [float(alpha_rate_rad_s)]
     return msg
+
+
+#: what header.frame_id of a fold JointState says about its alpha: PX4's reported servo output
+#: through the servo model (px4_bridge), the bridge's own command through the same model
+#: (px4_bridge, when PX4 reports no output), or the two arm bodies of the mocap (state_estimator)
+FOLD_SOURCES = ("px4_output", "command_model", "mocap")
+
+
+def fold_source_from_msg(msg: JointState) -> str:
+    """The fold JointState's source (one of ``FOLD_SOURCES``, or '' when not said)."""
+    return msg.header.frame_id if msg.header.frame_id in FOLD_SOURCES else ""
 
 
 def fold_from_msg(msg: JointState):
@@ -336,6 +350,7 @@ class AttitudeSetpoint:
     t: float
     R_des: np.ndarray           # body FRD -> NED
     f_des_over_m_ned: np.ndarray
+    vel_ned: np.ndarray | None = None   # the odometry velocity the setpoint answers (failsafe's vz start)
 
 
 def attitude_setpoint_to_msg(sp: AttitudeSetpoint) -> MultiDOFJointTrajectory:
@@ -344,7 +359,10 @@ def attitude_setpoint_to_msg(sp: AttitudeSetpoint) -> MultiDOFJointTrajectory:
     _set_quat(tf.rotation, matrix_to_quat(sp.R_des))
     acc = Twist()
     _set3(acc.linear, sp.f_des_over_m_ned)
-    pt.velocities = [Twist()]
+    vel = Twist()
+    if sp.vel_ned is not None:
+        _set3(vel.linear, sp.vel_ned)
+    pt.velocities = [vel]
     pt.accelerations = [acc]
     return msg
 
@@ -355,8 +373,9 @@ def attitude_setpoint_from_msg(msg: MultiDOFJointTrajectory) -> AttitudeSetpoint
     if not pt.accelerations:
         raise NonFiniteMessage("attitude setpoint: accelerations[0].linear (f_des / m) missing")
     f = _xyz(pt.accelerations[0].linear, "attitude setpoint f_des/m")
+    vel = np.array(_xyz(pt.velocities[0].linear, "attitude setpoint velocity"), dtype=float) if pt.velocities else None
     return AttitudeSetpoint(stamp_to_sec(msg.header.stamp), np.array(_matrix9(*q)).reshape(3, 3),
-                            np.array(f, dtype=float))
+                            np.array(f, dtype=float), vel)
 
 
 # --- /morpho/wrench/setpoint ----------------------------------------------------------------------

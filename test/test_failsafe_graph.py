@@ -94,6 +94,36 @@ def test_mocap_dropout_through_the_nodes(tmp_path):
     assert "diagnostics: state_estimator" in text and "-> ERROR" in text       # the runner read them too
 
 
+def test_gap_course_mocap_dropout_freezes_the_mission_returns_and_resumes(tmp_path):
+    # The dropout of the issue: 2.5 s, 10 s after arming, as the vehicle approaches the 330 mm
+    # entrance. Before, the trajectory ran on during the dropout and the vehicle, back on its
+    # setpoint far ahead, passed the wall with 0.04 mm to spare. Now the trajectory freezes,
+    # the vehicle returns to the frozen point and the mission resumes along the same path.
+    out = tmp_path / "run"
+    r = subprocess.run(MORPHO + ["run", "--out", str(out), "--speed", GRAPH_SPEED, "--no-plots", "--quiet",
+                                 "--fault", "mocap_dropout@10:2.5", "--max-error", "1.5"],
+                       cwd=REPO, capture_output=True, text=True, timeout=420, env=fresh_domain_env())
+    text = r.stdout + r.stderr
+    assert r.returncode == 0, text[-3000:]
+    traj = log(out, "trajectory_generator")
+    for step in ("running -> frozen", "frozen -> returning", "returning -> resuming", "resuming -> running"):
+        assert step in traj, traj[-3000:]
+    (t0, _), = sim_events(out, "^fault mocap_dropout@10:2.5 started")
+    (t1, _), = sim_events(out, "^fault mocap_dropout@10:2.5 ended")
+    from morpho_bringup.flight_data import load_flight
+
+    s = load_flight(out / "bag").trajectory
+    # frozen once the odometry is stale (estimator stale_s 0.25 s + odometry_timeout_s 0.3 s + a tick)
+    frozen = (s.t > t0 + 1.0) & (s.t < t1)
+    p = s.values["pos_ned"][frozen]
+    assert len(p) > 50 and np.ptp(p, axis=0).max() < 1e-9, "the setpoint moved during the dropout"
+    assert np.all(s.values["vel_ned"][frozen] == 0.0)
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["mission"]["completed"] and m["failure"] is None
+    assert m["clearance"]["min_clearance_m"] > 0.0, m["clearance"]     # no wall touched
+    assert not sim_events(out, "^CRASH")
+
+
 def test_mavlink_cut_px4_lands_and_the_run_fails_naming_the_bridge(tmp_path):
     # attitude setpoints: PX4 stabilises the vehicle until its failsafe. With actuator_control
     # it holds the last torque open loop for COM_OF_LOSS_T (1 s default): touchdown 0.81 m/s in

@@ -35,6 +35,10 @@ from .dds_profile import USER_VARS, with_profile
 EXIT_OK, EXIT_FAIL, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
+#: topics that an injected mocap dropout silences (in sim time), whatever the nodes' health
+MOCAP_DEPENDENT = ("/mocap/pose", "/morpho/odometry", "/morpho/attitude/setpoint")
+
+
 @dataclass
 class NodeSpec:
     name: str
@@ -198,6 +202,10 @@ def build_specs(args, run_dir: Path, cfg: Path, mission_path: Path, ports: dict)
                               dict(vehicle, mission_file=str(mission_path),
                                    world_file=str(args.world) if args.world else ""),
                               ready_topic="/morpho/viz/vehicle", watch_topic=None, essential=False))
+    if getattr(args, "mocap_upper_arm", None):     # the fold measured: a second body on the upper arm
+        for spec in specs:
+            if spec.name in ("sim", "state_estimator"):
+                spec.overrides["mocap_upper_arm_topic"] = args.mocap_upper_arm
     for node, name, value in parse_params(args.param):
         spec = next((s for s in specs if s.name == node), None)
         if spec is None:
@@ -267,6 +275,11 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--fcu-url", default="udpin:0.0.0.0:14540", help="pymavlink URL of the flight controller (bench)")
     ap.add_argument("--mocap-topic", default="/mocap/pose",
                     help="topic of the mocap rigid body, e.g. /vrpn_mocap/morpho/pose (docs/bring-your-own.md)")
+    ap.add_argument("--mocap-upper-arm", nargs="?", const="/mocap/upper_arm", default=None, metavar="TOPIC",
+                    help="measure the fold with a second rigid body on the upper arm (defined aligned with the "
+                         "body at alpha = 0, like the main one), on TOPIC (default /mocap/upper_arm): the "
+                         "state estimator publishes /morpho/fold/measured; in simulation the simulated mocap "
+                         "publishes that body too")
     ap.add_argument("--mocap-convention", default="enu", choices=("enu", "ned", "yup"),
                     help="axes of the mocap world and body: enu (z up, FLU body: Vicon, Qualisys, Motive "
                          "streaming Z up), yup (OptiTrack Motive's default Y up: x north, y up, z east), "
@@ -334,6 +347,11 @@ def _validate(args) -> tuple:
 
         mission = plan(world, vehicle, margin_m=args.margin)
     traj = solve_mission(mission, vehicle)
+    # user-given waypoint times can ask for more thrust, tilt, speed or fold rate than the
+    # vehicle has: refused here (InfeasibleTrajectory names the segment and the limit)
+    from morpho_trajectory.feasibility import check_feasibility
+
+    check_feasibility(traj, vehicle)
     return cfg, vehicle, world, mission, traj, save_mission
 
 
@@ -486,7 +504,9 @@ class Runner:
             last = self.recorder.last_rx_wall.get(topic) if topic else None
             if last is not None and sim_now is not None:
                 sim_age = sim_now - self.recorder.last_rx_ns.get(topic, 0) * 1e-9
-                if sim_age <= self.silence_s:
+                # an injected mocap dropout silences the mocap, the odometry and the attitude setpoints
+                excused = self._dropout_s if topic in MOCAP_DEPENDENT + (self.args.mocap_topic,) else 0.0
+                if sim_age <= self.silence_s + excused:
                     continue
             if last is not None and now - last > self.silence_s:
                 cause = ""
@@ -765,6 +785,9 @@ class Runner:
     def run(self) -> int:
         env = self.make_env()
         self.silence_s = max(2.0, 2.0 / self.args.speed)
+        schedule = getattr(self.args, "fault_schedule", None)
+        self._dropout_s = max([f.duration_s for f in schedule if f.kind == "mocap_dropout"] or [0.0]) \
+            if schedule else 0.0
         self.log(f"run directory {self.run_dir} (ROS_DOMAIN_ID {env['ROS_DOMAIN_ID']})")
         previous = signal.signal(signal.SIGINT, self._on_sigint)
         code = EXIT_OK

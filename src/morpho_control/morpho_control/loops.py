@@ -203,7 +203,8 @@ class AttitudeLoop:
         self.failsafe_idle_after_s = failsafe_idle_after_s
         self.failsafe_since: float | None = None
         self.vspeed = ImuVelocity()
-        self.failsafe_drift_gain_1_s = 1.0    # horizontal velocity damping of the safe descent
+        # horizontal velocity damping of the safe descent: stops 0.3 m/s within ~0.12 m (near walls)
+        self.failsafe_drift_gain_1_s = 2.5
         self.failsafe_max_tilt_rad = math.radians(10.0)
         self.touchdown = TouchdownDetector()
         self.failsafe_spool_s = 1.0          # weight / s: the thrust ramp down once in ground contact
@@ -329,9 +330,9 @@ class AttitudeLoop:
                 self.vspeed.start(t)
                 self.touchdown.reset(t)
                 self._fs_up_n, self._fs_t = None, None
-                self.events.append(f"{t:.3f}: attitude setpoint stale, safe output (damped descent from "
+                self.events.append(f"{t:.3f}: attitude setpoint stale, safe output (damped descent): from "
                                    f"v {np.round(self.vspeed.vel_ned, 2).tolist()} m/s, accelerometer bias "
-                                   f"{np.round(self.vspeed.bias_mps2, 3).tolist()} m/s^2)")
+                                   f"{np.round(self.vspeed.bias_mps2, 3).tolist()} m/s^2")
             self.in_failsafe = True
             stage = self.touchdown.stage
             R_des, f_des = self.safe_setpoint(t, R_fc, accel, w_fc)

@@ -27,6 +27,11 @@ def position_specs(vehicle) -> tuple[ParamSpec, ...]:
                   "integration step is the sample interval, at most 2 / rate_hz [Hz]", 10.0, 1000.0),
         ParamSpec("odometry_timeout_s", 0.1, "odometry older than this stops the output [s]", 0.005, 5.0),
         ParamSpec("setpoint_timeout_s", 0.2, "trajectory setpoint older than this: hold position [s]", 0.005, 5.0),
+        ParamSpec("max_speed_xy_mps", 1.25 * vehicle.limits.max_speed_mps, "horizontal speed limit of the "
+                  "position feedback (MPC_XY_VEL_MAX) [m/s]", 0.1, 20.0),
+        ParamSpec("max_speed_z_mps", 1.25 * vehicle.limits.max_speed_mps, "vertical speed limit of the position "
+                  "feedback (MPC_Z_VEL_MAX) [m/s]", 0.1, 20.0),
+        ParamSpec("max_accel_xy_mps2", 5.0, "horizontal acceleration limit (MPC_ACC_HOR_MAX) [m/s^2]", 0.1, 30.0),
     ) + tuple(
         ParamSpec(f"gains.{axis}.{name}", float(default), f"position gain {name} for {axis} (eq. 11)", 0.0, 100.0,
                   tunable=True)
@@ -43,7 +48,9 @@ def position_gains(vehicle, values: dict) -> PositionGains:
 
 
 def build_position_loop(vehicle, values: dict) -> PositionLoop:
-    return PositionLoop(PositionController(vehicle, position_gains(vehicle, values)), values["rate_hz"],
+    ctrl = PositionController(vehicle, position_gains(vehicle, values), max_speed_xy_mps=values["max_speed_xy_mps"],
+                              max_speed_z_mps=values["max_speed_z_mps"], max_accel_xy_mps2=values["max_accel_xy_mps2"])
+    return PositionLoop(ctrl, values["rate_hz"],
                         values["odometry_timeout_s"], values["setpoint_timeout_s"])
 
 

@@ -14,6 +14,13 @@ Beyond the paper (it gives no limits) and as any flight stack needs:
 * **thrust limits**: the vertical (upward) force is kept in [thrust_min_n, thrust_max_n],
   vertical first (as PX4's position controller does), the horizontal part gets what is left;
 * **tilt limit**: |f_horizontal| <= f_up tan(max_tilt);
+* **velocity limit** (PX4's MPC_XY_VEL_MAX / MPC_Z_VEL_MAX): eq. 11's feedback is the P-V
+  cascade kv (v_c - v) with the velocity command v_c = v_des + (kp / kv) e_p; a v_c beyond
+  ``max_speed_xy_mps`` (horizontal) or ``max_speed_z_mps`` (vertical) is cut to it, so a
+  far setpoint (after an outage, a jump) is approached at bounded speed; an axis so limited
+  is not integrated (the approach would wind the integral up);
+* **acceleration limit** (PX4's MPC_ACC_HOR_MAX): the horizontal acceleration commanded by
+  eq. 11 is cut to ``max_accel_xy_mps2``;
 * **anti-windup**: the integral is clamped to +/- ``integral_limit_m_s`` per axis and not
   integrated on an axis whose output is saturated in the direction the error pushes.
 
@@ -121,7 +128,8 @@ class PositionController:
 
     def __init__(self, vehicle, gains: PositionGains | None = None, *,
                  max_tilt_rad: float | None = None, thrust_max_n: float | None = None,
-                 thrust_min_n: float | None = None):
+                 thrust_min_n: float | None = None, max_speed_xy_mps: float | None = None,
+                 max_speed_z_mps: float | None = None, max_accel_xy_mps2: float = 5.0):
         self.vehicle = vehicle
         self.gains = gains if gains is not None else PositionGains.from_vehicle(vehicle)
         self.mass_kg = float(vehicle.mass_kg)
@@ -140,6 +148,15 @@ class PositionController:
         if not 0.0 < self.max_tilt_rad < math.radians(89.0):
             raise ValueError(f"max_tilt_rad must be in (0, 89 deg), got {self.max_tilt_rad}")
         self._tan_tilt = math.tan(self.max_tilt_rad)
+        # above the trajectories' own limit (feasibility), so tracking a feasible one is untouched
+        v_lim = 1.25 * float(vehicle.limits.max_speed_mps)
+        self.max_speed_xy_mps = float(max_speed_xy_mps if max_speed_xy_mps is not None else v_lim)
+        self.max_speed_z_mps = float(max_speed_z_mps if max_speed_z_mps is not None else v_lim)
+        self.max_accel_xy_mps2 = float(max_accel_xy_mps2)
+        for name in ("max_speed_xy_mps", "max_speed_z_mps", "max_accel_xy_mps2"):
+            x = getattr(self, name)
+            if not (math.isfinite(x) and x > 0.0):
+                raise ValueError(f"{name} must be a positive number, got {x!r}")
         self.e_i = np.zeros(3)
 
     def reset(self) -> None:
@@ -162,6 +179,30 @@ class PositionController:
             h *= h_max / h_norm
         return np.array([h[0], h[1], -up]), sat_xy, sat_z
 
+    def _speed_limited(self, e_p: np.ndarray, v_d: np.ndarray) -> tuple[np.ndarray, bool, bool]:
+        """e_p, shortened where the velocity command v_d + (kp / kv) e_p exceeds the speed
+        limits, and whether the horizontal and the vertical limit cut it."""
+        kp, kv = self.gains.kp, self.gains.kv
+        if np.any(kv <= 0.0) or np.any(kp <= 0.0):
+            return e_p, False, False
+        v_c = v_d + kp / kv * e_p
+        h, lim_h = math.hypot(v_c[0], v_c[1]), self.max_speed_xy_mps
+        cut_xy = h > lim_h
+        if cut_xy:
+            v_c[:2] *= lim_h / h
+        cut_z = abs(v_c[2]) > self.max_speed_z_mps
+        if cut_z:
+            v_c[2] = math.copysign(self.max_speed_z_mps, v_c[2])
+        return ((v_c - v_d) * kv / kp if cut_xy or cut_z else e_p), cut_xy, cut_z
+
+    def _accel_limited(self, f: np.ndarray) -> np.ndarray:
+        """f with its horizontal part cut to m * max_accel_xy."""
+        h, lim = math.hypot(f[0], f[1]), self.mass_kg * self.max_accel_xy_mps2
+        if h > lim:
+            f = f.copy()
+            f[:2] *= lim / h
+        return f
+
     def update(self, dt: float, pos_ned, vel_ned, pos_des_ned, vel_des_ned, acc_des_ned,
                yaw_des_rad: float) -> PositionOutput:
         """One control step: errors, integral with anti-windup, eq. (11), limits, eqs. (12)-(16)."""
@@ -175,15 +216,19 @@ class PositionController:
         if not math.isfinite(yaw):
             raise ValueError(f"yaw_des_rad must be finite, got {yaw_des_rad!r}")
 
-        e_p = p_d - p
+        e_p, cut_xy, cut_z = self._speed_limited(p_d - p, v_d)
         e_v = v_d - v
         # Tentative force with the integral as it stands decides the saturation direction.
-        f_raw = desired_force(self.mass_kg, self.g, a_d, e_p, e_v, self.e_i, self.gains)
+        f_raw = self._accel_limited(desired_force(self.mass_kg, self.g, a_d, e_p, e_v, self.e_i, self.gains))
         f, sat_xy, sat_z = self._limit(f_raw)
 
         # Conditional integration (anti-windup): do not integrate an axis whose output is
         # saturated in the direction this error would push it further.
         step = e_p * dt
+        if cut_xy:
+            step[:2] = 0.0
+        if cut_z:
+            step[2] = 0.0
         if sat_xy and float(np.dot(f_raw[:2], e_p[:2])) > 0.0:
             step[:2] = 0.0
         if sat_z:
@@ -194,8 +239,8 @@ class PositionController:
         lim = self.gains.integral_limit_m_s
         self.e_i = np.clip(self.e_i + step, -lim, lim)
 
-        f = self._limit(desired_force(self.mass_kg, self.g, a_d, e_p, e_v, self.e_i,
-                                      self.gains))[0]
+        f = self._limit(self._accel_limited(desired_force(self.mass_kg, self.g, a_d, e_p, e_v, self.e_i,
+                                                          self.gains)))[0]
         R_des = desired_rotation(f, yaw)
         thrust = float(np.linalg.norm(f))
         tilt = math.acos(max(-1.0, min(1.0, -f[2] / thrust)))

@@ -58,25 +58,28 @@ def test_yaw_wraps_without_a_jump():
 
 
 def test_tilt_and_thrust_limits():
-    pc = PositionController(V)
+    # the speed and acceleration limits off: the tilt and thrust limits alone
+    unlimited = dict(max_speed_xy_mps=1e6, max_speed_z_mps=1e6, max_accel_xy_mps2=1e6)
+    pc = PositionController(V, **unlimited)
     out = step(pc, pos=np.array([-50.0, 0, 0]))
     assert out.tilt_rad == pytest.approx(V.limits.max_tilt_rad)
     assert out.saturated_xy
-    up = step(PositionController(V), pos=np.array([0, 0, 50.0]))
+    up = step(PositionController(V, **unlimited), pos=np.array([0, 0, 50.0]))
     assert -up.f_des_ned[2] == pytest.approx(pc.thrust_max_n)
     assert up.thrust_n <= pc.thrust_max_n + 1e-9 and up.saturated_z
-    down = step(PositionController(V), pos=np.array([0, 0, -50.0]))
+    down = step(PositionController(V, **unlimited), pos=np.array([0, 0, -50.0]))
     assert -down.f_des_ned[2] == pytest.approx(pc.thrust_min_n) and down.saturated_z
-    both = step(PositionController(V), pos=np.array([-50.0, 30.0, 50.0]))
+    both = step(PositionController(V, **unlimited), pos=np.array([-50.0, 30.0, 50.0]))
     assert both.thrust_n <= pc.thrust_max_n + 1e-9
     assert both.tilt_rad <= V.limits.max_tilt_rad + 1e-9
 
 
 def test_anti_windup_clamp_and_conditional_integration():
     pc = PositionController(V)
-    for _ in range(1000):                               # 10 s, 2 m error in x
-        out = step(pc, pos=np.array([-2.0, 0.0, 0.0]))
-    assert np.all(np.abs(out.e_i) <= pc.gains.integral_limit_m_s + 1e-12)
+    for _ in range(1000):          # 10 s of 0.2 m (not saturating): 2 m s, beyond the clamp
+        out = step(pc, pos=np.array([-0.2, 0.0, 0.0]))
+    assert out.e_i[0] == pytest.approx(pc.gains.integral_limit_m_s) and not out.saturated_xy
+    assert out.e_i[1:] == pytest.approx([0.0, 0.0])
     pc = PositionController(V)
     for _ in range(300):                                # saturated: x is not integrated
         out = step(pc, pos=np.array([-50.0, 0.0, 0.0]))

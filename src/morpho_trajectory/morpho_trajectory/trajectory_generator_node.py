@@ -9,11 +9,17 @@ prepends a take-off segment from the current odometry position to the first wayp
 streams ``/morpho/trajectory/setpoint`` and ``/morpho/fold/setpoint`` at ``rate_hz``,
 holds the final point at the end and reports ``complete`` on ``/morpho/trajectory/status``.
 
+In flight the mission logic is :class:`morpho_trajectory.supervisor.MissionSupervisor`:
+odometry stale freezes the trajectory, odometry back returns to the frozen point and resumes
+(or lands after ``max_outage_s``), and an observed fold (``/morpho/fold/measured`` from a
+second mocap body, ``/morpho/fold/state`` when it comes from PX4's servo output) that
+disagrees with the command holds and lands. A mission beyond the vehicle's thrust, tilt,
+speed or fold-rate limits is refused at start-up (exit 2), naming the segment and the limit.
+
 The trajectory is sampled once at the start (:class:`morpho_trajectory.table.SetpointTable`,
 vectorised) and read back per tick. ``rate_hz`` only has to be what the position loop
 needs: it takes each setpoint to its odometry's time along the setpoint's velocity and
-acceleration. Odometry is needed only until the start (the take-off begins where the
-vehicle is), so the subscription is dropped then.
+acceleration.
 """
 from __future__ import annotations
 
@@ -37,12 +43,14 @@ from morpho_msgs_py.qos import qos_for
 from morpho_msgs_py.status_pub import StatusPublisher
 
 from .mission import load_mission, resolved_yaw_alpha
+from .feasibility import InfeasibleTrajectory, check_feasibility
 from .safety import check_clearance
+from .supervisor import MissionSupervisor, SupervisorParams
 from .table import SetpointTable
 from .takeoff import MissionClock, with_takeoff
 from .trajectory import solve_mission
 
-WAITING, RUNNING, COMPLETE = "waiting", "running", "complete"
+WAITING = "waiting"
 
 
 class TrajectoryGeneratorNode(Node):
@@ -62,6 +70,25 @@ class TrajectoryGeneratorNode(Node):
         self.max_clock_step_s = declare(self, "max_clock_step_s", 0.1, "a clock advance between two ticks beyond "
                                         "this counts as one period: after a stall the trajectory is flown late, "
                                         "never skipped [s]", lo=0.002, hi=5.0)
+        d = SupervisorParams()
+        self.sup_params = SupervisorParams(
+            odometry_timeout_s=declare(self, "odometry_timeout_s", d.odometry_timeout_s, "odometry older than this "
+                                       "freezes the trajectory [s]", lo=0.01, hi=5.0),
+            max_outage_s=declare(self, "max_outage_s", d.max_outage_s, "odometry back after a longer outage: land "
+                                 "instead of returning to the frozen point [s]", lo=0.0, hi=60.0),
+            return_speed_mps=declare(self, "return_speed_mps", d.return_speed_mps, "peak speed of the return to "
+                                     "the frozen point [m/s]", lo=0.05, hi=2.0),
+            resume_s=declare(self, "resume_s", d.resume_s, "the mission's clock ramps back to full rate over "
+                             "this long [s]", lo=0.1, hi=10.0),
+            land_speed_mps=declare(self, "land_speed_mps", d.land_speed_mps, "descent speed of a mission-level "
+                                   "landing (PX4's MPC_LAND_SPEED is 0.7) [m/s]", lo=0.1, hi=1.5),
+            fold_fault_threshold_rad=declare(self, "fold_fault_threshold_rad", d.fold_fault_threshold_rad,
+                                             "observed fold this far from the command is a disagreement [rad]",
+                                             lo=0.02, hi=1.6),
+            fold_fault_time_s=declare(self, "fold_fault_time_s", d.fold_fault_time_s, "a disagreement this long "
+                                      "is a fold fault: no further folding, hold, land [s]", lo=0.05, hi=10.0),
+            fold_hold_s=declare(self, "fold_hold_s", d.fold_hold_s, "hold after a fold fault before landing [s]",
+                                lo=0.0, hi=60.0))
         if self.max_clock_step_s < 1.0 / rate:
             raise ParameterError(self.get_name(), "max_clock_step_s", self.max_clock_step_s,
                                  f"must be at least one period (1 / rate_hz = {1.0 / rate:.4f} s)")
@@ -90,6 +117,10 @@ class TrajectoryGeneratorNode(Node):
             if alpha >= 0.0:
                 self.mission = self.mission.with_default_alpha(alpha)
             self.trajectory = solve_mission(self.mission, self.vehicle)   # validates it flies
+            check_feasibility(self.trajectory, self.vehicle)              # user-given times can ask too much
+        except InfeasibleTrajectory as exc:
+            name = "mission_file" if mission_file else "world_file"
+            raise ParameterError(self.get_name(), name, mission_file or world_file, str(exc)) from None
         except (ConfigError, ValueError) as exc:
             name = "mission_file" if mission_file else "world_file"
             raise ParameterError(self.get_name(), name, mission_file or world_file, str(exc)) from None
@@ -101,7 +132,7 @@ class TrajectoryGeneratorNode(Node):
         _, alphas = resolved_yaw_alpha(self.mission, self.vehicle.fold.alpha_min_rad)
         self.alpha0 = float(alphas[0])
         self.state = WAITING
-        self.clock: MissionClock | None = None     # trajectory time, from the start
+        self.sup: MissionSupervisor | None = None  # the mission logic, from the start
         self.odom = None
         self.px4 = {}
         self.dt = 1.0 / rate
@@ -113,6 +144,10 @@ class TrajectoryGeneratorNode(Node):
                                                  qos_for("/morpho/odometry"))
         self.table: SetpointTable | None = None
         self.create_subscription(DiagnosticArray, "/morpho/px4/status", self.on_px4, qos_for("/morpho/px4/status"))
+        self.fold_measured = False           # a mocap-measured fold outranks the bridge's
+        self.create_subscription(JointState, "/morpho/fold/state", self.on_fold_state, qos_for("/morpho/fold/state"))
+        self.create_subscription(JointState, "/morpho/fold/measured", self.on_fold_measured,
+                                 qos_for("/morpho/fold/measured"))
         self.create_service(Trigger, "/morpho/trajectory/start", self.on_start_srv)
         self.create_timer(self.dt, self.on_timer)
         self.create_timer(0.5, self.publish_status)
@@ -127,6 +162,27 @@ class TrajectoryGeneratorNode(Node):
             self.odom = convert.odometry_from_msg(msg)
         except convert.NonFiniteMessage as exc:
             self.get_logger().warn(f"odometry rejected: {exc}", throttle_duration_sec=1.0)
+            return
+        if self.sup is not None:
+            self.sup.on_odometry(self.odom.t, self.odom.pos_ned)
+
+    def _fold_observed(self, msg, what: str) -> None:
+        try:
+            t, alpha, _ = convert.fold_from_msg(msg)
+        except convert.NonFiniteMessage as exc:
+            self.get_logger().warn(f"{what} rejected: {exc}", throttle_duration_sec=1.0)
+            return
+        if self.sup is not None:
+            self.sup.on_fold_observed(self.now_s(), alpha)
+
+    def on_fold_state(self, msg) -> None:
+        # the bridge's alpha is an observation only when it comes from PX4's reported servo output
+        if not self.fold_measured and convert.fold_source_from_msg(msg) == "px4_output":
+            self._fold_observed(msg, "fold state")
+
+    def on_fold_measured(self, msg) -> None:
+        self.fold_measured = True
+        self._fold_observed(msg, "measured fold")
 
     def on_px4(self, msg) -> None:
         self.px4 = status_values(msg)
@@ -151,8 +207,11 @@ class TrajectoryGeneratorNode(Node):
                                self.vehicle.fold.alpha_min_rad)
         try:
             trajectory = solve_mission(mission, self.vehicle)
+            check_feasibility(trajectory, self.vehicle)
         except (ConfigError, ValueError) as exc:
-            return False, f"take-off segment does not fly: {exc}"
+            msg = f"refused: the take-off segment does not fly: {exc}"
+            self.get_logger().error(msg)
+            return False, msg
         if self.world is not None:
             check = check_clearance(trajectory, self.world, self.vehicle, 0.0)
             if not check.ok:
@@ -161,12 +220,18 @@ class TrajectoryGeneratorNode(Node):
                 return False, msg
         self.trajectory = trajectory
         self.table = SetpointTable(trajectory, self.dt)
-        if self.odom_sub is not None:         # needed only for the take-off's start point
-            self.destroy_subscription(self.odom_sub)
-            self.odom_sub = None
-        self.clock = MissionClock(self.dt, self.max_clock_step_s)
-        self.clock.start(self.now_s())
-        self.state = RUNNING
+        clearance = None
+        if self.world is not None:
+            from .clearance import clearance_many
+
+            def clearance(pos_ned, yaw, alpha):
+                n = len(pos_ned)
+                return float(np.min(clearance_many(self.world, pos_ned, np.full(n, yaw), np.full(n, alpha),
+                                                   self.vehicle)))
+        self.sup = MissionSupervisor(self.table, trajectory.duration_s, MissionClock(self.dt, self.max_clock_step_s),
+                                     self.now_s(), float(self.odom.pos_ned[2]), self.sup_params, clearance)
+        self.sup.on_odometry(self.odom.t, self.odom.pos_ned)
+        self.state = self.sup.state
         msg = f"started: {self.trajectory.duration_s:.1f} s including take-off"
         self.get_logger().info(msg)
         return True, msg
@@ -178,31 +243,39 @@ class TrajectoryGeneratorNode(Node):
         if self.state == WAITING:
             self.fold_pub.publish(convert.fold_to_msg(now, self.alpha0, 0.0))
             return
-        t = self.clock.update(now)
-        if self.clock.last_jump_s is not None:
-            self.get_logger().warn(f"clock advanced {self.clock.last_jump_s:.3f} s between two ticks (node stalled "
-                                   f"or catching up): trajectory paused, not skipped; {self.clock.paused_s:.3f} s "
+        c = self.sup.step(now)
+        clock = self.sup.clock
+        if clock.last_jump_s is not None:
+            self.get_logger().warn(f"clock advanced {clock.last_jump_s:.3f} s between two ticks (node stalled "
+                                   f"or catching up): trajectory paused, not skipped; {clock.paused_s:.3f} s "
                                    f"late in all", throttle_duration_sec=1.0)
-        if t >= self.trajectory.duration_s and self.state == RUNNING:
-            self.state = COMPLETE
-            self.get_logger().info("trajectory complete: holding the final point")
+        if self.sup.events:
+            level = self.sup.status()[0]
+            for event in self.sup.events:       # one call site per severity (rclpy requires it)
+                if level == "error":
+                    self.get_logger().error(event)
+                elif level == "warn":
+                    self.get_logger().warn(event)
+                else:
+                    self.get_logger().info(event)
+            self.sup.events.clear()
+            self.state = self.sup.state
             self.publish_status()
-        s = self.table.at(min(t, self.trajectory.duration_s))
-        hold = self.state == COMPLETE
         self.sp_pub.publish(convert.trajectory_setpoint_to_msg(convert.TrajectorySetpoint(
-            now, s.pos_ned, np.zeros(3) if hold else s.vel_ned, np.zeros(3) if hold else s.acc_ned,
-            s.yaw_rad, 0.0 if hold else s.yaw_rate_rad_s)))
-        self.fold_pub.publish(convert.fold_to_msg(now, s.alpha_rad, 0.0 if hold else s.alpha_rate_rad_s))
+            now, c.pos_ned, c.vel_ned, c.acc_ned, c.yaw_rad, c.yaw_rate_rad_s)))
+        self.fold_pub.publish(convert.fold_to_msg(now, c.alpha_rad, c.alpha_rate_rad_s))
+
 
     def publish_status(self) -> None:
         if not clock_ready(self):
             return
         now = self.now_s()
-        t = 0.0 if self.clock is None else self.clock.t
-        dur = self.trajectory.duration_s
-        self.status_pub.publish(now, "ok", self.state, {
-            "state": self.state, "t_s": f"{min(t, dur):.3f}", "duration_s": f"{dur:.3f}",
-            "progress": f"{min(1.0, t / dur) if dur > 0 else 1.0:.3f}"})
+        if self.sup is None:
+            dur = self.trajectory.duration_s
+            self.status_pub.publish(now, "ok", WAITING, {"state": WAITING, "t_s": "0.000", "duration_s": f"{dur:.3f}",
+                                                         "progress": "0.000"})
+            return
+        self.status_pub.publish(now, *self.sup.status())
 
 
 def main(args=None) -> int:

@@ -47,7 +47,12 @@
     # fold servo
     fold_output: "actuator_set"           # actuator_set: DO_SET_ACTUATOR | servo_pwm: DO_SET_SERVO
     fold_actuator_set: 1                  # servo output function 'Peripheral via Actuator Set 1' (301)
-    fold_servo_output: 9                  # DO_SET_SERVO output number (servo_pwm)
+    fold_servo_output: 9                  # the servo's output: DO_SET_SERVO's number, and SERVO_OUTPUT_RAW servoN_raw
+    fold_output_port: 0                   # SERVO_OUTPUT_RAW port of that output (0 = PX4's first output driver)
+    fold_output_rate_hz: 20.0             # requested SERVO_OUTPUT_RAW / ACTUATOR_OUTPUT_STATUS: PX4's servo output
+    fold_output_timeout_s: 0.5            # no output report this long: fold estimate from the command model
+    fold_output_mismatch_rad: 0.1         # PX4's output vs the bridge's command (alpha) ...
+    fold_output_mismatch_s: 0.5           # ... for this long: status ERROR
     fold_value_at_alpha_min: -1.0         # actuator value with the horn at the alpha = 0 toggle
     fold_value_at_alpha_max: 1.0          # ... at the other end of the linkage's servo range
     fold_pwm_at_alpha_min_us: 1000.0

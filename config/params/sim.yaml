@@ -35,12 +35,14 @@
     fold_value_at_alpha_max: 1.0
     fold_pwm_at_alpha_min_us: 1000.0
     fold_pwm_at_alpha_max_us: 2000.0
+    servo_output_telemetry: true          # SERVO_OUTPUT_RAW / ACTUATOR_OUTPUT_STATUS streams (false: old PX4)
     initial_pos_ned: [0.0, 0.0, 0.0]      # on the ground
     initial_yaw_rad: 0.0
     initial_alpha_rad: 0.0
     mocap_topic: "/mocap/pose"
     mocap_convention: "enu"               # enu (z up, FLU body) | ned | yup
     mocap_frame_id: "mocap"
+    mocap_upper_arm_topic: ""             # a second body on the upper arm (the fold measured); '' = none
     mocap_rate_hz: 120.0
     mocap_pos_noise_m: 0.0005
     mocap_att_noise_rad: 0.0017453        # 0.1 deg

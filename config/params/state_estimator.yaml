@@ -16,3 +16,5 @@
     stale_s: 0.25
     watchdog_rate_hz: 50.0         # dropout prediction and staleness checks
     publish_tf: true               # map -> base_link on /tf where tf2_msgs is installed
+    mocap_upper_arm_topic: ""      # a second rigid body on the upper arm: /morpho/fold/measured ('' = off)
+    mocap_upper_arm_rigid_body: "2"  # its name with mocap_message mocap4r2_rigid_bodies

@@ -20,7 +20,11 @@ node (and of the simulator's closed loop):
   the body frame yawed by +alpha/2: R_body = R_marker Rz(alpha/2)^T (corrected eq. 18,
   see :mod:`morpho_control.frames`); :meth:`set_alpha` gives the current fold angle;
 * body rates from successive attitudes, omega = log(R_prev^T R)/dt, first-order filtered
-  with ``omega_filter_tau_s``.
+  with ``omega_filter_tau_s``;
+* the fold measured (optional, :class:`ArmFoldMeter`): with a second rigid body on the upper
+  arm, alpha is the relative yaw of the two arm bodies about the joint axis
+  (:func:`fold_angle_from_arm_attitudes`); the servo is open loop, so this is the only
+  direct observation of the arm angle.
 
 Tests: src/morpho_control/test/test_estimator.py; the node: state_estimator_node.py.
 """
@@ -34,7 +38,8 @@ import numpy as np
 from .frames import R_body_from_imu, R_to_quat_xyzw, quat_xyzw_to_R
 
 __all__ = ["STATUS_UNINITIALISED", "STATUS_OK", "STATUS_PREDICTING", "STATUS_STALE",
-           "STATUS_FROZEN", "EstimatorParams", "Estimate", "MocapEstimator", "StatusLog"]
+           "STATUS_FROZEN", "EstimatorParams", "Estimate", "MocapEstimator", "StatusLog",
+           "fold_angle_from_arm_attitudes", "ArmFoldMeter", "FoldMeasurement", "FOLD_STATUS_LEVEL"]
 
 STATUS_UNINITIALISED = "uninitialised"
 STATUS_OK = "ok"
@@ -275,3 +280,148 @@ class StatusLog:
                 return None
             return "info", f"mocap status: {status} (age {age_s:.3f} s)"
         return "warn", f"mocap status: {status} (age {age_s:.3f} s)"
+
+
+# --- the fold measured by mocap: two rigid bodies, one per arm -------------------------------------
+
+def fold_angle_from_arm_attitudes(R_lower_ned: np.ndarray, R_upper_ned: np.ndarray) -> tuple[float, float]:
+    """(alpha_rad, tilt_rad): the fold angle from the attitudes of the two arm bodies.
+
+    Geometry (section II-B, :mod:`morpho_model.geometry`): the upper arm lies at +A and the
+    lower arm at -A from body x, A = pi/4 - alpha/2, so opening the joint by alpha turns
+    the lower arm by +alpha/2 and the upper arm by -alpha/2 about body z (the joint axis).
+    Both rigid bodies are defined aligned with the body frame at alpha = 0, hence
+    R_lower = R_body Rz(+alpha/2) (corrected eq. 18) and R_upper = R_body Rz(-alpha/2), and
+
+        R_upper^T R_lower = Rz(alpha).
+
+    alpha is the twist of that relative rotation about z (swing-twist decomposition of
+    its quaternion: 2 atan2(q_z, q_w)), which is insensitive to attitude noise about the
+    other axes to first order. ``tilt_rad`` is the angle of the remaining swing: zero for
+    two rigid arms on one vertical joint; a large value means the bodies are mislabelled or
+    one is mistracked. Wrapped to (-pi, pi].
+    """
+    R_rel = np.asarray(R_upper_ned, dtype=float).T @ np.asarray(R_lower_ned, dtype=float)
+    x, y, z, w = R_to_quat_xyzw(R_rel)
+    alpha = 2.0 * math.atan2(z, w)
+    alpha = math.atan2(math.sin(alpha), math.cos(alpha))
+    # swing = R_rel Rz(alpha)^T: its angle is the tilt between the two arms' z axes
+    tilt = math.acos(max(-1.0, min(1.0, float(R_rel[2, 2]))))
+    return alpha, tilt
+
+
+FOLD_MOCAP_OFF = "off"
+FOLD_MOCAP_WAITING = "waiting"
+#: diagnostic level of the fold meter's status (an optional sensor: never worse than WARN)
+FOLD_STATUS_LEVEL = {FOLD_MOCAP_OFF: "ok", FOLD_MOCAP_WAITING: "warn", STATUS_OK: "ok", STATUS_STALE: "warn"}
+
+
+@dataclass(frozen=True)
+class FoldMeasurement:
+    t: float                  # stamp of the upper-arm sample it was measured from
+    alpha_rad: float
+    alpha_rate_rad_s: float
+    tilt_rad: float
+    skew_s: float             # upper-arm stamp minus lower-arm stamp
+
+
+class ArmFoldMeter:
+    """alpha from the lower-arm (main) and upper-arm rigid bodies; pure, no rclpy.
+
+    Feed both bodies' attitudes (marker FRD -> NED, after the convention conversion) with
+    their stamps; each upper-arm sample is paired with the newest lower-arm sample. A
+    sample is rejected (``counts``, reason returned) when it is non-finite, older than the
+    last one, when the pair is further apart in time than ``max_skew_s`` (the arm moves up
+    to ~1.5 rad/s, so 20 ms of skew is ~0.03 rad), when the arms' z axes disagree by more
+    than ``max_tilt_rad`` (not two arms on one joint: a mislabelled or mistracked body), or
+    when alpha is outside [alpha_min - margin, alpha_max + margin] of the vehicle's range.
+    :meth:`status` is ``waiting`` before the first measurement, ``stale`` when the last
+    one is older than ``stale_s``. The rate is the finite difference of successive
+    measurements, first-order filtered with ``rate_filter_tau_s``.
+    """
+
+    def __init__(self, alpha_range_rad: tuple[float, float] = (0.0, math.pi / 2), *, max_skew_s: float = 0.02,
+                 max_tilt_rad: float = math.radians(10.0), range_margin_rad: float = math.radians(10.0),
+                 stale_s: float = 0.25, rate_filter_tau_s: float = 0.05):
+        for name, v in (("max_skew_s", max_skew_s), ("max_tilt_rad", max_tilt_rad), ("stale_s", stale_s),
+                        ("range_margin_rad", range_margin_rad)):
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"ArmFoldMeter.{name} must be a positive finite number, got {v!r}")
+        if not (math.isfinite(rate_filter_tau_s) and rate_filter_tau_s >= 0):
+            raise ValueError(f"ArmFoldMeter.rate_filter_tau_s must be >= 0, got {rate_filter_tau_s!r}")
+        lo, hi = (float(v) for v in alpha_range_rad)
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+            raise ValueError(f"ArmFoldMeter.alpha_range_rad must be (lo, hi) with lo < hi, got {alpha_range_rad!r}")
+        self.alpha_lo, self.alpha_hi = lo - range_margin_rad, hi + range_margin_rad
+        self.max_skew_s, self.max_tilt_rad, self.stale_s = float(max_skew_s), float(max_tilt_rad), float(stale_s)
+        self.rate_filter_tau_s = float(rate_filter_tau_s)
+        self.lower: tuple[float, np.ndarray] | None = None        # (stamp, R_lower_ned)
+        self.last: FoldMeasurement | None = None
+        self.counts = {"fold_accepted": 0, "fold_non_finite": 0, "fold_no_lower_arm": 0, "fold_skew": 0,
+                       "fold_tilt": 0, "fold_out_of_range": 0, "fold_out_of_order": 0,
+                       "fold_stale": 0}      # fold_stale: counted by the caller (arrived too late to publish)
+
+    @staticmethod
+    def _rotation(t, quat_xyzw) -> tuple[float, np.ndarray] | None:
+        try:
+            t = float(t)
+            q = np.asarray(quat_xyzw, dtype=float).reshape(4)
+        except (TypeError, ValueError):
+            return None
+        n = float(np.linalg.norm(q)) if np.all(np.isfinite(q)) else 0.0
+        if not (math.isfinite(t) and n > 1e-6):
+            return None
+        return t, quat_xyzw_to_R(q / n)
+
+    def on_lower_arm(self, t: float, quat_xyzw) -> bool:
+        """The main (lower-arm) body's attitude; False when non-finite (ignored)."""
+        r = self._rotation(t, quat_xyzw)
+        if r is None:
+            return False
+        if self.lower is None or r[0] >= self.lower[0]:
+            self.lower = r
+        return True
+
+    def on_upper_arm(self, t: float, quat_xyzw) -> tuple[FoldMeasurement | None, str]:
+        """The upper-arm body's attitude: (measurement, 'ok') or (None, why rejected)."""
+        r = self._rotation(t, quat_xyzw)
+        if r is None:
+            self.counts["fold_non_finite"] += 1
+            return None, "non-finite or invalid upper-arm pose"
+        t, R_upper = r
+        if self.last is not None and t <= self.last.t:
+            self.counts["fold_out_of_order"] += 1
+            return None, "out-of-order or repeated upper-arm stamp"
+        if self.lower is None:
+            self.counts["fold_no_lower_arm"] += 1
+            return None, "no lower-arm (main body) pose yet"
+        skew = t - self.lower[0]
+        if abs(skew) > self.max_skew_s:
+            self.counts["fold_skew"] += 1
+            return None, f"upper and lower arm samples {skew * 1e3:.1f} ms apart (> {self.max_skew_s * 1e3:.0f} ms)"
+        alpha, tilt = fold_angle_from_arm_attitudes(self.lower[1], R_upper)
+        if tilt > self.max_tilt_rad:
+            self.counts["fold_tilt"] += 1
+            return None, (f"arm bodies tilted {math.degrees(tilt):.1f} deg apart (> "
+                          f"{math.degrees(self.max_tilt_rad):.0f} deg): not two arms on one joint")
+        if not self.alpha_lo <= alpha <= self.alpha_hi:
+            self.counts["fold_out_of_range"] += 1
+            return None, (f"alpha {alpha:.3f} rad outside [{self.alpha_lo:.3f}, {self.alpha_hi:.3f}] "
+                          "(the bodies' frames are not aligned at alpha = 0?)")
+        rate = 0.0
+        if self.last is not None:
+            dt = t - self.last.t
+            raw = (alpha - self.last.alpha_rad) / dt
+            if dt > self.stale_s:
+                rate = 0.0                      # a gap: no meaningful derivative across it
+            else:
+                a = dt / (self.rate_filter_tau_s + dt)
+                rate = self.last.alpha_rate_rad_s + a * (raw - self.last.alpha_rate_rad_s)
+        self.last = FoldMeasurement(t, alpha, rate, tilt, skew)
+        self.counts["fold_accepted"] += 1
+        return self.last, "ok"
+
+    def status(self, t: float) -> str:
+        if self.last is None:
+            return FOLD_MOCAP_WAITING
+        return STATUS_STALE if float(t) - self.last.t > self.stale_s else STATUS_OK

@@ -117,6 +117,12 @@ ESTIMATOR_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("predict_s", _E.predict_s, "sample age beyond which odometry is a prediction [s]", 0.001, 1.0),
     ParamSpec("stale_s", _E.stale_s, "sample age beyond which odometry stops [s]", 0.002, 10.0),
     ParamSpec("watchdog_rate_hz", 50.0, "rate of dropout prediction and staleness checks [Hz]", 5.0, 1000.0),
+    ParamSpec("mocap_upper_arm_topic", "", "topic of a second rigid body on the upper arm, defined aligned with "
+              "the body at alpha = 0 like the main one: alpha measured from the two arms' relative yaw, "
+              "published on /morpho/fold/measured ('' = off; same message type, convention and QoS as "
+              "mocap_topic)"),
+    ParamSpec("mocap_upper_arm_rigid_body", "2", "with mocap_message mocap4r2_rigid_bodies: the rigid_body_name "
+              "of the upper-arm body"),
     ParamSpec("publish_tf", True, "broadcast map -> base_link (ENU / FLU) on /tf with every odometry sample, "
               "where tf2_msgs is installed (a ROS 2 install; the PyPI wheels have none, and the recorder "
               "writes /tf into the bags instead)"),

@@ -12,6 +12,13 @@ reliable drivers alike; QoS overrides are enabled on that subscription
 PoseStamped, or with ``mocap_message:=mocap4r2_rigid_bodies`` one body of mocap4r2's
 RigidBodies (mocap4r2_msgs imported only then). Where tf2_msgs is installed, each
 published odometry sample also goes out as ``map -> base_link`` on ``/tf`` (ENU / FLU, REP-105).
+
+The fold measured (optional): with ``mocap_upper_arm_topic`` set, a second rigid body on the
+upper arm (same message type, convention and QoS as the main one; with mocap4r2 the body
+``mocap_upper_arm_rigid_body``) gives alpha as the two arms' relative yaw
+(:class:`morpho_control.estimator.ArmFoldMeter`), published on ``/morpho/fold/measured``
+(header.frame_id ``mocap``) for every accepted pair; rejected or stale samples are counted
+in the status and logged, never published.
 """
 from __future__ import annotations
 
@@ -32,14 +39,19 @@ try:
 except ImportError:     # no tf2_msgs wheel on PyPI: no live /tf there (bags get theirs from the recorder)
     TFMessage = None
 
-from .estimator import STATUS_LEVEL, STATUS_PREDICTING, MocapEstimator, StatusLog
+from .estimator import (FOLD_STATUS_LEVEL, STATUS_LEVEL, STATUS_PREDICTING, ArmFoldMeter, MocapEstimator,
+                        StatusLog)
 from .params import ESTIMATOR_SPECS, estimator_params
+
+#: the upper-arm body (the fold measured by mocap). These belong in params.ESTIMATOR_SPECS; they
+#: are added here only where that tuple does not have them yet (one declaration either way).
+SPECS = ESTIMATOR_SPECS
 
 
 class StateEstimatorNode(Node):
     def __init__(self, **node_options):
         super().__init__("state_estimator", **node_options)
-        v = declare_specs(self, ESTIMATOR_SPECS)
+        v = declare_specs(self, SPECS)
         self.convention = v["mocap_convention"]
         mocap_topic = v["mocap_topic"]
         self.marker_on_lower_arm = v["marker_on_lower_arm"]
@@ -68,11 +80,40 @@ class StateEstimatorNode(Node):
             self.mocap_sub = self.create_subscription(PoseStamped, mocap_topic, self.on_pose, MOCAP_SUBSCRIPTION,
                                      qos_overriding_options=overridable())
         self.create_subscription(JointState, "/morpho/fold/state", self.on_fold, qos_for("/morpho/fold/state"))
+        self.fold_meter = None
+        upper_topic = v["mocap_upper_arm_topic"]
+        if upper_topic:
+            self._start_fold_meter(v, upper_topic, mocap_topic)
         self.create_timer(1.0 / watchdog_hz, self.on_watchdog)
         self.create_timer(0.5, self.on_status)
         self.status_log = StatusLog()
         self.get_logger().info(f"mocap {mocap_topic} ({v['mocap_message']}, {self.convention}, QoS "
                                f"{self.mocap_sub.qos_profile.reliability.name.lower()}) -> /morpho/odometry")
+
+    def _start_fold_meter(self, v: dict, upper_topic: str, mocap_topic: str) -> None:
+        if not self.marker_on_lower_arm:
+            raise ParameterError(self.get_name(), "mocap_upper_arm_topic", upper_topic,
+                                 "needs the main rigid body on the lower arm (marker_on_lower_arm: true): alpha "
+                                 "is the relative yaw of the two arm bodies")
+        rigid_bodies = v["mocap_message"] == "mocap4r2_rigid_bodies"
+        self.upper_rigid_body = v["mocap_upper_arm_rigid_body"]
+        if upper_topic == mocap_topic and not (rigid_bodies and self.upper_rigid_body != self.rigid_body):
+            raise ParameterError(self.get_name(), "mocap_upper_arm_topic", upper_topic,
+                                 "is mocap_topic: the upper arm needs its own body (its own topic, or with "
+                                 "mocap4r2_rigid_bodies its own mocap_upper_arm_rigid_body)")
+        from morpho_model.vehicle import load_vehicle
+
+        fold = load_vehicle().fold       # the shipped vehicle's range: only a plausibility gate
+        self.fold_meter = ArmFoldMeter((fold.alpha_min_rad, fold.alpha_max_rad), stale_s=self.est.params.stale_s)
+        self.fold_pub = self.create_publisher(JointState, "/morpho/fold/measured", qos_for("/morpho/fold/measured"))
+        if rigid_bodies:
+            from mocap4r2_msgs.msg import RigidBodies
+            self.upper_sub = self.create_subscription(RigidBodies, upper_topic, self.on_upper_rigid_bodies,
+                                                      MOCAP_SUBSCRIPTION)
+        else:
+            self.upper_sub = self.create_subscription(PoseStamped, upper_topic, self.on_upper_pose,
+                                                      MOCAP_SUBSCRIPTION)
+        self.get_logger().info(f"upper-arm body {upper_topic} -> /morpho/fold/measured")
 
     def now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -110,8 +151,10 @@ class StateEstimatorNode(Node):
         self.on_sample(t, pos, q)
 
     def on_sample(self, t: float, pos, q) -> None:
-        ok, why = self.est.on_pose(t, frames.position_to_ned(pos, self.convention),
-                                   frames.quat_to_ned_frd(q, self.convention))
+        q_ned = frames.quat_to_ned_frd(q, self.convention)
+        ok, why = self.est.on_pose(t, frames.position_to_ned(pos, self.convention), q_ned)
+        if self.fold_meter is not None and ok:
+            self.fold_meter.on_lower_arm(t, q_ned)
         if not ok:
             self.get_logger().warn(f"mocap pose rejected: {why}", throttle_duration_sec=1.0)
             return
@@ -123,6 +166,39 @@ class StateEstimatorNode(Node):
                                    throttle_duration_sec=1.0)
             return
         self.publish(self.est.estimate(t))
+
+    # --- the upper arm: the fold measured ------------------------------------------------------
+    def on_upper_pose(self, msg: PoseStamped) -> None:
+        try:
+            t, _, q = convert.pose_from_msg(msg)
+        except convert.NonFiniteMessage as exc:
+            self.fold_meter.counts["fold_non_finite"] += 1
+            self.get_logger().warn(f"upper-arm pose rejected: {exc}", throttle_duration_sec=1.0)
+            return
+        self.on_upper_sample(t, q)
+
+    def on_upper_rigid_bodies(self, msg) -> None:
+        try:
+            sample = convert.rigid_body_pose_from_msg(msg, self.upper_rigid_body)
+        except convert.NonFiniteMessage as exc:
+            self.fold_meter.counts["fold_non_finite"] += 1
+            self.get_logger().warn(f"upper-arm pose rejected: {exc}", throttle_duration_sec=1.0)
+            return
+        if sample is not None:          # not tracked in this frame: the status goes stale
+            self.on_upper_sample(sample[0], sample[2])
+
+    def on_upper_sample(self, t: float, q) -> None:
+        m, why = self.fold_meter.on_upper_arm(t, frames.quat_to_ned_frd(q, self.convention))
+        if m is None:
+            self.get_logger().warn(f"upper-arm pose rejected: {why}", throttle_duration_sec=1.0)
+            return
+        age = self.now_s() - t
+        if age > self.est.params.stale_s:       # as the main body: an old sample measures nothing now
+            self.fold_meter.counts["fold_stale"] += 1
+            self.get_logger().warn(f"upper-arm pose {age:.3f} s old (> stale_s): fold not published",
+                                   throttle_duration_sec=1.0)
+            return
+        self.fold_pub.publish(convert.fold_to_msg(m.t, m.alpha_rad, m.alpha_rate_rad_s, source="mocap"))
 
     def publish(self, e) -> None:
         self.pub.publish(convert.odometry_to_msg(convert.OdometryData(
@@ -149,8 +225,20 @@ class StateEstimatorNode(Node):
     def on_status(self) -> None:
         if not clock_ready(self):   # use_sim_time before the first /clock
             return
-        e = self.est.estimate(self.now_s())
-        self.status_pub.publish(self.now_s(), STATUS_LEVEL[e.status], e.status, dict(age_s=f"{e.age_s:.3f}", **self.est.counts))
+        now = self.now_s()
+        e = self.est.estimate(now)
+        level, text, values = STATUS_LEVEL[e.status], e.status, dict(age_s=f"{e.age_s:.3f}", **self.est.counts)
+        meter = self.fold_meter
+        if meter is not None:
+            fold = meter.status(now)
+            last = meter.last
+            values.update(fold_mocap=fold, fold_alpha_measured_rad="" if last is None else f"{last.alpha_rad:.4f}",
+                          fold_age_s="" if last is None else f"{now - last.t:.3f}", **meter.counts)
+            if FOLD_STATUS_LEVEL[fold] != "ok" and level == "ok":
+                level, text = FOLD_STATUS_LEVEL[fold], f"{text}; fold mocap {fold}"
+        else:
+            values["fold_mocap"] = "off"
+        self.status_pub.publish(now, level, text, values)
 
 
 def main(args=None) -> int:

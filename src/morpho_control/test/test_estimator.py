@@ -119,3 +119,107 @@ def test_status_log_keeps_quiet_about_late_samples_and_reports_what_matters():
     assert log.update(5.00, STATUS_OK, 0.01) is None                  # no change, no line
     assert log.update(6.00, STATUS_FROZEN, 0.0)[0] == "warn"
     assert log.update(6.50, STATUS_PREDICTING, 0.03) == ("warn", "mocap status: predicting (age 0.030 s)")
+
+
+# --- the fold measured from two arm bodies -------------------------------------------------------
+
+from morpho_control.estimator import ArmFoldMeter, fold_angle_from_arm_attitudes  # noqa: E402
+from morpho_model.geometry import arm_directions_frd  # noqa: E402
+
+
+def _arm_bodies(R_body, alpha):
+    """World attitudes of the two arm bodies at fold ``alpha``, built from the model's arm
+    directions: each body is aligned with the body frame at alpha = 0 and turns with its arm
+    (rotor 0 is on the upper arm, rotor 2 on the lower; morpho_model.geometry)."""
+    def yaw_of(d):
+        return math.atan2(d[1], d[0])
+    d0, d = arm_directions_frd(0.0), arm_directions_frd(alpha)
+    turn_upper = yaw_of(d[0]) - yaw_of(d0[0])
+    turn_lower = yaw_of(d[2]) - yaw_of(d0[2])
+    Rz = lambda a: Rotation.from_euler("z", a).as_matrix()  # noqa: E731
+    return R_body @ Rz(turn_lower), R_body @ Rz(turn_upper)
+
+
+R_TILTED = Rotation.from_euler("ZYX", [1.0, -0.17, 0.35]).as_matrix()     # yaw, pitch, roll
+
+
+@pytest.mark.parametrize("alpha", [0.0, 0.4, math.pi / 4, 1.2, math.pi / 2])
+@pytest.mark.parametrize("R_body", [np.eye(3), R_TILTED], ids=["level", "tilted"])
+def test_two_arm_bodies_give_alpha(alpha, R_body):
+    R_lower, R_upper = _arm_bodies(R_body, alpha)
+    a, tilt = fold_angle_from_arm_attitudes(R_lower, R_upper)
+    assert a == pytest.approx(alpha, abs=1e-12)
+    assert tilt == pytest.approx(0.0, abs=1e-7)
+
+
+def test_the_main_body_is_the_lower_arm_the_fc_frame():
+    """The lower-arm body is the FC frame the estimator already corrects (R_body Rz(alpha/2))."""
+    from morpho_control.frames import R_imu_from_body
+    R_lower, _ = _arm_bodies(R_TILTED, 1.1)
+    assert R_lower == pytest.approx(R_imu_from_body(R_TILTED, 1.1), abs=1e-12)
+
+
+def test_fold_from_noisy_bodies_has_the_noise_of_two_yaws():
+    """0.1 deg (1 sigma per axis) attitude noise on each body: the relative yaw has
+    sqrt(2) x 0.1 deg of noise and no bias; tilt noise does not leak into alpha."""
+    rng = np.random.default_rng(4)
+    sigma = math.radians(0.1)
+    meter = ArmFoldMeter((0.0, math.pi / 2))
+    errs = []
+    for k in range(2000):
+        t = k / 120.0
+        R_lower, R_upper = _arm_bodies(R_TILTED, 1.0)
+        nl, nu = (Rotation.from_rotvec(rng.normal(0.0, sigma, 3)).as_matrix() for _ in range(2))
+        assert meter.on_lower_arm(t, Rotation.from_matrix(nl @ R_lower).as_quat())
+        m, why = meter.on_upper_arm(t + 0.002, Rotation.from_matrix(nu @ R_upper).as_quat())
+        assert why == "ok"
+        errs.append(m.alpha_rad - 1.0)
+    errs = np.array(errs)
+    assert abs(errs.mean()) < 4 * math.sqrt(2) * sigma / math.sqrt(len(errs))
+    assert errs.std() == pytest.approx(math.sqrt(2) * sigma, rel=0.1)
+
+
+def test_fold_meter_rejects_a_missing_stale_or_wrong_body():
+    meter = ArmFoldMeter((0.0, math.pi / 2), max_skew_s=0.02, stale_s=0.25)
+    R_lower, R_upper = _arm_bodies(np.eye(3), 0.8)
+    q_l, q_u = Rotation.from_matrix(R_lower).as_quat(), Rotation.from_matrix(R_upper).as_quat()
+    assert meter.status(0.0) == "waiting"
+    m, why = meter.on_upper_arm(0.0, q_u)
+    assert m is None and "no lower-arm" in why                # the main body missing
+    meter.on_lower_arm(0.0, q_l)
+    m, why = meter.on_upper_arm(0.05, q_u)
+    assert m is None and "ms apart" in why                    # the main body 50 ms old
+    meter.on_lower_arm(0.05, q_l)
+    m, why = meter.on_upper_arm(0.05, q_u)
+    assert why == "ok" and m.alpha_rad == pytest.approx(0.8)
+    assert meter.status(0.05 + 0.2) == "ok" and meter.status(0.05 + 0.3) == "stale"
+    m, why = meter.on_upper_arm(0.06, [float("nan"), 0.0, 0.0, 1.0])
+    assert m is None and "non-finite" in why
+    m, why = meter.on_upper_arm(0.05, q_u)
+    assert m is None and "out-of-order" in why
+    tilted = Rotation.from_matrix(R_upper @ Rotation.from_euler("x", 0.5).as_matrix()).as_quat()
+    m, why = meter.on_upper_arm(0.06, tilted)
+    assert m is None and "tilted" in why                      # not an arm on the same joint
+    meter.on_lower_arm(0.07, q_u)                             # bodies swapped: alpha = -0.8
+    m, why = meter.on_upper_arm(0.07, q_l)
+    assert m is None and "outside" in why
+    assert meter.counts["fold_accepted"] == 1
+    assert sum(v for k, v in meter.counts.items() if k != "fold_accepted") == 6
+
+
+def test_fold_meter_rate_follows_a_moving_arm():
+    meter = ArmFoldMeter((0.0, math.pi / 2), rate_filter_tau_s=0.02)
+    rate = 0.9                                               # rad/s, below the servo's limit
+    for k in range(120):
+        t = k / 120.0
+        R_lower, R_upper = _arm_bodies(R_TILTED, 0.2 + rate * t)
+        meter.on_lower_arm(t, Rotation.from_matrix(R_lower).as_quat())
+        m, _ = meter.on_upper_arm(t, Rotation.from_matrix(R_upper).as_quat())
+    assert m.alpha_rate_rad_s == pytest.approx(rate, rel=1e-6)
+
+
+@pytest.mark.parametrize("kw", [dict(max_skew_s=0.0), dict(stale_s=float("nan")), dict(rate_filter_tau_s=-1.0),
+                                dict(alpha_range_rad=(1.0, 0.0))])
+def test_fold_meter_bad_parameters(kw):
+    with pytest.raises(ValueError, match="ArmFoldMeter"):
+        ArmFoldMeter(**kw)

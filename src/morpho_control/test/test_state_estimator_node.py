@@ -162,3 +162,43 @@ def test_mocap4r2_without_its_messages_is_refused(processes):
     node = processes.start(NODE + ["--ros-args", "-p", "mocap_message:=mocap4r2_rigid_bodies"], "bad")
     assert node.wait(timeout=30) == 2
     assert "mocap4r2_msgs is not installed" in processes.log_text(node)
+
+
+def test_fold_measured_from_two_arm_bodies(processes, ros_probe):
+    """Two ENU bodies (main = lower arm, mocap_upper_arm_topic = upper arm) -> alpha on
+    /morpho/fold/measured. ENU/FLU yaw is counter-clockwise seen from above, FRD yaw
+    clockwise: opening the fold by alpha turns the lower arm by +alpha/2 (FRD), i.e. its
+    ENU yaw by -alpha/2, and the upper arm's ENU yaw by +alpha/2."""
+    from sensor_msgs.msg import JointState
+
+    args = NODE + ["--ros-args", "-p", "mocap_upper_arm_topic:=/mocap/upper_arm", "-p", "stale_s:=10.0",
+                   "-p", "predict_s:=1.0"]
+    node = processes.start(args, "state_estimator")
+    got = []
+    ros_probe.node.create_subscription(JointState, "/morpho/fold/measured", got.append,
+                                       qos_for("/morpho/fold/measured"))
+    lower = ros_probe.node.create_publisher(PoseStamped, "/mocap/pose", qos_for("/mocap/pose"))
+    upper = ros_probe.node.create_publisher(PoseStamped, "/mocap/upper_arm", qos_for("/mocap/pose"))
+    assert ros_probe.spin_until(lambda: lower.get_subscription_count() > 0 and upper.get_subscription_count() > 0,
+                                30.0), processes.log_text(node)
+    alpha, heading = 0.8, 0.3
+    q_lower = Rotation.from_euler("z", heading - alpha / 2).as_quat()
+    q_upper = Rotation.from_euler("z", heading + alpha / 2).as_quat()
+    t0 = ros_probe.node.get_clock().now().nanoseconds * 1e-9
+    for k in range(30):
+        t = t0 + k / 120
+        lower.publish(convert.pose_to_msg(t, [1e-4 * k, 0.0, 1.0], q_lower, "world"))
+        ros_probe.spin_for(0.002)
+        upper.publish(convert.pose_to_msg(t, [1e-4 * k, 0.0, 1.0], q_upper, "world"))
+        ros_probe.spin_for(1 / 120)
+    assert ros_probe.spin_until(lambda: len(got) >= 10, 10.0), processes.log_text(node)
+    upper.publish(convert.pose_to_msg(t0 + 31 / 120, [0, 0, 1.0], [math.nan, 0, 0, 1], "world"))
+    ros_probe.spin_for(0.2)
+    assert node.poll() is None, processes.log_text(node)
+    for m in got:
+        t, a, _ = convert.fold_from_msg(m)
+        assert a == pytest.approx(alpha, abs=1e-6)
+        assert convert.fold_source_from_msg(m) == "mocap"
+    node.terminate()
+    node.wait(timeout=10)
+    assert "upper-arm pose rejected" in processes.log_text(node)

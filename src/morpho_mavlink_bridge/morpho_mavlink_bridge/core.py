@@ -14,6 +14,28 @@ non-finite one never. Per watchdog tick (:meth:`BridgeCore.tick`, ``watchdog_rat
 2. offboard manager -> stream on/off, commands (mode, arm, land, the LAND on setpoint loss)
    -> command tracker -> COMMAND_LONGs with retries.
 
+The fold (:meth:`BridgeCore.fold_tick`): the commanded alpha is rate limited and turned into
+a servo value (DO_SET_ACTUATOR or DO_SET_SERVO). What the arm does is estimated from what
+PX4 *reports* it drives the servo output with: SERVO_OUTPUT_RAW (port ``fold_output_port``,
+servoN_raw of ``fold_servo_output``) or ACTUATOR_OUTPUT_STATUS (actuator[N-1], PX4's first
+output driver only). Both carry PX4's ``actuator_outputs`` topic, in the output's natural
+unit: PWM microseconds on a PWM output, for the 'Peripheral via Actuator Set' function too
+(PX4 maps its [-1, 1] through the output's PWM min/max). The PWM is turned back into a servo
+angle (:meth:`ServoCalibration.servo_from_pwm`) and the servo + linkage model
+(:class:`morpho_control.fold.FoldServo`) runs forward from it (``fold_source`` px4_output).
+While the output shows the bridge's recent commands on time (``fold_output_confirms``), PX4
+drove each command when it arrived, so the estimate is the model run on the commands at the
+times they were sent: the observed servo without the report's delay (up to one report
+period). A command still missing from the output two report periods (+ 50 ms) after it
+was sent ends that, and the estimate follows PX4's reported output alone.
+Without a report newer than ``fold_output_timeout_s`` (old firmware, stream off) the
+estimate is the same model run on the bridge's own command (``fold_source``
+command_model). A report that disagrees with every command the bridge sent within the
+last ``fold_output_mismatch_s`` by more than ``fold_output_mismatch_rad`` (in alpha) for
+that long is a fold-output mismatch: status ERROR with both values (PX4 not passing the
+command: wrong output function, outputs disarmed, a calibration that does not match PX4's
+PWM min/max).
+
 Time stamps (``fcu_clock_is_ros_time``): with a real PX4, whose clock is its boot time, an
 IMU sample is stamped with the ROS time it arrived and setpoints carry the bridge's time
 since start. In simulation (the simulated PX4's clock is /clock, as PX4 SITL's is the
@@ -23,6 +45,7 @@ of the sample it answers, which the simulator's lockstep waits for.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,6 +64,9 @@ from .scaling import (ActuatorScaling, RateLimiter, RatePGains, ServoCalibration
 #: modes whose setpoint is /morpho/attitude/setpoint (the others: /morpho/wrench/setpoint)
 ATTITUDE_INPUT_MODES = ("attitude_rates", "attitude", "rates_scheduled")
 FOLD_OUTPUTS = ("actuator_set", "servo_pwm")
+#: where the bridge's fold estimate comes from (status ``fold_source``, /morpho/fold/state frame_id)
+FOLD_SOURCE_PX4 = "px4_output"
+FOLD_SOURCE_MODEL = "command_model"
 ODOMETRY_FRAMES = {"local_ned": mavlink2.MAV_FRAME_LOCAL_NED, "local_frd": mavlink2.MAV_FRAME_LOCAL_FRD}
 
 #: SET_ATTITUDE_TARGET type_mask: bits 0-2 ignore body roll/pitch/yaw rate, bit 6 throttle,
@@ -83,6 +109,11 @@ class BridgeConfig:
     fold_rate_limit_rad_s: float = 0.0        # 0: the vehicle's fold.max_rate_rad_s
     fold_refresh_s: float = 1.0
     fold_initial_alpha_rad: float = 0.0
+    fold_output_port: int = 0                  # SERVO_OUTPUT_RAW port of the fold servo's output
+    fold_output_rate_hz: float = 20.0          # requested SERVO_OUTPUT_RAW / ACTUATOR_OUTPUT_STATUS rate
+    fold_output_timeout_s: float = 0.5         # no output report this long: back to the command model
+    fold_output_mismatch_rad: float = 0.1      # PX4's output vs the bridge's command, in alpha
+    fold_output_mismatch_s: float = 0.5        # ... for this long: status ERROR
     rates_kp_roll_pitch: float = 6.5
     rates_kp_yaw: float = 2.8
     rates_max_roll_pitch_rad_s: float = math.radians(220.0)
@@ -110,6 +141,15 @@ class BridgeConfig:
             raise ValueError("watchdog_rate_hz must be >= 10 Hz (offboard sequence and setpoint-loss checks)")
         if not 0 < self.setpoint_max_age_s < self.setpoint_timeout_s:
             raise ValueError("setpoint_max_age_s must be > 0 and below setpoint_timeout_s")
+        if not 0 <= self.fold_output_port <= 1:
+            raise ValueError("fold_output_port must be 0 or 1 (PX4's SERVO_OUTPUT_RAW_0 / _1)")
+        if not 1 <= self.fold_servo_output <= 16:
+            raise ValueError("fold_servo_output must be 1..16 (SERVO_OUTPUT_RAW servo1_raw..servo16_raw)")
+        if self.fold_output_timeout_s * self.fold_output_rate_hz < 2.0:
+            raise ValueError(f"fold_output_timeout_s ({self.fold_output_timeout_s}) must span at least two "
+                             f"reports at fold_output_rate_hz ({self.fold_output_rate_hz})")
+        if not (self.fold_output_mismatch_rad > 0 and self.fold_output_mismatch_s > 0):
+            raise ValueError("fold_output_mismatch_rad and fold_output_mismatch_s must be positive")
 
 
     def schedule_config(self) -> ScheduleConfig:
@@ -142,10 +182,20 @@ class BridgeCore:
         self.tracker = P.CommandTracker(cfg.ack_timeout_s, 1 + cfg.command_retries)
         self.offboard = P.OffboardManager(P.OffboardConfig(cfg.pre_stream_s, cfg.offboard_request_timeout_s,
                                                            cfg.setpoint_timeout_s, cfg.auto_arm))
-        # fold: commanded alpha -> rate limit -> servo angle (linkage IK) -> value; the
-        # estimate runs the same servo model (no encoder)
+        # fold: commanded alpha -> rate limit -> servo angle (linkage IK) -> value. No encoder:
+        # the estimate runs the servo model on PX4's reported output (fold_obs), or on our
+        # own command (fold) when PX4 reports none
         self.fold = FoldServo(vehicle)
         self.fold.reset(cfg.fold_initial_alpha_rad)
+        self.fold_obs = FoldServo(vehicle)
+        self.fold_obs.reset(cfg.fold_initial_alpha_rad)
+        self.fold_source = FOLD_SOURCE_MODEL
+        self.fold_confirmed = False                 # PX4's output shows our recent commands
+        self.fold_output: tuple[float, float, str] | None = None     # (rx t, PWM us, message) last report
+        self.fold_output_note = "no report yet"
+        self._fold_cmd_history: deque = deque()                       # (t, alpha the command asks for)
+        self._mismatch_since: float | None = None
+        self.fold_mismatch: tuple[float, float, float] | None = None  # (PWM, alpha PX4, alpha ours) while on
         rate = cfg.fold_rate_limit_rad_s or vehicle.fold.max_rate_rad_s
         self.fold_limiter = RateLimiter(rate)
         self.servo_cal = ServoCalibration(self.fold.servo_max, cfg.fold_value_at_alpha_min,
@@ -163,7 +213,7 @@ class BridgeCore:
         self.last_setpoint_t: float | None = None                         # last forwarded
         self.counts = dict(rejected_setpoints=0, stale_setpoints=0, saturated=0, sent_setpoints=0,
                            bad_mavlink=0, unknown_mavlink=0, ignored_mavlink=0, sent_odometry=0,
-                           fold_commands=0)
+                           fold_commands=0, fold_output_reports=0, fold_output_unusable=0)
         self.last_controls: list[float] | None = None
         self.log: list[str] = []
         # the autopilot: mode resolved from AUTOPILOT_VERSION ('auto' waits for it)
@@ -325,10 +375,44 @@ class BridgeCore:
                 return [("imu", (R_to_quat_xyzw(self.att_fc[1]), gyro, acc, stamp))]
             elif mtype == "BATTERY_STATUS":
                 return [("battery", battery_fields(msg))]
+            elif mtype in ("SERVO_OUTPUT_RAW", "ACTUATOR_OUTPUT_STATUS"):
+                self._on_fold_output(t, mtype, msg)
         except (AttributeError, TypeError, ValueError) as exc:   # malformed content
             self.counts["bad_mavlink"] += 1
             self.log.append(f"bad {mtype}: {exc}")
         return []
+
+    def _on_fold_output(self, t: float, mtype: str, msg) -> None:
+        """PX4's reported output of the fold servo's channel (PWM us), when the report has it."""
+        cfg = self.cfg
+        n = cfg.fold_servo_output
+        if mtype == "SERVO_OUTPUT_RAW":
+            if int(msg.port) != cfg.fold_output_port:
+                return                                   # another output driver's channels
+            value = float(getattr(msg, f"servo{n}_raw"))
+        else:                                             # PX4: actuator_outputs instance 0 only
+            if cfg.fold_output_port != 0:
+                return
+            if n > int(msg.active):
+                self._fold_output_unusable(f"{mtype} reports {int(msg.active)} active outputs, "
+                                           f"not output {n}")
+                return
+            value = float(msg.actuator[n - 1])
+        if value == 0.0:                                  # MAVLink: 0 = unused channel
+            self._fold_output_unusable(f"{mtype} output {n} is 0 (unused: no function on that output?)")
+            return
+        if not (math.isfinite(value) and 500.0 <= value <= 2500.0):
+            self._fold_output_unusable(f"{mtype} output {n} = {value} is not a servo PWM (500..2500 us)")
+            return
+        self.counts["fold_output_reports"] += 1
+        self.fold_output = (t, value, mtype)
+        self.fold_output_note = f"{mtype} output {n}"
+
+    def _fold_output_unusable(self, why: str) -> None:
+        self.counts["fold_output_unusable"] += 1
+        if why != self.fold_output_note:
+            self.log.append(f"fold: {why}")
+        self.fold_output_note = why
 
     def _on_version(self, t: float, info: AutopilotInfo) -> None:
         first = self.px4 is None
@@ -371,7 +455,9 @@ class BridgeCore:
                 self.sync.start()
             for msg_id, rate in ((mavlink2.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, self.cfg.attitude_rate_hz),
                                  (mavlink2.MAVLINK_MSG_ID_HIGHRES_IMU, self.cfg.imu_rate_hz),
-                                 (mavlink2.MAVLINK_MSG_ID_BATTERY_STATUS, self.cfg.battery_rate_hz)):
+                                 (mavlink2.MAVLINK_MSG_ID_BATTERY_STATUS, self.cfg.battery_rate_hz),
+                                 (mavlink2.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, self.cfg.fold_output_rate_hz),
+                                 (mavlink2.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS, self.cfg.fold_output_rate_hz)):
                 self.tracker.submit(P.CommandRequest(P.MAV_CMD_SET_MESSAGE_INTERVAL,
                                                      P.message_interval(msg_id, rate),
                                                      label=f"SET_MESSAGE_INTERVAL({msg_id})"), t)
@@ -407,7 +493,7 @@ class BridgeCore:
 
     def _setpoint_message(self, t: float):
         cfg = self.cfg
-        alpha = self.fold.alpha_rad
+        alpha = self.alpha_est
         if cfg.fcu_clock_is_ros_time:       # the stamp of the sample this setpoint answers
             stamp = self.setpoint_source().stamp_t
             usec, ms = int(round(stamp * 1e6)), int(round(stamp * 1e3)) & 0xFFFFFFFF
@@ -462,7 +548,7 @@ class BridgeCore:
                 self._landed_latch = False
             self._was_armed = armed
             if armed or (self.offboard.streaming and not self._landed_latch):
-                targets = self.schedule.update(t, self.fold.alpha_rad, armed, s.originals())
+                targets = self.schedule.update(t, self.alpha_est, armed, s.originals())
                 if targets is not None:
                     s.set_targets(targets)
             else:
@@ -522,14 +608,20 @@ class BridgeCore:
                                          P.MAV_STATE_ACTIVE)
 
     # --- fold --------------------------------------------------------------------------------------------
+    @property
+    def alpha_est(self) -> float:
+        """The fold angle the bridge believes (rad): from PX4's output, else from its command."""
+        return (self.fold_obs if self.fold_source == FOLD_SOURCE_PX4 else self.fold).alpha_rad
+
     def fold_tick(self, t: float) -> tuple[list, float, float]:
-        """Advance the fold command and its estimate; returns (messages, alpha_est, alpha_rate_est)."""
+        """Advance the fold command and its estimate; returns (messages, alpha_est, alpha_rate_est);
+        :attr:`fold_source` says which model the estimate is."""
         dt = 0.0 if self._fold_t is None else max(0.0, t - self._fold_t)
         self._fold_t = t
         out = []
         if self.fold_target is not None:
             if self.fold_limiter.value is None:          # start from where the arm is believed to be
-                self.fold_limiter.reset(self.fold.alpha_rad, t)
+                self.fold_limiter.reset(self.alpha_est, t)
             alpha_cmd = self.fold_limiter.update(self.fold_target, t)
             self.fold.command_alpha(alpha_cmd)
             servo = self.fold.servo_target_rad
@@ -545,9 +637,98 @@ class BridgeCore:
                 self.tracker.submit(self._fold_command(value), t)
                 self.counts["fold_commands"] += 1
                 out.extend(self._commands(t))
+        self._observe_fold(t)
         if dt > 0.0:
             self.fold.step(dt)
-        return out, self.fold.alpha_rad, self.fold.alpha_rate_rad_s
+            self.fold_obs.step(dt)
+        if self.fold_confirmed:          # PX4 passes our commands on: time them by our sends
+            obs, cmd = self.fold_obs, self.fold
+            obs.servo_rad, obs.alpha_rad, obs.alpha_rate_rad_s = cmd.servo_rad, cmd.alpha_rad, cmd.alpha_rate_rad_s
+        est = self.fold_obs if self.fold_source == FOLD_SOURCE_PX4 else self.fold
+        return out, est.alpha_rad, est.alpha_rate_rad_s
+
+    def _observe_fold(self, t: float) -> None:
+        """PX4's reported servo output -> the observed servo model's command; source switch;
+        the output-vs-command mismatch check."""
+        cfg = self.cfg
+        rep = self.fold_output
+        fresh = rep is not None and t - rep[0] <= cfg.fold_output_timeout_s
+        source = FOLD_SOURCE_PX4 if fresh else FOLD_SOURCE_MODEL
+        if source != self.fold_source:
+            if source == FOLD_SOURCE_PX4:
+                # take over where the arm is believed to be; the servo then slews toward PX4's output
+                self.fold_obs.reset(self.fold.alpha_rad)
+                self.log.append(f"fold: alpha from PX4's output ({self.fold_output_note})")
+            else:
+                self.log.append(f"fold: no servo output report from PX4 for {cfg.fold_output_timeout_s:.1f} s: "
+                                "alpha from the command model")
+                self._mismatch_since, self.fold_mismatch = None, None
+            self.fold_source = source
+        window = cfg.fold_output_mismatch_s
+        hist = self._fold_cmd_history
+        if self.fold_target is not None:
+            servo_cmd = self.fold.servo_target_rad
+            hist.append((t, _alpha_of_servo(self.fold, servo_cmd), self.servo_cal.pwm_us(servo_cmd)))
+        while hist and t - hist[0][0] > window and len(hist) > 1:
+            hist.popleft()
+        self.fold_confirmed = source == FOLD_SOURCE_PX4 and self._output_confirms(t, rep[1])
+        if source == FOLD_SOURCE_PX4:
+            self.fold_obs.command_servo(self.servo_cal.servo_from_pwm(rep[1]))
+        # the mismatch: PX4's output against every command of the last fold_output_mismatch_s
+        if source != FOLD_SOURCE_PX4 or not hist:
+            self._mismatch_since = None
+            self.fold_mismatch = None
+            return
+        alpha_px4 = _alpha_of_servo(self.fold_obs, self.fold_obs.servo_target_rad)
+        gap = min(abs(alpha_px4 - a) for _, a, _ in hist)
+        if gap <= cfg.fold_output_mismatch_rad:
+            if self.fold_mismatch is not None:
+                self.log.append("fold: PX4's output follows the command again")
+            self._mismatch_since, self.fold_mismatch = None, None
+            return
+        if self._mismatch_since is None:
+            self._mismatch_since = t
+        if t - self._mismatch_since >= window:
+            first = self.fold_mismatch is None
+            self.fold_mismatch = (rep[1], alpha_px4, hist[-1][1])
+            if first:
+                self.log.append("fold: " + self._mismatch_text())
+
+    def _output_confirms(self, t: float, pwm_us: float) -> bool:
+        """PX4's output is one of our recent commands, and no later command of ours is overdue.
+
+        Then PX4 passes the commands on and drove each when it arrived: the command model
+        (timed by our sends) is the observed servo without the report's delay. Overdue: a
+        later, different command sent more than two report periods (plus 50 ms of link) ago
+        that PX4's output still does not show. Match: within 2 us (SERVO_OUTPUT_RAW truncates
+        to whole microseconds).
+        """
+        hist = self._fold_cmd_history
+        last = next((i for i in range(len(hist) - 1, -1, -1) if abs(hist[i][2] - pwm_us) <= 2.0), None)
+        if last is None:
+            return False
+        later = next((e for e in list(hist)[last + 1:] if abs(e[2] - pwm_us) > 2.0), None)
+        return later is None or t - later[0] <= 2.0 / self.cfg.fold_output_rate_hz + 0.05
+
+    def _mismatch_text(self) -> str:
+        pwm, a_px4, a_cmd = self.fold_mismatch
+        return (f"PX4 drives output {self.cfg.fold_servo_output} at {pwm:.0f} us = alpha {a_px4:.3f} rad, "
+                f"the bridge commands alpha {a_cmd:.3f} rad (PX4 not passing the fold command: output "
+                "function, outputs disarmed, or calibration)")
+
+    def _fold_status(self, t: float) -> dict:
+        rep = self.fold_output
+        cmd = self._fold_cmd_history[-1][1] if self._fold_cmd_history else None
+        confirmed = str(self.fold_confirmed).lower()
+        return dict(
+            fold_source=self.fold_source, fold_output=self.fold_output_note,
+            fold_output_us="" if rep is None else f"{rep[1]:.0f}",
+            fold_output_age_s="" if rep is None else f"{t - rep[0]:.2f}",
+            fold_alpha_px4_rad="" if rep is None else
+            f"{_alpha_of_servo(self.fold_obs, self.servo_cal.servo_from_pwm(rep[1])):.4f}",
+            fold_alpha_cmd_rad="" if cmd is None else f"{cmd:.4f}",
+            fold_alpha_model_rad=f"{self.fold.alpha_rad:.4f}",
+            fold_output_confirms=confirmed, fold_output_mismatch=str(self.fold_mismatch is not None).lower())
 
     def _fold_command(self, value: float) -> P.CommandRequest:
         nan = float("nan")
@@ -568,7 +749,7 @@ class BridgeCore:
             return []
         self._odom_sent_rx = od.rx_t
         pos, q, vel, omega, pose_cov, twist_cov = od.value
-        f = odometry_fc(pos, q, vel, omega, self.fold.alpha_rad, pose_cov, twist_cov)
+        f = odometry_fc(pos, q, vel, omega, self.alpha_est, pose_cov, twist_cov)
         self.counts["sent_odometry"] += 1
         return [self.enc.odometry_encode(
             self._usec(t), ODOMETRY_FRAMES[self.cfg.odometry_frame], mavlink2.MAV_FRAME_BODY_FRD,
@@ -595,6 +776,8 @@ class BridgeCore:
             level, text = "error", "PX4 parameters: " + "; ".join(self.sync.failed())
         elif self.sync is not None and v.armed and not self.sync.in_sync() and level == "ok":
             level, text = "warn", text + "; PX4 gains lag the fold"
+        if self.fold_mismatch is not None and not self.fatal:
+            level, text = "error", "fold output mismatch: " + self._mismatch_text() + "; " + text
         acks = ", ".join(f"{P.command_name(c)}={P.result_name(r)}@{t - ta:.1f}s"
                          for c, (r, ta) in self.tracker.last_acks.items())
         finished = [r for r in self.tracker.history if r.reliable][-4:]
@@ -607,7 +790,7 @@ class BridgeCore:
             setpoint_age_s=f"{self.setpoint_age(t):.3f}", last_acks=acks,
             last_commands="; ".join(f"{r.name}:{r.outcome}" for r in finished),
             pending_commands=len(self.tracker.pending()),
-            fold_alpha_est_rad=f"{self.fold.alpha_rad:.4f}",
+            fold_alpha_est_rad=f"{self.alpha_est:.4f}", **self._fold_status(t),
             px4_version=self.px4.text if self.px4 else self.version_state,
             usable_modes=" ".join(usable_modes(self.px4)) if self.px4 else "",
             flying_mode=self.mode or "", **self._schedule_status(),
@@ -627,6 +810,15 @@ class BridgeCore:
                 "k_clipped": str(self.schedule.clipped).lower(),
                 "geometry_alpha_rad": f"{self.schedule.geometry_alpha:.3f}", "geometry_schedule": self.schedule.mode,
                 "param_sets": s.sets_sent, "param_resends": s.resends}
+
+
+def _alpha_of_servo(fold: FoldServo, servo_rad: float) -> float:
+    """The arm angle a servo angle puts the linkage at (the model's forward kinematics)."""
+    if fold.linkage is None:
+        return min(max(float(servo_rad), fold.alpha_min_rad), fold.alpha_max_rad)
+    from morpho_model import linkage as lk
+
+    return float(lk.forward(fold.linkage, float(servo_rad)))
 
 
 def battery_fields(msg) -> dict:

@@ -131,7 +131,26 @@ def _declare_config(node: Node, d: BridgeConfig):
         fold_actuator_set=declare(node, "fold_actuator_set", d.fold_actuator_set,
                                   "servo output function 'Peripheral via Actuator Set N' (N)", lo=1, hi=6),
         fold_servo_output=declare(node, "fold_servo_output", d.fold_servo_output,
-                                  "DO_SET_SERVO output number", lo=1, hi=16),
+                                  "the fold servo's output number: DO_SET_SERVO's (servo_pwm) and, with either "
+                                  "fold_output, the servoN_raw of SERVO_OUTPUT_RAW (actuator[N-1] of "
+                                  "ACTUATOR_OUTPUT_STATUS) the bridge reads PX4's servo output from", lo=1, hi=16),
+        fold_output_port=declare(node, "fold_output_port", d.fold_output_port,
+                                 "SERVO_OUTPUT_RAW port of that output (PX4: the actuator_outputs instance, 0 = "
+                                 "its first output driver; ACTUATOR_OUTPUT_STATUS reports port 0 only)", lo=0, hi=1),
+        fold_output_rate_hz=declare(node, "fold_output_rate_hz", d.fold_output_rate_hz,
+                                    "requested SERVO_OUTPUT_RAW and ACTUATOR_OUTPUT_STATUS rate [Hz]: the "
+                                    "fold estimate follows PX4's reported servo output", lo=2.0, hi=100.0),
+        fold_output_timeout_s=declare(node, "fold_output_timeout_s", d.fold_output_timeout_s,
+                                      "no servo output report from PX4 for this long: the fold estimate runs on "
+                                      "the bridge's own command (fold_source command_model) [s]", lo=0.1, hi=5.0),
+        fold_output_mismatch_rad=declare(node, "fold_output_mismatch_rad", d.fold_output_mismatch_rad,
+                                         "PX4's reported servo output further than this (in alpha) from every "
+                                         "fold command of the last fold_output_mismatch_s, for that long: "
+                                         "status ERROR [rad]", lo=0.01, hi=1.0),
+        fold_output_mismatch_s=declare(node, "fold_output_mismatch_s", d.fold_output_mismatch_s,
+                                       "how long PX4's output may lag or differ from the command before it is a "
+                                       "mismatch (covers the report period and link latency) [s]",
+                                       lo=0.1, hi=5.0),
         fold_value_at_alpha_min=declare(node, "fold_value_at_alpha_min", d.fold_value_at_alpha_min,
                                         "actuator value at the alpha = 0 toggle", lo=-1.0, hi=1.0),
         fold_value_at_alpha_max=declare(node, "fold_value_at_alpha_max", d.fold_value_at_alpha_max,
@@ -553,7 +572,7 @@ class Px4BridgeNode(Node):
         t = self.now_s()
         msgs, alpha, rate = self.core.fold_tick(t)
         self._send(msgs)
-        self.fold_pub.publish(convert.fold_to_msg(t, alpha, rate))
+        self.fold_pub.publish(convert.fold_to_msg(t, alpha, rate, source=self.core.fold_source))
 
     def on_odometry_tick(self) -> None:
         self._send(self.core.odometry_tick(self.now_s()))

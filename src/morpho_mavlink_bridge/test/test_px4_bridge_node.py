@@ -281,6 +281,8 @@ def test_bridge_against_scripted_px4(processes, ros):
         assert all(math.isnan(m.param2) and m.param7 == 0.0 for _, m in folds)
         _, alpha, _ = convert.fold_from_msg(fold_state[-1])
         assert alpha == pytest.approx(math.pi / 2, abs=0.01)
+        # this scripted PX4 reports no servo output: the estimate is the command model, and says so
+        assert convert.fold_source_from_msg(fold_state[-1]) == "command_model"
 
         # --- odometry -> ODOMETRY, vision-typed, in NED, FC frame (yaw + alpha/2)
         od = convert.OdometryData(ros.now(), np.array([1.0, -2.0, -1.0]), np.array([0.0, 0.0, 0.0, 1.0]),

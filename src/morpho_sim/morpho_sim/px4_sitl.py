@@ -56,6 +56,15 @@ DESIGN.md section 5):
 * **Telemetry** -- HEARTBEAT 1 Hz (custom_mode main << 16 | sub << 24), ATTITUDE_QUATERNION and
   HIGHRES_IMU (default 250 Hz, FC frame), BATTERY_STATUS 1 Hz, rates changeable with
   SET_MESSAGE_INTERVAL; STATUSTEXT on mode changes and failsafes.
+* **Servo outputs** -- SERVO_OUTPUT_RAW (port 0, default 1 Hz as PX4's normal stream set) and
+  ACTUATOR_OUTPUT_STATUS (off until requested) carry what PX4 drives the fold servo's output
+  ``fold_servo_output`` with, in PWM us as PX4's ``actuator_outputs``: DO_SET_ACTUATOR's value
+  through the output's PWM min/max (``fold_output_pwm_min_us``/``max_us``, PX4's
+  PWM_MAIN_MINn/MAXn defaults 1000/2000), DO_SET_SERVO's PWM as given; before any command, the
+  PWM of the servo's start position. The other outputs read 0 (not modelled). This is PX4's
+  side only: a ``fold_stuck`` fault stops the plant's servo, not the output, as a jammed or
+  unpowered servo would. ``servo_output_telemetry`` False = a PX4 without these streams
+  (SET_MESSAGE_INTERVAL FAILED, nothing sent).
 
 Hold and land use the true position (PX4 would use EKF2 fed by the mocap ODOMETRY).
 
@@ -178,6 +187,9 @@ class SitlConfig:
     ca_apply_armed: bool = False         # 1.14/1.15: apply CA_* changes while armed (a modified PX4)
     airframe_file: str = ""              # 1.14/1.15: .params to start from ('' = config/px4/morphocopter_4_2.params)
     param_interval_s: float = 1.0        # PX4 modules take parameter_update at most this often (0 = at once)
+    servo_output_telemetry: bool = True  # SERVO_OUTPUT_RAW / ACTUATOR_OUTPUT_STATUS streams exist
+    fold_output_pwm_min_us: float = 1000.0   # the fold output's PWM min/max: DO_SET_ACTUATOR -1 / +1
+    fold_output_pwm_max_us: float = 2000.0
 
     def __post_init__(self):
         if self.px4_version not in PX4_VERSIONS:
@@ -199,6 +211,10 @@ class SitlConfig:
             raise ValueError(f"fault_clock must be one of {FAULT_CLOCKS}, got {self.fault_clock!r}")
         if not (math.isfinite(self.param_interval_s) and self.param_interval_s >= 0.0):
             raise ValueError("param_interval_s must be >= 0")
+        if not 1 <= self.fold_servo_output <= 16:
+            raise ValueError("fold_servo_output must be 1..16")
+        if not 500.0 <= self.fold_output_pwm_min_us < self.fold_output_pwm_max_us <= 2500.0:
+            raise ValueError("fold_output_pwm_min_us < fold_output_pwm_max_us, both in [500, 2500]")
 
 
 # --- PX4-like controllers ---------------------------------------------------------------------
@@ -406,6 +422,9 @@ class Px4Sitl:
                            mavlink2.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 1.0 / cfg.attitude_rate_hz,
                            mavlink2.MAVLINK_MSG_ID_HIGHRES_IMU: 1.0 / cfg.imu_rate_hz,
                            mavlink2.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0 / cfg.battery_rate_hz}
+        if cfg.servo_output_telemetry:
+            self._intervals[mavlink2.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW] = 1.0
+            self._intervals[mavlink2.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS] = math.inf
         self._defaults = dict(self._intervals)
         self._next_due = {k: 0.0 for k in self._intervals}
         self._was_on_ground = self.plant.on_ground
@@ -413,6 +432,8 @@ class Px4Sitl:
         self._crash_reported = False
         from morpho_control.fold import FoldServo
         self._servo_range = FoldServo(vehicle).servo_max
+        #: PX4's output on the fold servo's channel (PWM us); starts where the servo is
+        self.servo_output_us = self._pwm_from_servo(self.plant.fold.servo_rad)
         if not self.legacy:
             self.events.extend((0.0, note) for note in self.param_notes)
 
@@ -538,6 +559,10 @@ class Px4Sitl:
                 v = p[self.cfg.fold_actuator_set - 1]
                 if math.isfinite(v):
                     self.servo_cmd_rad = self._servo_from_value(v)
+                    c = self.cfg            # PX4: [-1, 1] onto the output's PWM min..max
+                    u = min(1.0, max(-1.0, v))
+                    self.servo_output_us = c.fold_output_pwm_min_us + 0.5 * (u + 1.0) * (
+                        c.fold_output_pwm_max_us - c.fold_output_pwm_min_us)
             self._ack(m, cmd, MAV_RESULT_ACCEPTED)
         elif cmd == mavlink2.MAV_CMD_DO_SET_SERVO:
             if self.cfg.px4_version != "1.13":
@@ -545,6 +570,7 @@ class Px4Sitl:
             else:
                 if int(round(p[0])) == self.cfg.fold_servo_output and math.isfinite(p[1]):
                     self.servo_cmd_rad = self._servo_from_pwm(p[1])
+                    self.servo_output_us = float(p[1])
                 self._ack(m, cmd, MAV_RESULT_ACCEPTED)
         elif cmd == mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL:
             self._ack(m, cmd, self._set_interval(p))
@@ -645,6 +671,11 @@ class Px4Sitl:
         c = self.cfg
         s = (v - c.fold_value_at_alpha_min) / (c.fold_value_at_alpha_max - c.fold_value_at_alpha_min)
         return min(1.0, max(0.0, s)) * self._servo_range
+
+    def _pwm_from_servo(self, servo_rad: float) -> float:
+        c = self.cfg
+        s = min(1.0, max(0.0, float(servo_rad) / self._servo_range))
+        return c.fold_pwm_at_alpha_min_us + s * (c.fold_pwm_at_alpha_max_us - c.fold_pwm_at_alpha_min_us)
 
     def _servo_from_pwm(self, pwm: float) -> float:
         c = self.cfg
@@ -910,6 +941,14 @@ class Px4Sitl:
             x, y, z, w = R_to_quat_xyzw(imu.R_fc)
             g = imu.gyro_frd
             return self.enc.attitude_quaternion_encode(ms, w, x, y, z, g[0], g[1], g[2], [0.0] * 4)
+        if msg_id == mavlink2.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW:
+            raw = [0] * 16                      # uint16 us, as PX4 casts actuator_outputs' floats
+            raw[self.cfg.fold_servo_output - 1] = int(self.servo_output_us)
+            return self.enc.servo_output_raw_encode(int(round(self.t * 1e6)) & 0xFFFFFFFF, 0, *raw)
+        if msg_id == mavlink2.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS:
+            act = [0.0] * 32
+            act[self.cfg.fold_servo_output - 1] = float(self.servo_output_us)
+            return self.enc.actuator_output_status_encode(int(round(self.t * 1e6)), 16, act)
         if msg_id == mavlink2.MAVLINK_MSG_ID_HIGHRES_IMU:
             a, g = imu.accel_frd, imu.gyro_frd
             alt = -float(self.plant.state.pos_ned[2])

@@ -9,6 +9,11 @@ Thin shell over :class:`morpho_sim.px4_sitl.Px4Sitl` (simulated PX4 flying the p
 * ``/mocap/pose`` (geometry_msgs/PoseStamped) at ``mocap_rate_hz`` with noise, latency and
   dropouts, in the convention a mocap driver would use (``mocap_convention``: ENU z-up by
   default, NED, Y-up); the rigid body is on the lower arm with the flight controller;
+* ``mocap_upper_arm_topic`` (default '' = off): a second rigid body on the upper arm, from the
+  plant's true upper-arm pose (R_body Rz(-alpha/2), origin at the pivot; defined aligned with
+  the body at alpha = 0 like the main one), with the same noise, latency, dropout and fault
+  model as the main body (its own random draws) -- what the state estimator measures the
+  fold from;
 * ``/clock``: the simulated time, at ``clock_rate_hz`` (only the nodes' watchdog timers run
   on it; the control loops take their time from the samples' stamps). ``/mocap/pose`` is
   stamped in simulated time, so every other node runs with ``use_sim_time:=true``.
@@ -44,11 +49,13 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
+from morpho_control.frames import rot_z
 from morpho_model.config import ConfigError
 from morpho_model.vehicle import load_vehicle
 from morpho_msgs_py import convert, frames
@@ -136,6 +143,9 @@ class SimNode(Node):
                 fault_clock=declare(self, "fault_clock", d.fault_clock,
                                     "fault time 0: the first arming (armed) or the simulator's start (sim)",
                                     choices=FAULT_CLOCKS),
+                servo_output_telemetry=declare(self, "servo_output_telemetry", d.servo_output_telemetry,
+                                               "PX4 streams SERVO_OUTPUT_RAW / ACTUATOR_OUTPUT_STATUS (what it "
+                                               "drives the fold servo's output with); false = a PX4 without them"),
             )
         except ParameterError:
             raise
@@ -148,7 +158,10 @@ class SimNode(Node):
                                   "/mocap/pose convention: enu (z up), ned, or yup", choices=frames.CONVENTIONS)
         self.mocap_frame = declare(self, "mocap_frame_id", "mocap", "header.frame_id of /mocap/pose")
         mocap_topic = declare(self, "mocap_topic", "/mocap/pose", "topic of the mocap pose")
-        self.mocap = Mocap(
+        upper_topic = declare(self, "mocap_upper_arm_topic", "",
+                              "topic of a second rigid body on the upper arm, for the fold measured by the "
+                              "estimator ('' = none)")
+        mocap_model = dict(
             rate_hz=declare(self, "mocap_rate_hz", 120.0, "mocap rate [Hz]", lo=10.0, hi=500.0),
             pos_noise_m=declare(self, "mocap_pos_noise_m", 0.0005, "mocap position noise, 1 sigma [m]", lo=0.0, hi=0.1),
             att_noise_rad=declare(self, "mocap_att_noise_rad", math.radians(0.1), "mocap attitude noise [rad]",
@@ -157,9 +170,17 @@ class SimNode(Node):
             dropout_prob=declare(self, "mocap_dropout_prob", 0.005, "probability a dropout starts, per sample",
                                  lo=0.0, hi=1.0),
             dropout_mean_s=declare(self, "mocap_dropout_mean_s", 0.05, "mean dropout length [s]", lo=0.0, hi=5.0),
-            noise=cfg.sensor_noise, seed=seed + 2)
+            noise=cfg.sensor_noise)
+        self.mocap = Mocap(**mocap_model, seed=seed + 2)
+        # the upper arm: the same model, its own draws (seed + 4: +3 is the fault injector's)
+        self.mocap_upper = Mocap(**mocap_model, seed=seed + 4) if upper_topic else None
+        if upper_topic and upper_topic == mocap_topic:
+            raise ParameterError(self.get_name(), "mocap_upper_arm_topic", upper_topic,
+                                 "must differ from mocap_topic (one body per topic)")
         self.faults = self._declare_faults(seed)
         self.mocap.faults = self.faults
+        if self.mocap_upper is not None:
+            self.mocap_upper.faults = self.faults
         self.max_lag_s = declare(self, "max_lag_s", 0.1, "simulated time may fall behind its pace by this much "
                                  "(wall) before the simulation slows down instead of catching up [s]",
                                  lo=0.01, hi=5.0)
@@ -196,6 +217,8 @@ class SimNode(Node):
         self.clock_pub = (self.create_publisher(Clock, "/clock", qos_for("/clock"))
                           if self.clock_mode == "sim" else None)
         self.pose_pub = self.create_publisher(PoseStamped, mocap_topic, qos_for("/mocap/pose"))
+        self.upper_pub = (self.create_publisher(PoseStamped, upper_topic, qos_for("/mocap/pose"))
+                          if self.mocap_upper is not None else None)
         self.status_pub = StatusPublisher(self, "/morpho/sim/status")
         self.pace = Pace(self.speed, self.max_lag_s, time.monotonic())
         self._next_clock_t = 0.0
@@ -266,6 +289,9 @@ class SimNode(Node):
         sitl.step(1)
         if self.mocap.due(sitl.t):
             self.mocap.measure(sitl.t, pl.pivot_pos_ned, pl.R_fc)
+        upper = self.mocap_upper
+        if upper is not None and upper.due(sitl.t):
+            upper.measure(sitl.t, pl.pivot_pos_ned, R_upper_arm(pl.R, pl.fold.alpha_rad))
         if self.clock_pub is not None and sitl.t + 1e-9 >= self._next_clock_t:
             self.clock_pub.publish(Clock(clock=convert.sec_to_stamp(sitl.t)))   # the clock first: nodes
             self._next_clock_t = max(self._next_clock_t + self.clock_period_s, sitl.t)  # then see the samples' time
@@ -275,6 +301,12 @@ class SimNode(Node):
             stamp = s.stamp_s if self.clock_pub is not None else self.wall_now() - (sitl.t - s.stamp_s)
             self.pose_pub.publish(convert.pose_to_msg(stamp, pos, q, self.mocap_frame))
             self.lockstep.sent("mocap", int(round(s.stamp_s * 1e3)), time.monotonic())
+        if upper is not None:                     # not a lockstep sample: the loops do not answer it
+            for s in upper.poll(sitl.t):
+                stamp = s.stamp_s if self.clock_pub is not None else self.wall_now() - (sitl.t - s.stamp_s)
+                self.upper_pub.publish(convert.pose_to_msg(
+                    stamp, frames.position_from_ned(s.pos_ned, self.convention),
+                    frames.quat_from_ned_frd(s.quat_xyzw, self.convention), self.mocap_frame))
         out = sitl.drain()
         if out:
             self.link.send_many(out)
@@ -357,6 +389,13 @@ class SimNode(Node):
                 Path(self.stats_file).write_text(json.dumps(f, indent=2, default=float))
         finally:
             self.link.close()
+
+
+def R_upper_arm(R_body_ned: np.ndarray, alpha_rad: float) -> np.ndarray:
+    """The upper arm's attitude (FRD -> NED): the body yawed by -alpha/2. The upper arm lies at
+    +A, A = pi/4 - alpha/2, from body x (morpho_model.geometry), so it turns by -alpha/2 as
+    the fold opens, mirroring the lower arm's +alpha/2 (the FC frame, Plant.R_fc)."""
+    return np.asarray(R_body_ned, dtype=float) @ rot_z(-0.5 * float(alpha_rad))
 
 
 def main(args=None) -> int:

@@ -257,3 +257,75 @@ def test_nav_land_and_preflight_disarm(vehicle):
     assert g2.command(mav.MAV_CMD_NAV_LAND) == ACCEPTED
     g2.run(6.0, each=lambda: g2.attitude(thrust=0.9))          # LAND ignores offboard setpoints
     assert s2.nav == NAV_LAND and s2.plant.state.on_ground and not s2.armed
+
+
+# --- the fold servo's output, as PX4 reports it ------------------------------------------------
+
+def _pwm_of_servo(vehicle, servo_rad):
+    """The default calibration written out: 1000 us at the alpha = 0 toggle, 2000 us at the
+    far end of the linkage's input range."""
+    return 1000.0 + 1000.0 * servo_rad / vehicle.linkage.mechanism().input_range_rad
+
+
+def test_servo_outputs_at_the_requested_rate(vehicle):
+    s, g = sitl(vehicle)
+    g.run(2.0)
+    assert len(g.of_type("SERVO_OUTPUT_RAW")) in (2, 3)          # default 1 Hz (t = 0, 1, and 2 on the edge)
+    assert g.of_type("ACTUATOR_OUTPUT_STATUS") == []             # off until requested
+    assert g.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, 50000) == ACCEPTED
+    assert g.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS,
+                     20000) == ACCEPTED
+    t0 = s.t
+    g.run(1.0)
+    assert abs(len(g.of_type("SERVO_OUTPUT_RAW", t0 + 0.001)) - 20) <= 1
+    assert abs(len(g.of_type("ACTUATOR_OUTPUT_STATUS", t0 + 0.001)) - 50) <= 1
+    raw = g.of_type("SERVO_OUTPUT_RAW")[-1]
+    assert raw.port == 0 and raw.servo9_raw == 1000 and raw.servo1_raw == 0   # at rest at alpha = 0
+    aos = g.of_type("ACTUATOR_OUTPUT_STATUS")[-1]
+    assert aos.active == 16 and aos.actuator[8] == 1000.0
+
+
+@pytest.mark.parametrize("how", ["actuator_set", "servo_pwm"])
+def test_servo_output_is_what_px4_drives_the_servo_with(vehicle, how):
+    s, g = sitl(vehicle, fold_actuator_set=2)
+    g.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS, 20000)
+    if how == "actuator_set":
+        assert g.command(mav.MAV_CMD_DO_SET_ACTUATOR, 0.0, 0.5, 0, 0, 0, 0, 0) == ACCEPTED
+        expect = 1500.0 + 500.0 * 0.5                      # PX4: [-1, 1] onto 1000..2000 us
+    else:
+        assert g.command(mav.MAV_CMD_DO_SET_SERVO, 9, 1730) == ACCEPTED
+        expect = 1730.0
+    t0 = s.t
+    g.run(0.1)
+    # the output jumps at once, the servo (and the arm) take the linkage's time
+    aos = g.of_type("ACTUATOR_OUTPUT_STATUS", t0 + 0.001)[0]
+    assert aos.actuator[8] == pytest.approx(expect)
+    assert _pwm_of_servo(vehicle, s.plant.state.servo_rad) < expect - 100.0
+    g.run(3.0)
+    assert _pwm_of_servo(vehicle, s.plant.state.servo_rad) == pytest.approx(expect, abs=0.5)
+    assert g.of_type("SERVO_OUTPUT_RAW")[-1].servo9_raw == int(expect)
+
+
+def test_a_stuck_servo_does_not_stop_px4s_output(vehicle):
+    """fold_stuck is the servo's fault: PX4 still drives the output, the arm does not move."""
+    from morpho_sim.faults import FaultInjector, FaultSchedule, parse_fault_spec
+
+    faults = FaultInjector(FaultSchedule((parse_fault_spec("fold_stuck@0"),)), epoch_s=0.0)
+    s = Px4Sitl(vehicle, SitlConfig(sensor_noise=False, fault_clock="sim"), seed=1, faults=faults)
+    g = Gcs(s)
+    g.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, 20000)
+    g.command(mav.MAV_CMD_DO_SET_ACTUATOR, 1.0, 0, 0, 0, 0, 0, 0)
+    g.run(3.0)
+    assert g.of_type("SERVO_OUTPUT_RAW")[-1].servo9_raw == 2000
+    assert s.plant.state.alpha_rad == pytest.approx(0.0, abs=1e-6)
+
+
+def test_initial_output_is_the_servos_start_and_streams_can_be_absent(vehicle):
+    s, g = sitl(vehicle, initial_alpha_rad=1.0, fold_servo_output=11)
+    g.run(0.01)
+    raw = g.of_type("SERVO_OUTPUT_RAW")[0]
+    assert raw.servo11_raw == int(_pwm_of_servo(vehicle, s.plant.state.servo_rad)) and raw.servo9_raw == 0
+    s, g = sitl(vehicle, servo_output_telemetry=False)             # a PX4 without the streams
+    assert g.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, 50000) == FAILED
+    g.run(2.0)
+    assert g.of_type("SERVO_OUTPUT_RAW") == [] and g.of_type("ACTUATOR_OUTPUT_STATUS") == []

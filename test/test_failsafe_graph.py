@@ -124,6 +124,46 @@ def test_gap_course_mocap_dropout_freezes_the_mission_returns_and_resumes(tmp_pa
     assert not sim_events(out, "^CRASH")
 
 
+def test_gap_course_stuck_fold_servo_stops_before_the_entrance(tmp_path):
+    # The servo jams from arming; PX4's output still moves, so only the second mocap body
+    # (--mocap-upper-arm) sees the arms stay at 0. The trajectory generator holds where it is
+    # when the disagreement has lasted fold_fault_time_s, folds no further, then lands: the
+    # unfolded vehicle (447 mm) never reaches the 330 mm entrance.
+    out = tmp_path / "run"
+    r = subprocess.run(MORPHO + ["run", "--out", str(out), "--speed", GRAPH_SPEED, "--no-plots", "--quiet",
+                                 "--mocap-upper-arm", "--fault", "fold_stuck@0"],
+                       cwd=REPO, capture_output=True, text=True, timeout=420, env=fresh_domain_env())
+    text = r.stdout + r.stderr
+    assert r.returncode == 1 and "landed and disarmed before the mission completed" in text, text[-3000:]
+    traj = log(out, "trajectory_generator")
+    assert "running -> fold_fault" in traj and "fold_fault -> landing" in traj, traj[-3000:]
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["clearance"]["min_clearance_m"] > 0.05, m["clearance"]      # stopped short of the walls
+    assert sim_events(out, "^Disarmed") and not sim_events(out, "^CRASH")
+    assert touchdown_after(out, 0.0) <= 0.7
+
+
+@pytest.mark.parametrize("mode", ["attitude", "auto"])
+def test_mocap_lost_for_good_lands_and_disarms(tmp_path, mode):
+    # In an attitude mode PX4 can land on its own: the position controller stops, the bridge
+    # sees the setpoints stop and commands PX4's LAND. In the default (wrench) mode the
+    # attitude controller's safe descent lands, detects the touchdown and idles; PX4's land
+    # detector disarms. Either way the touchdown is no harder than PX4's MPC_LAND_SPEED
+    # (0.7 m/s) allows, and the run ends at the disarm with the reason.
+    r, out = morpho_run(tmp_path, "--fault", "mocap_dropout@5:1000", "--max-error", "5", "--setpoint-mode", mode)
+    text = r.stdout + r.stderr
+    assert r.returncode == 1 and "landed and disarmed before the mission completed" in text, text[-3000:]
+    (t0, _), = sim_events(out, "^fault mocap_dropout@5:1000 started")
+    assert touchdown_after(out, t0) <= 0.7 * 1.05
+    assert sim_events(out, "^Disarmed")
+    assert not sim_events(out, "^CRASH")
+    if mode == "attitude":
+        assert "commanding LAND" in log(out, "px4_bridge")
+    else:
+        att = log(out, "attitude_controller")
+        assert "safe descent: landed" in att, att[-2000:]
+
+
 def test_mavlink_cut_px4_lands_and_the_run_fails_naming_the_bridge(tmp_path):
     # attitude setpoints: PX4 stabilises the vehicle until its failsafe. With actuator_control
     # it holds the last torque open loop for COM_OF_LOSS_T (1 s default): touchdown 0.81 m/s in

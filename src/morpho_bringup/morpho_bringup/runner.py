@@ -662,6 +662,10 @@ class Runner:
             if px4.get("armed") == "true" and not self.flying:
                 self.flying = True
                 self.log(f"armed (mode {px4.get('mode', '?')})")
+            if self.flying and px4.get("armed") == "false" and complete_at is None:
+                # a failsafe landed it (PX4's LAND, the safe descent, the mission's landing)
+                raise RunFailure(f"the vehicle landed and disarmed before the mission completed (PX4 mode "
+                                 f"{px4.get('mode', '?')}, trajectory {traj.get('state', 'no status')})")
             if traj.get("state") == "complete" and complete_at is None:
                 complete_at = self.clock_s()
                 self.log("mission complete")

@@ -54,8 +54,9 @@ def test_the_replays_trajectory_specs_are_the_nodes(tmp_path):
     import subprocess
     import sys
 
-    from morpho_bringup.replay import TRAJECTORY_SPECS
+    from morpho_bringup.replay import trajectory_specs
 
+    specs = trajectory_specs()
     script = (
         "import json, sys, rclpy\n"
         "from morpho_trajectory.trajectory_generator_node import TrajectoryGeneratorNode\n"
@@ -74,8 +75,8 @@ def test_the_replays_trajectory_specs_are_the_nodes(tmp_path):
     declared = json.loads(proc.stdout.strip().splitlines()[-1])
     for builtin in ("use_sim_time", "start_type_description_service"):
         declared.pop(builtin, None)
-    assert set(declared) == {s.name for s in TRAJECTORY_SPECS}
-    for s in TRAJECTORY_SPECS:
+    assert set(declared) == {s.name for s in specs}
+    for s in specs:
         value, rng = declared[s.name]
         if s.name != "mission_file":
             assert value == s.default, s.name

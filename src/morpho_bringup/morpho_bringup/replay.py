@@ -453,6 +453,14 @@ TRAJECTORY_SPECS: tuple[ParamSpec, ...] = (
 )
 
 
+def trajectory_specs() -> tuple[ParamSpec, ...]:
+    """TRAJECTORY_SPECS and the supervisor's (whose outage, return and fold-fault states the
+    replay does not model: the golden flights have none)."""
+    from morpho_trajectory.supervisor import SUPERVISOR_SPECS
+
+    return TRAJECTORY_SPECS + SUPERVISOR_SPECS
+
+
 def node_specs(node: str, vehicle) -> tuple[ParamSpec, ...]:
     """Every parameter ``node`` declares (the specs the node itself declares)."""
     from morpho_control.params import ESTIMATOR_SPECS, VEHICLE_FILE, attitude_specs, position_specs
@@ -464,7 +472,7 @@ def node_specs(node: str, vehicle) -> tuple[ParamSpec, ...]:
     if node == "state_estimator":
         return ESTIMATOR_SPECS
     if node == "trajectory_generator":
-        return TRAJECTORY_SPECS
+        return trajectory_specs()
     raise ConfigError("<command line>", "--node", node, f"must be one of {list(NODES)}")
 
 

@@ -25,6 +25,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from morpho_msgs_py.param_spec import ParamSpec
 
 from .takeoff import MissionClock
 
@@ -48,6 +49,31 @@ class SupervisorParams:
     fold_fault_time_s: float = 0.5
     fold_hold_s: float = 2.0
     fold_timeout_s: float = 0.5         # an observation older than this is not compared
+
+
+_D = SupervisorParams()
+
+#: the trajectory node's parameters of the supervisor (declared by the node, read by the replay)
+SUPERVISOR_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec("odometry_timeout_s", _D.odometry_timeout_s, "odometry older than this freezes the trajectory [s]",
+              0.01, 5.0),
+    ParamSpec("max_outage_s", _D.max_outage_s, "odometry back after a longer outage: land instead of returning to "
+              "the frozen point [s]", 0.0, 60.0),
+    ParamSpec("return_speed_mps", _D.return_speed_mps, "peak speed of the return to the frozen point [m/s]",
+              0.05, 2.0),
+    ParamSpec("resume_s", _D.resume_s, "the mission's clock ramps back to full rate over this long [s]", 0.1, 10.0),
+    ParamSpec("land_speed_mps", _D.land_speed_mps, "descent speed of a mission-level landing (PX4's "
+              "MPC_LAND_SPEED is 0.7) [m/s]", 0.1, 1.5),
+    ParamSpec("fold_fault_threshold_rad", _D.fold_fault_threshold_rad, "observed fold this far from the command is "
+              "a disagreement [rad]", 0.02, 1.6),
+    ParamSpec("fold_fault_time_s", _D.fold_fault_time_s, "a disagreement this long is a fold fault: no further "
+              "folding, hold, land [s]", 0.05, 10.0),
+    ParamSpec("fold_hold_s", _D.fold_hold_s, "hold after a fold fault before landing [s]", 0.0, 60.0),
+)
+
+
+def supervisor_params(values: dict) -> SupervisorParams:
+    return SupervisorParams(**{s.name: values[s.name] for s in SUPERVISOR_SPECS})
 
 
 @dataclass(frozen=True)

@@ -38,14 +38,14 @@ from morpho_model.config import ConfigError
 from morpho_model.vehicle import load_vehicle
 from morpho_msgs_py import convert
 from morpho_msgs_py.diagnostics import status_values
-from morpho_msgs_py.node_params import clock_ready, ParameterError, declare, run_node
+from morpho_msgs_py.node_params import clock_ready, ParameterError, declare, declare_specs, run_node
 from morpho_msgs_py.qos import qos_for
 from morpho_msgs_py.status_pub import StatusPublisher
 
 from .mission import load_mission, resolved_yaw_alpha
 from .feasibility import InfeasibleTrajectory, check_feasibility
 from .safety import check_clearance
-from .supervisor import MissionSupervisor, SupervisorParams
+from .supervisor import SUPERVISOR_SPECS, MissionSupervisor, supervisor_params
 from .table import SetpointTable
 from .takeoff import MissionClock, with_takeoff
 from .trajectory import solve_mission
@@ -70,25 +70,7 @@ class TrajectoryGeneratorNode(Node):
         self.max_clock_step_s = declare(self, "max_clock_step_s", 0.1, "a clock advance between two ticks beyond "
                                         "this counts as one period: after a stall the trajectory is flown late, "
                                         "never skipped [s]", lo=0.002, hi=5.0)
-        d = SupervisorParams()
-        self.sup_params = SupervisorParams(
-            odometry_timeout_s=declare(self, "odometry_timeout_s", d.odometry_timeout_s, "odometry older than this "
-                                       "freezes the trajectory [s]", lo=0.01, hi=5.0),
-            max_outage_s=declare(self, "max_outage_s", d.max_outage_s, "odometry back after a longer outage: land "
-                                 "instead of returning to the frozen point [s]", lo=0.0, hi=60.0),
-            return_speed_mps=declare(self, "return_speed_mps", d.return_speed_mps, "peak speed of the return to "
-                                     "the frozen point [m/s]", lo=0.05, hi=2.0),
-            resume_s=declare(self, "resume_s", d.resume_s, "the mission's clock ramps back to full rate over "
-                             "this long [s]", lo=0.1, hi=10.0),
-            land_speed_mps=declare(self, "land_speed_mps", d.land_speed_mps, "descent speed of a mission-level "
-                                   "landing (PX4's MPC_LAND_SPEED is 0.7) [m/s]", lo=0.1, hi=1.5),
-            fold_fault_threshold_rad=declare(self, "fold_fault_threshold_rad", d.fold_fault_threshold_rad,
-                                             "observed fold this far from the command is a disagreement [rad]",
-                                             lo=0.02, hi=1.6),
-            fold_fault_time_s=declare(self, "fold_fault_time_s", d.fold_fault_time_s, "a disagreement this long "
-                                      "is a fold fault: no further folding, hold, land [s]", lo=0.05, hi=10.0),
-            fold_hold_s=declare(self, "fold_hold_s", d.fold_hold_s, "hold after a fold fault before landing [s]",
-                                lo=0.0, hi=60.0))
+        self.sup_params = supervisor_params(declare_specs(self, SUPERVISOR_SPECS))
         if self.max_clock_step_s < 1.0 / rate:
             raise ParameterError(self.get_name(), "max_clock_step_s", self.max_clock_step_s,
                                  f"must be at least one period (1 / rate_hz = {1.0 / rate:.4f} s)")

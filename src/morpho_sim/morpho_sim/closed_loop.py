@@ -236,21 +236,29 @@ def run_closed_loop(vehicle, reference, duration_s: float | None = None, *,
                     controller: str = "adaptive", seed: int = 0, physics_hz: float = 500.0,
                     attitude_hz: float = 250.0, position_hz: float = 100.0,
                     log_hz: float = 100.0, noise: bool = True, imu: Imu | None = None,
-                    mocap: Mocap | None = None, disturbances=(), drag: Drag | None = Drag(),
+                    mocap: Mocap | None = None, mocap_kwargs: dict | None = None,
+                    disturbances=(), drag: Drag | None = Drag(),
                     world=None, plant_kwargs: dict | None = None,
                     estimator_params: EstimatorParams | None = None,
                     position_gains=None, attitude_gains=None, attitude_pitch: str = "consistent",
                     initial_pos_ned=None, initial_alpha_rad=None,
                     stop_on_crash: bool = True, faults=None,
                     position_loop_kwargs: dict | None = None,
-                    attitude_loop_kwargs: dict | None = None) -> ClosedLoopResult:
+                    attitude_loop_kwargs: dict | None = None,
+                    warmup_s: float = 0.0) -> ClosedLoopResult:
     """Fly ``reference`` for ``duration_s`` (default: the reference's duration).
 
     Sensors default to :class:`Imu` / :class:`Mocap` with noise (``noise=False`` for ideal
-    ones), seeded from ``seed``. ``faults``: a FaultSchedule (or FaultInjector) injected
+    ones), seeded from ``seed``; ``mocap_kwargs`` go to the default Mocap (e.g.
+    ``{'latency_s': 0.015, 'jitter_s': 0.003}``; not with ``mocap=``). ``plant_kwargs`` go to
+    :class:`morpho_sim.plant.Plant` (model mismatch, battery, rotor gyro, C.O.M. offsets).
+    ``faults``: a FaultSchedule (or FaultInjector) injected
     into the mocap and the plant. ``position_loop_kwargs`` / ``attitude_loop_kwargs``: the
     nodes' timeouts (PositionLoop / AttitudeLoop keyword arguments; default: the nodes'
-    defaults). Returns a :class:`ClosedLoopResult`.
+    defaults). ``warmup_s``: fly the reference's first sample for this long before the
+    reference starts (a vehicle that has hovered since take-off: integrators settled on the
+    true vehicle); the log, the metrics and the fault times start after it (rounded to the
+    log step). Returns a :class:`ClosedLoopResult`.
     """
     if controller not in CONTROLLERS:
         raise ValueError(f"controller must be one of {CONTROLLERS}, got {controller!r}")
@@ -261,17 +269,24 @@ def run_closed_loop(vehicle, reference, duration_s: float | None = None, *,
     n_att = _rate_divisor(physics_hz, attitude_hz, "attitude_hz")
     n_pos = _rate_divisor(physics_hz, position_hz, "position_hz")
     n_log = _rate_divisor(physics_hz, log_hz, "log_hz")
+    if not (math.isfinite(warmup_s) and warmup_s >= 0.0):
+        raise ValueError(f"warmup_s must be a finite number >= 0 s, got {warmup_s!r}")
+    n_grain = n_pos * n_log // math.gcd(n_pos, n_log)
+    n_warm = int(round(warmup_s * physics_hz / n_grain)) * n_grain
+    t_warm = n_warm / physics_hz
     ss = np.random.SeedSequence(seed)
     s_imu, s_mocap = (int(x.generate_state(1)[0]) for x in ss.spawn(2))
     imu = imu if imu is not None else Imu(attitude_hz, noise=noise, seed=s_imu)
-    mocap = mocap if mocap is not None else Mocap(noise=noise, seed=s_mocap)
+    if mocap is not None and mocap_kwargs:
+        raise ValueError("run_closed_loop: give either mocap= or mocap_kwargs=, not both")
+    mocap = mocap if mocap is not None else Mocap(noise=noise, seed=s_mocap, **(mocap_kwargs or {}))
     injector = None
     if faults is not None:
         from .faults import FaultInjector, FaultSchedule
 
         if isinstance(faults, FaultSchedule):
             faults.check_supported("sim", field_name="faults")
-            injector = FaultInjector(faults, seed=seed, epoch_s=0.0)
+            injector = FaultInjector(faults, seed=seed, epoch_s=t_warm)
         else:
             injector = faults
         mocap.faults = injector
@@ -280,6 +295,7 @@ def run_closed_loop(vehicle, reference, duration_s: float | None = None, *,
                   faults=injector, **(plant_kwargs or {}))
     n_steps = int(round(duration * physics_hz))
     refs = ref_table(np.arange(n_steps // n_pos + 1) * (n_pos / physics_hz))
+    n_total = n_warm + n_steps
     r0 = refs[0]
     p0 = r0.pos_ned if initial_pos_ned is None else np.asarray(initial_pos_ned, dtype=float)
     a0 = r0.alpha_rad if initial_alpha_rad is None else float(initial_alpha_rad)
@@ -320,8 +336,13 @@ def run_closed_loop(vehicle, reference, duration_s: float | None = None, *,
     n_att_updates = 0
     row = 0
     crash_time = math.nan
-    for k in range(n_steps + 1):
+    mocap_counts0 = (0, 0)
+    for k in range(n_total + 1):
         t = k * h
+        k_ref = k - n_warm if k > n_warm else 0
+        if n_warm and k == n_warm:      # the metrics count from the end of the warm-up
+            n_sat = n_att_updates = 0
+            mocap_counts0 = (mocap.n_dropped, mocap.n_sampled)
         # -- motion capture -> estimator ------------------------------------------------
         if mocap.due(t):
             mocap.measure(t, plant.pivot_pos_ned, plant.R_fc)
@@ -330,7 +351,7 @@ def run_closed_loop(vehicle, reference, duration_s: float | None = None, *,
             est.on_pose(s.stamp_s, s.pos_ned, s.quat_xyzw)
         # -- position controller (and fold command) -------------------------------------
         if k % n_pos == 0:
-            ref = refs[k // n_pos]
+            ref = refs[k_ref // n_pos]
             e = est.estimate(t)
             odo_ok = e.status in (STATUS_OK, STATUS_PREDICTING)
             pos_loop.on_setpoint(t, PositionTargets(ref.pos_ned, ref.vel_ned, ref.acc_ned, ref.yaw_rad))
@@ -338,7 +359,7 @@ def run_closed_loop(vehicle, reference, duration_s: float | None = None, *,
             # position controller computes on each odometry sample
             att_sp = pos_loop.on_odometry(t, e.pos_ned, e.vel_ned, e.quat_xyzw) if odo_ok else None
             if att_sp is not None:
-                att_loop.on_setpoint(t, att_sp.R_des, att_sp.f_des_over_m_ned)
+                att_loop.on_setpoint(t, att_sp.R_des, att_sp.f_des_over_m_ned, att_sp.vel_ned)
             alpha_cmd = ref.alpha_rad
             fold_est.command_alpha(alpha_cmd)
             plant.fold.command_alpha(alpha_cmd)
@@ -360,9 +381,9 @@ def run_closed_loop(vehicle, reference, duration_s: float | None = None, *,
                 n_sat += bool(sat)
                 n_att_updates += 1
         # -- log ---------------------------------------------------------------------------
-        if k % n_log == 0:
+        if k >= n_warm and k_ref % n_log == 0:
             y = plant.y
-            L_t[row] = t
+            L_t[row] = t - t_warm
             L["pos"][row] = y[0:3]
             L["vel"][row] = y[3:6]
             L["quat"][row] = y[6:10]
@@ -380,12 +401,12 @@ def run_closed_loop(vehicle, reference, duration_s: float | None = None, *,
             if len(plant.boxes):
                 L_clear[row] = plant.clearance_m()
             row += 1
-        if k == n_steps:
+        if k == n_total:
             break
         plant.advance(1)
         fold_est.step(h)
         if plant.crashed:
-            crash_time = plant.t
+            crash_time = plant.t - t_warm
             if stop_on_crash:
                 break
     sl = slice(0, row)
@@ -394,7 +415,8 @@ def run_closed_loop(vehicle, reference, duration_s: float | None = None, *,
         L["quat"][sl], L["euler"][sl], L_alpha[sl], L_alpha_des[sl], L_alpha_est[sl],
         L["thr"][sl], L["cmd"][sl], L_sat[sl], L_clear[sl], bool(plant.crashed), crash_time,
         plant.crash_reason, n_sat / max(1, n_att_updates), n_att_updates,
-        mocap.n_dropped / max(1, mocap.n_sampled), world=bool(len(plant.boxes)),
+        (mocap.n_dropped - mocap_counts0[0]) / max(1, mocap.n_sampled - mocap_counts0[1]),
+        world=bool(len(plant.boxes)),
         safe_output=L_safe[sl], odometry_ok=L_odo[sl],
         ground_impact_speed_mps=float(plant.max_impact_speed),
         faults=tuple(injector.schedule.specs) if injector is not None else ())

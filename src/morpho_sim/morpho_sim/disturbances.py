@@ -18,8 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Drag", "ConstantWind", "OscillatingFan", "ImpulsePush", "total_wind",
-           "total_force_torque"]
+__all__ = ["Drag", "ConstantWind", "OscillatingFan", "ImpulsePush", "DrydenGust",
+           "dryden_psd", "total_wind", "total_force_torque"]
 
 
 def _vec3(name: str, v) -> np.ndarray:
@@ -150,6 +150,136 @@ class ImpulsePush:
             return np.zeros(3), np.zeros(3)
         f_body = np.asarray(R_body).T @ self.force
         return self.force, np.cross(self.point, f_body)
+
+
+def dryden_psd(omega_rad_s, sigma_mps: float, length_scale_m: float, airspeed_mps: float,
+               component: str) -> np.ndarray:
+    """Dryden one-sided PSD of a gust component over temporal frequency omega (rad/s),
+    (m/s)^2 / (rad/s), MIL-F-8785C section 3.7.2.3 / MIL-HDBK-1797 (Taylor's frozen field,
+    Omega = omega / V):
+
+        longitudinal u:  sigma^2 (2 L / (pi V)) / (1 + (L omega / V)^2)
+        lateral v, w:    sigma^2 (L / (pi V)) (1 + 3 (L omega / V)^2) / (1 + (L omega / V)^2)^2
+
+    Both integrate to sigma^2 over omega in [0, inf).
+    """
+    w = np.asarray(omega_rad_s, dtype=float)
+    x2 = (length_scale_m * w / airspeed_mps) ** 2
+    if component == "u":
+        return sigma_mps ** 2 * (2.0 * length_scale_m / (math.pi * airspeed_mps)) / (1.0 + x2)
+    if component in ("v", "w"):
+        return (sigma_mps ** 2 * (length_scale_m / (math.pi * airspeed_mps))
+                * (1.0 + 3.0 * x2) / (1.0 + x2) ** 2)
+    raise ValueError(f"dryden_psd: component must be 'u', 'v' or 'w', got {component!r}")
+
+
+class DrydenGust:
+    """Dryden turbulence (MIL-F-8785C / MIL-HDBK-1797) on a mean wind: wind_ned(t, pos_ned).
+
+    Components: u along the mean wind's horizontal direction (north if there is none), v
+    across it (horizontal), w vertical (down positive, NED). Each is white noise through the
+    Dryden shaping filter of :func:`dryden_psd` (u first order, v and w
+    (1 + sqrt(3) T s) / (1 + T s)^2 with T = L / V), realised *exactly* on a fixed time
+    grid: x_{k+1} = Ad x_k + chol(Qd) n_k with the filter's exact discretisation
+    (Van Loan), started from the stationary covariance, scaled so the variance is sigma^2.
+    Values between grid points are interpolated linearly. Deterministic from ``seed`` and a
+    pure function of time: the grid is extended lazily in blocks in time order, so the
+    value at t does not depend on the order of the calls. The field is frozen in time only
+    (position is ignored: a vehicle holding station samples it in time).
+
+    ``sigma_mps`` and ``length_scale_m``: one number or three (u, v, w). ``airspeed_mps``
+    is V in Taylor's hypothesis (the speed that convects the eddies past the vehicle: the
+    mean wind, or for indoor recirculation the air's own speed). ``dt_s``: the grid (default
+    min(0.01 s, T_min / 20)).
+    """
+
+    _BLOCK = 4096
+
+    def __init__(self, mean_wind_ned=(0.0, 0.0, 0.0), sigma_mps=1.0, length_scale_m=2.0,
+                 airspeed_mps: float = 1.0, seed: int = 0, dt_s: float | None = None):
+        import scipy.linalg as sla
+
+        self.mean = _vec3("DrydenGust.mean_wind_ned", mean_wind_ned)
+        sig = np.broadcast_to(np.asarray(sigma_mps, dtype=float), (3,)).copy()
+        L = np.broadcast_to(np.asarray(length_scale_m, dtype=float), (3,)).copy()
+        if not np.all(np.isfinite(sig)) or np.any(sig < 0):
+            raise ValueError(f"DrydenGust.sigma_mps must be finite and >= 0, got {sigma_mps!r}")
+        if not np.all(np.isfinite(L)) or np.any(L <= 0):
+            raise ValueError(f"DrydenGust.length_scale_m must be finite and > 0, got {length_scale_m!r}")
+        V = float(airspeed_mps)
+        if not (math.isfinite(V) and V > 0):
+            raise ValueError(f"DrydenGust.airspeed_mps must be > 0, got {airspeed_mps!r}")
+        self.sigma, self.length_scale, self.airspeed = sig, L, V
+        T = L / V
+        self.dt = float(dt_s) if dt_s is not None else min(0.01, float(T.min()) / 20.0)
+        if not (math.isfinite(self.dt) and self.dt > 0):
+            raise ValueError(f"DrydenGust.dt_s must be > 0, got {dt_s!r}")
+        h = self.mean[:2]
+        n = float(np.hypot(h[0], h[1]))
+        e_u = np.array([h[0] / n, h[1] / n, 0.0]) if n > 1e-9 else np.array([1.0, 0.0, 0.0])
+        self._axes = np.column_stack([e_u, [-e_u[1], e_u[0], 0.0], [0.0, 0.0, 1.0]])  # u v w -> NED
+        # per component: (Ad, chol Qd, C) of the exact discretisation, and the start state
+        self._filters = []
+        rng = np.random.default_rng(seed)
+        self._rng = rng
+        x0 = []
+        for i, Ti in enumerate(T):
+            if i == 0:      # u: 1 / (1 + T s)
+                A = np.array([[-1.0 / Ti]])
+                B = np.array([[1.0 / Ti]])
+                C = np.array([[1.0]])
+            else:           # v, w: (1 + sqrt3 T s) / (1 + T s)^2, controllable canonical form
+                a1, a0 = 2.0 / Ti, 1.0 / Ti ** 2
+                A = np.array([[0.0, 1.0], [-a0, -a1]])
+                B = np.array([[0.0], [1.0]])
+                C = np.array([[a0, math.sqrt(3.0) * Ti * a0]])
+            Qc = B @ B.T
+            P = sla.solve_continuous_lyapunov(A, -Qc)      # stationary covariance, unit noise
+            scale = sig[i] / math.sqrt((C @ P @ C.T).item()) if sig[i] > 0 else 0.0
+            m = A.shape[0]
+            M = np.zeros((2 * m, 2 * m))                   # Van Loan: exact Qd of the noise
+            M[:m, :m] = -A
+            M[:m, m:] = Qc
+            M[m:, m:] = A.T
+            E = sla.expm(M * self.dt)
+            Ad = E[m:, m:].T
+            Qd = Ad @ E[:m, m:]
+            Qd = 0.5 * (Qd + Qd.T)
+            Lq = np.linalg.cholesky(Qd + 1e-300 * np.eye(m))
+            self._filters.append((Ad, Lq, C * scale))
+            x0.append(np.linalg.cholesky(P) @ rng.standard_normal(m))
+        self._x = x0
+        self._grid = np.zeros((0, 3))       # gust in (u, v, w) at k dt
+        self._extend(1)
+
+    def _extend(self, n_needed: int) -> None:
+        """Generate the grid up to index n_needed - 1 (whole blocks, in order)."""
+        while len(self._grid) < n_needed:
+            blk = np.zeros((self._BLOCK, 3))
+            noise = self._rng.standard_normal((self._BLOCK, 3, 2))
+            for i, (Ad, Lq, C) in enumerate(self._filters):
+                x = self._x[i]
+                m = len(x)
+                out = blk[:, i]
+                for k in range(self._BLOCK):
+                    out[k] = (C @ x).item()
+                    x = Ad @ x + Lq @ noise[k, i, :m]
+                self._x[i] = x
+            self._grid = np.vstack([self._grid, blk])
+
+    def gust_uvw(self, t: float) -> np.ndarray:
+        """The turbulence (u, v, w) at time t (m/s, without the mean wind)."""
+        if not math.isfinite(t) or t < 0.0:
+            raise ValueError(f"DrydenGust: t must be finite and >= 0, got {t!r}")
+        x = t / self.dt
+        k = int(x)
+        self._extend(k + 2)
+        f = x - k
+        g = self._grid
+        return g[k] + f * (g[k + 1] - g[k])
+
+    def wind_ned(self, t: float, pos_ned) -> np.ndarray:
+        return self.mean + self._axes @ self.gust_uvw(t)
 
 
 def total_wind(disturbances, t: float, pos_ned) -> np.ndarray:

@@ -14,8 +14,8 @@ Physics
   relative spin (I_kz = I_kx + I_ky, planar arms); Euler's law for a deforming body is
   dh/dt = tau - omega x h, and omega = J(alpha)^-1 (h - h_int e_z). This contains the
   "changing inertia" terms J_dot omega and the reaction to the arms' relative motion
-  exactly, without differentiating J. Rotor and servo-horn gyroscopic terms are left
-  out (their inertias are not known). J(alpha) = morpho_model inertia_tensor_frd (with its
+  exactly, without differentiating J. Servo-horn gyroscopic terms are left out.
+  J(alpha) = morpho_model inertia_tensor_frd (with its
   product of inertia), corrected by the parallel-axis theorem when the C.O.M. moves.
 * **Centre of mass.** With both arms balanced about the joint (the paper's model, default)
   the C.O.M. stays on the joint axis. ``arm_com_offsets_m=(o_u, o_l)`` and
@@ -27,10 +27,28 @@ Physics
   reaction moments -s_i K_m T_i a_i (morpho_model.geometry.wrench_from_thrusts); first-order
   motor lag (``rotors.time_constant_s``) integrated exactly inside the RK4 stages; commands
   clipped to [thrust_min_n, thrust_max_n].
+* **Rotor gyroscopic terms** (optional, ``rotor_gyro=True``; default off so that the
+  default plant is the one the existing tests and golden bags were made with): each rotor's
+  angular momentum h_i = s_i J_r Omega_i a_i (spin s_i from the vehicle file, rotor speed
+  Omega_i = sqrt(T_i / k_f), k_f = thrust_max / ``rotor_speed_max_rad_s``^2) changes with the
+  body's rotation and with the fold turning the axes a_i(alpha); its reaction on the body is
+  tau = -(omega x h_i + s_i J_r Omega_i (da_i/dalpha) alpha_dot) (the rotors' spin-up torque
+  is left out). J_r (``rotor_inertia_kgm2``) and the top speed are estimates, see
+  :class:`Plant`.
+* **Model mismatch** (the controllers keep the vehicle file's numbers): ``mass_scale``,
+  ``inertia_scale`` (both arms' inertias), per-rotor ``motor_constant_scale`` (rotor i gives
+  k_i times the thrust per command, its range scales too) and per-rotor
+  ``motor_time_constants_s``; ``battery`` (:class:`morpho_sim.battery.Battery`) lowers the
+  thrust per command by (V / V_ref)^2 as the pack sags.
 * **Overlapped propellers** (optional, ``overlap_lift_loss``): when folded the lower-arm
   propellers sit in the upper ones' downwash. The lower rotor's thrust and reaction moment
   are multiplied by 1 - loss * (overlap area / disc area) of the two discs
   (``geometry.prop_diameter_m``, hub distance 2 l sin A). Default 0 (the paper's model).
+  ``wake_thrust_rms`` > 0 adds the wake's *unsteadiness*: each lower rotor's thrust is
+  multiplied by 1 + rms * overlap(alpha) * n_i(t), n_i a unit-variance first-order
+  (exponentially correlated, ``wake_correlation_s``) random process seeded from ``seed``
+  -- a rotor working in another's turbulent slipstream sees a fluctuating inflow. Zero
+  at alpha = 0 (no overlap), largest stacked. Default 0.
 * **Fold**: :class:`morpho_control.fold.FoldServo` -- command alpha -> servo angle (linkage
   inverse) -> rate-limited servo -> alpha (linkage forward), mechanically limited.
   ``step(rotor_cmd_n, alpha_cmd_rad, dt)`` takes the *fold angle* command (what the
@@ -70,7 +88,15 @@ from morpho_model.geometry import (inertia_tensor_frd, rotor_positions_frd,
 
 from .disturbances import Drag, total_force_torque, total_wind
 
-__all__ = ["Plant", "PlantState", "overlap_fraction", "world_boxes"]
+__all__ = ["Plant", "PlantState", "overlap_fraction", "world_boxes", "ROTOR_INERTIA_KGM2",
+           "ROTOR_SPEED_MAX_RAD_S"]
+
+#: rotor (propeller + motor bell) inertia, estimate: a 4.9 in tri-blade (~6 g, ~6e-6 kg m^2
+#: as three thin blades of radius 62 mm) + a 2207 motor's bell (~15 g at 13 mm, ~3e-6)
+ROTOR_INERTIA_KGM2 = 9.0e-6
+#: rotor speed at thrust_max_n, estimate: 2500 KV on 4S (14.8 V) ~ 3900 rad/s unloaded,
+#: about 80 % of it under load
+ROTOR_SPEED_MAX_RAD_S = 3100.0
 
 _TABLE_N = 1025
 #: tables already built, keyed by the vehicle's repr and the options that shape them
@@ -132,12 +158,17 @@ class Plant:
     """The simulated vehicle. See the module docstring for the physics.
 
     Parameters: ``vehicle`` (morpho_model Vehicle), ``rate_hz`` physics rate (>= 500 Hz),
-    ``seed`` (kept for the sensors built by the closed loop), and options:
+    ``seed`` (kept for the sensors built by the closed loop; seeds the wake fluctuation), and options:
     ``linkage`` ('vehicle' | Linkage | None), ``servo_rate_scale``, ``drag`` (Drag or None),
     ``disturbances`` (iterable), ``world`` (boxes, see :func:`world_boxes`),
     ``overlap_lift_loss`` (0..1), ``arm_com_offsets_m``, ``upper_arm_mass_fraction``,
     ``motor_time_constant_s`` (override), ``ground`` (bool), ``crash_speed_mps``,
-    ``crash_tilt_rad``, ``faults`` (FaultInjector or None).
+    ``crash_tilt_rad``, ``faults`` (FaultInjector or None), and the true vehicle's
+    differences from the controllers' model: ``mass_scale``, ``inertia_scale``,
+    ``motor_constant_scale`` (4 factors on the thrust per command), ``motor_time_constants_s``
+    (None: the vehicle's, or ``motor_time_constant_s``, for all four; else 4 values),
+    ``battery`` (None = ideal, or a :class:`morpho_sim.battery.Battery`, copied),
+    ``rotor_gyro`` with ``rotor_inertia_kgm2`` and ``rotor_speed_max_rad_s``.
     """
 
     def __init__(self, vehicle, rate_hz: float = 1000.0, seed: int = 0, *,
@@ -146,7 +177,12 @@ class Plant:
                  arm_com_offsets_m=(0.0, 0.0), upper_arm_mass_fraction: float = 0.35,
                  motor_time_constant_s: float | None = None, ground: bool = True,
                  crash_speed_mps: float = 1.0, crash_tilt_rad: float = math.radians(45.0),
-                 faults=None):
+                 faults=None, mass_scale: float = 1.0, inertia_scale: float = 1.0,
+                 motor_constant_scale=(1.0, 1.0, 1.0, 1.0), motor_time_constants_s=None,
+                 battery=None, rotor_gyro: bool = False,
+                 rotor_inertia_kgm2: float = ROTOR_INERTIA_KGM2,
+                 rotor_speed_max_rad_s: float = ROTOR_SPEED_MAX_RAD_S,
+                 wake_thrust_rms: float = 0.0, wake_correlation_s: float = 0.1):
         rate_hz = float(rate_hz)
         if not (math.isfinite(rate_hz) and rate_hz >= 500.0):
             raise ValueError(f"rate_hz must be >= 500 Hz (a fixed physics step), got {rate_hz!r}")
@@ -167,20 +203,75 @@ class Plant:
         self.ground = bool(ground)
         self.crash_speed = float(crash_speed_mps)
         self.crash_tilt = float(crash_tilt_rad)
-        self.mass = float(vehicle.mass_kg)
+        for name, v in (("mass_scale", mass_scale), ("inertia_scale", inertia_scale)):
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"Plant: {name} must be a finite number > 0, got {v!r}")
+        self.mass_scale = float(mass_scale)
+        self.inertia_scale = float(inertia_scale)
+        self.mass = float(vehicle.mass_kg) * self.mass_scale
         self.g = float(vehicle.gravity_mps2)
         r = vehicle.rotors
         self.t_min, self.t_max = float(r.thrust_min_n), float(r.thrust_max_n)
+        k = np.asarray(motor_constant_scale, dtype=float).reshape(-1)
+        if k.shape != (4,) or not np.all(np.isfinite(k)) or np.any(k <= 0):
+            raise ValueError(f"Plant: motor_constant_scale must be 4 finite numbers > 0, "
+                             f"got {motor_constant_scale!r}")
+        self.motor_constant_scale = k
         self.tau_m = float(motor_time_constant_s if motor_time_constant_s is not None
                            else r.time_constant_s)
         if not (math.isfinite(self.tau_m) and self.tau_m > 0):
             raise ValueError(f"motor time constant must be > 0, got {self.tau_m!r}")
+        if motor_time_constants_s is None:
+            self.tau_rotors = np.full(4, self.tau_m)
+        else:
+            self.tau_rotors = np.asarray(motor_time_constants_s, dtype=float).reshape(-1)
+            if (self.tau_rotors.shape != (4,) or not np.all(np.isfinite(self.tau_rotors))
+                    or np.any(self.tau_rotors <= 0)):
+                raise ValueError(f"Plant: motor_time_constants_s must be None or 4 finite "
+                                 f"numbers > 0 (s), got {motor_time_constants_s!r}")
+        # one time constant: the scalar path (bit-identical to the plant before per-rotor lags)
+        self._uniform_tau = bool(np.all(self.tau_rotors == self.tau_rotors[0]))
+        if self._uniform_tau:
+            self.tau_m = float(self.tau_rotors[0])
         self._e_half = math.exp(-0.5 * self.h / self.tau_m)
         self._e_full = math.exp(-self.h / self.tau_m)
+        self._e_half_v = np.exp(-0.5 * self.h / self.tau_rotors)
+        self._e_full_v = np.exp(-self.h / self.tau_rotors)
+        if battery is not None:
+            import copy
+
+            from .battery import Battery
+            if not isinstance(battery, Battery):
+                raise ValueError(f"Plant: battery must be None or a morpho_sim.battery.Battery, "
+                                 f"got {battery!r}")
+            battery = copy.deepcopy(battery)     # the plant drains its own copy
+        self.battery = battery
+        self._disc_area = math.pi * (0.5 * float(vehicle.geometry.prop_diameter_m)) ** 2
+        self._batt_factor = 1.0
+        self._wake_factor = np.ones(4)
+        self.rotor_gyro = bool(rotor_gyro)
+        j_r, w_max = float(rotor_inertia_kgm2), float(rotor_speed_max_rad_s)
+        if not (math.isfinite(j_r) and j_r >= 0 and math.isfinite(w_max) and w_max > 0):
+            raise ValueError(f"Plant: rotor_inertia_kgm2 must be >= 0 and rotor_speed_max_rad_s "
+                             f"> 0, got {rotor_inertia_kgm2!r}, {rotor_speed_max_rad_s!r}")
+        self.rotor_inertia = j_r
+        self._k_f = self.t_max / (w_max * w_max)     # thrust per (rad/s)^2 at full voltage
+        self.wake_thrust_rms = float(wake_thrust_rms)
+        if not (math.isfinite(self.wake_thrust_rms) and 0.0 <= self.wake_thrust_rms < 1.0):
+            raise ValueError(f"Plant: wake_thrust_rms must be in [0, 1), got {wake_thrust_rms!r}")
+        self._wake = None
+        if self.wake_thrust_rms > 0.0:
+            from .disturbances import DrydenGust
+            tc = float(wake_correlation_s)
+            if not (math.isfinite(tc) and tc > 0):
+                raise ValueError(f"Plant: wake_correlation_s must be > 0, got {wake_correlation_s!r}")
+            # u component of a Dryden field = exponentially correlated, time constant L / V
+            self._wake = DrydenGust(sigma_mps=1.0, length_scale_m=tc, airspeed_mps=1.0,
+                                    seed=[int(seed), 5150], dt_s=min(0.005, tc / 10.0))
         self.fold = FoldServo(vehicle, linkage, rate_scale=servo_rate_scale)
         self.overlap_lift_loss = float(overlap_lift_loss)
         i = vehicle.inertia
-        self._dI = (i.I_lx + i.I_ly) - (i.I_ux + i.I_uy)
+        self._dI = ((i.I_lx + i.I_ly) - (i.I_ux + i.I_uy)) * self.inertia_scale
         self._com_offsets = tuple(float(x) for x in arm_com_offsets_m)
         self._mu = float(upper_arm_mass_fraction)
         self._build_tables()
@@ -188,10 +279,30 @@ class Plant:
         if faults is not None and getattr(faults, "has_wind", False):
             self.disturbances.append(faults)
         self.motor_health = np.ones(4)
+        self._update_gain()
         self.fold_stuck = False
         self._servo_rate_nominal = self.fold.servo_rate_rad_s
         self._fault_state = None
         self.reset()
+
+    def _update_gain(self) -> None:
+        """Thrust per command of each rotor: fault health x motor constant x battery sag
+        (x the lower rotors' wake fluctuation)."""
+        self._gain = self.motor_health * self.motor_constant_scale * self._batt_factor
+        if self._wake is not None:
+            self._gain = self._gain * self._wake_factor
+
+    def _wake_step(self) -> None:
+        g = self.vehicle.geometry
+        d = 2.0 * g.arm_length_m * math.sin(float(arm_angle_A(self.fold.alpha_rad)))
+        ov = overlap_fraction(d, g.prop_diameter_m)
+        n = self._wake.gust_uvw(self.t)
+        f = np.ones(4)
+        f[2:] = 1.0 + self.wake_thrust_rms * ov * n[:2]
+        self._wake_factor = f
+        self._update_gain()
+        self.rotor_cmd = self._cmd_ok * self._gain
+        self._wc = None
 
     # -- alpha tables ------------------------------------------------------------------
     def com_offset_frd(self, alpha_rad: float) -> np.ndarray:
@@ -225,23 +336,25 @@ class Plant:
     def inertia_frd(self, alpha_rad: float) -> np.ndarray:
         """Inertia about the C.O.M., body FRD (parallel-axis shift from the pivot)."""
         rc = self.com_offset_frd(alpha_rad)
-        J = inertia_tensor_frd(alpha_rad, self.vehicle)
+        J = inertia_tensor_frd(alpha_rad, self.vehicle) * self.inertia_scale
         return J - self.mass * (float(rc @ rc) * np.eye(3) - np.outer(rc, rc))
 
     def _build_tables(self) -> None:
         lo, hi = self.vehicle.fold.alpha_min_rad, self.vehicle.fold.alpha_max_rad
         self._a_lo, self._a_hi = lo, hi
         self._a_step = (hi - lo) / (_TABLE_N - 1)
-        key = (repr(self.vehicle), self.overlap_lift_loss, self._com_offsets, self._mu)
+        key = (repr(self.vehicle), self.overlap_lift_loss, self._com_offsets, self._mu,
+               self.mass_scale, self.inertia_scale)
         if key not in _TABLE_CACHE:
             grid = np.linspace(lo, hi, _TABLE_N)
             _TABLE_CACHE[key] = (
                 np.stack([self.wrench_matrix(a) for a in grid]),
                 np.stack([np.linalg.inv(self.inertia_frd(a)) for a in grid]),
-                np.stack([self.com_offset_frd(a) for a in grid]))
+                np.stack([self.com_offset_frd(a) for a in grid]),
+                np.stack([rotor_thrust_axes_frd(a, self.vehicle) for a in grid]))
             if len(_TABLE_CACHE) > 32:
                 _TABLE_CACHE.pop(next(iter(_TABLE_CACHE)))
-        self._W_tab, self._Jinv_tab, self._rc_tab = _TABLE_CACHE[key]
+        self._W_tab, self._Jinv_tab, self._rc_tab, self._ax_tab = _TABLE_CACHE[key]
         self._alpha_cached = None
 
     def _tables_at(self, alpha: float):
@@ -279,7 +392,11 @@ class Plant:
             rotor_thrusts_n = self.hover_thrusts(alpha) if p[2] < 0.0 else np.full(4, self.t_min)
         self.thrusts = np.clip(np.asarray(rotor_thrusts_n, dtype=float), self.t_min, self.t_max)
         self._cmd_ok = self.thrusts.copy()        # command of healthy motors (before faults)
-        self.rotor_cmd = self._cmd_ok * self.motor_health
+        if self.battery is not None:
+            self.battery.reset()
+            self._batt_factor = 1.0
+        self._update_gain()
+        self.rotor_cmd = self._cmd_ok * self._gain
         self._wc = None
         self._fault_state = None
         J = np.linalg.inv(np.asarray(self._Jinv_f).reshape(3, 3))
@@ -392,15 +509,14 @@ class Plant:
         return np.array([c * f[0] + s * f[1], -s * f[0] + c * f[1], f[2]])
 
     # -- dynamics ----------------------------------------------------------------------
-    def _rhs(self, y, e, wc, dw, fext, text, wind, lin, quad, h_int):
-        """Time derivative of the 13-state (pos, vel, quat xyzw, body angular momentum)."""
+    def _rhs(self, y, w, fext, text, wind, lin, quad, h_int):
+        """Time derivative of the 13-state (pos, vel, quat xyzw, body angular momentum);
+        ``w`` is the rotors' body wrench at the stage's time."""
         _, _, _, vx, vy, vz, qx, qy, qz, qw, hx, hy, hz = y
-        fbx = wc[0] + dw[0] * e
-        fby = wc[1] + dw[1] * e
-        fbz = wc[2] + dw[2] * e
-        mx = wc[3] + dw[3] * e + text[0]
-        my = wc[4] + dw[4] * e + text[1]
-        mz = wc[5] + dw[5] * e + text[2]
+        fbx, fby, fbz = w[0], w[1], w[2]
+        mx = w[3] + text[0]
+        my = w[4] + text[1]
+        mz = w[5] + text[2]
         # rotation body -> world
         r00 = 1 - 2 * (qy * qy + qz * qz)
         r01 = 2 * (qx * qy - qz * qw)
@@ -442,7 +558,8 @@ class Plant:
             return
         self._fault_state = st
         self.motor_health = np.asarray(st.motor_health, dtype=float)
-        self.rotor_cmd = self._cmd_ok * self.motor_health
+        self._update_gain()
+        self.rotor_cmd = self._cmd_ok * self._gain
         self._wc = None
         self.fold_stuck = bool(st.fold_stuck)
         self.fold.servo_rate_rad_s = self._servo_rate_nominal * st.fold_rate_scale
@@ -451,6 +568,8 @@ class Plant:
         h = self.h
         if self.faults is not None:
             self._apply_faults()
+        if self._wake is not None:
+            self._wake_step()
         # fold: kinematic, rate limited; the wrench/inertia use the mid-step alpha
         a0 = self.fold.alpha_rad
         if self.fold_stuck:
@@ -467,7 +586,18 @@ class Plant:
             self._wt = (W @ self.thrusts).tolist()
         # body wrench(s) = wc + (w0 - wc) exp(-s / tau_m): the exact first-order motor response
         wc = self._wc
-        dw = [a - b for a, b in zip(self._wt, wc)]
+        if self._uniform_tau:
+            dw = [a - b for a, b in zip(self._wt, wc)]
+            eh, ef = self._e_half, self._e_full
+            w1 = [a + b * 1.0 for a, b in zip(wc, dw)]
+            wh = [a + b * eh for a, b in zip(wc, dw)]
+            wf = [a + b * ef for a, b in zip(wc, dw)]
+        else:     # per-rotor lags: the thrusts at each stage time, through W
+            d_thr = self.thrusts - self.rotor_cmd
+            W = self._W
+            w1 = self._wt
+            wh = (W @ (self.rotor_cmd + d_thr * self._e_half_v)).tolist()
+            wf = (W @ (self.rotor_cmd + d_thr * self._e_full_v)).tolist()
         y = self.y
         if self.disturbances:
             pos = y[0:3]
@@ -477,19 +607,20 @@ class Plant:
             wind = total_wind(self.disturbances, self.t, pos).tolist()
         else:
             fext = text = wind = (0.0, 0.0, 0.0)
+        if self.rotor_gyro:
+            g = self.rotor_gyro_torque_frd()
+            text = [a + b for a, b in zip(text, g)]
         lin, quad = self._drag_coeffs
         hi = self.h_int
         rhs = self._rhs
         hh = 0.5 * h
-        k1 = rhs(y, 1.0, wc, dw, fext, text, wind, lin, quad, hi)
+        k1 = rhs(y, w1, fext, text, wind, lin, quad, hi)
         y2 = [a + hh * b for a, b in zip(y, k1)]
-        eh = self._e_half
-        k2 = rhs(y2, eh, wc, dw, fext, text, wind, lin, quad, hi)
+        k2 = rhs(y2, wh, fext, text, wind, lin, quad, hi)
         y3 = [a + hh * b for a, b in zip(y, k2)]
-        k3 = rhs(y3, eh, wc, dw, fext, text, wind, lin, quad, hi)
+        k3 = rhs(y3, wh, fext, text, wind, lin, quad, hi)
         y4 = [a + h * b for a, b in zip(y, k3)]
-        ef = self._e_full
-        k4 = rhs(y4, ef, wc, dw, fext, text, wind, lin, quad, hi)
+        k4 = rhs(y4, wf, fext, text, wind, lin, quad, hi)
         h6 = h / 6.0
         y = [a + h6 * (b + 2.0 * (c + d) + e) for a, b, c, d, e in zip(y, k1, k2, k3, k4)]
         n = math.sqrt(y[6] * y[6] + y[7] * y[7] + y[8] * y[8] + y[9] * y[9])
@@ -498,13 +629,61 @@ class Plant:
         y[8] /= n
         y[9] /= n
         self.y = y
-        self._wt = [c + d * ef for c, d in zip(wc, dw)]
-        self.thrusts = self.rotor_cmd + (self.thrusts - self.rotor_cmd) * ef
+        if self._uniform_tau:
+            ef = self._e_full
+            self._wt = [c + d * ef for c, d in zip(wc, dw)]
+            self.thrusts = self.rotor_cmd + (self.thrusts - self.rotor_cmd) * ef
+        else:
+            self.thrusts = self.rotor_cmd + (self.thrusts - self.rotor_cmd) * self._e_full_v
+            self._wt = wf
         self.t += h
+        if self.battery is not None:
+            self._battery_step(h)
         if self.ground and (y[2] >= 0.0 or self.on_ground):
             self._ground_contact()
         if self._n_boxes and not self.crashed:
             self._check_world()
+
+    def _battery_step(self, h: float) -> None:
+        """Drain the pack for one step; a changed sag rescales every rotor's command."""
+        f = self.battery.draw(self.thrusts.tolist(), self._disc_area, h)
+        if f != self._batt_factor:
+            self._batt_factor = f
+            self._update_gain()
+            self.rotor_cmd = self._cmd_ok * self._gain
+            self._wc = None
+
+    def rotor_speeds_rad_s(self) -> np.ndarray:
+        """Rotor speeds from the actual thrusts, Omega = sqrt(T / k_f) (k_f at full voltage)."""
+        return np.sqrt(np.maximum(self.thrusts, 0.0) / self._k_f)
+
+    def rotor_gyro_torque_frd(self) -> np.ndarray:
+        """Reaction of the rotors' angular momentum on the body (a 3-tuple, N m, FRD, C.O.M.):
+        -sum_i (omega x h_i + s_i J_r Omega_i (da_i/dalpha) alpha_dot), h_i = s_i J_r Omega_i a_i.
+
+        Euler's law for the body plus spinning rotors (the rotors' momentum turns with the
+        body and with the folding arms); the rotors' spin-up torque is left out."""
+        alpha = self.fold.alpha_rad
+        if getattr(self, "_gyro_alpha", None) != alpha:     # axes and their alpha slope, cached
+            x = (min(max(alpha, self._a_lo), self._a_hi) - self._a_lo) / self._a_step
+            k = min(int(x), _TABLE_N - 2)
+            f = x - k
+            d = self._ax_tab[k + 1] - self._ax_tab[k]
+            self._gyro_ax = self._ax_tab[k] + f * d
+            self._gyro_dax = d / self._a_step
+            self._gyro_alpha = alpha
+            self._gyro_sJ = np.asarray(self.vehicle.rotors.spin, dtype=float) * self.rotor_inertia
+        sJW = self._gyro_sJ * np.sqrt(np.maximum(self.thrusts, 0.0) / self._k_f)
+        hx, hy, hz = (sJW @ self._gyro_ax).tolist()
+        dx, dy, dz = ((sJW @ self._gyro_dax) * self.fold.alpha_rate_rad_s).tolist()
+        # body rates from the current tables (omega_frd would re-point them at another alpha)
+        J = self._Jinv_f
+        y = self.y
+        bx, by, bz = y[10], y[11], y[12] - self.h_int
+        wx = J[0] * bx + J[1] * by + J[2] * bz
+        wy = J[3] * bx + J[4] * by + J[5] * bz
+        wz = J[6] * bx + J[7] * by + J[8] * bz
+        return (-(wy * hz - wz * hy) - dx, -(wz * hx - wx * hz) - dy, -(wx * hy - wy * hx) - dz)
 
     def _ground_contact(self) -> None:
         y = self.y
@@ -584,7 +763,7 @@ class Plant:
             raise ValueError(f"rotor_cmd_n must have 4 entries, got {rotor_cmd_n!r}")
         cmd = np.where(np.isfinite(cmd), cmd, self.t_min)
         self._cmd_ok = np.clip(cmd, self.t_min, self.t_max)
-        self.rotor_cmd = self._cmd_ok * self.motor_health
+        self.rotor_cmd = self._cmd_ok * self._gain
         self._wc = None
         if servo_cmd_rad is not None:
             self.fold.command_servo(servo_cmd_rad)

@@ -17,7 +17,10 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_runs"]
+__all__ = ["plot_runs", "plot_hover_evaluation"]
+
+#: paper IV-A: probability of hovering within 0.1 m (X-Y) in the experiments
+PAPER_WITHIN_0_1M = {0.0: 0.90, math.pi / 2: 0.82}
 
 _COLORS = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple"]
 
@@ -193,4 +196,33 @@ def plot_adaptation(vehicle, path, alpha_rad: float = math.pi / 2) -> Path:
     ax.set_ylabel("roll (deg)")
     ax.set_title("10 deg roll step: does the alpha adaptation (eq. 25) matter?")
     ax.legend(fontsize=8, loc="lower right")
+    return _save(fig, Path(path))
+
+
+def plot_hover_evaluation(evaluation, path) -> Path:
+    """Cumulative probability of the X-Y hover error, pooled over the seeds of each
+    (alpha, controller) of :func:`morpho_sim.scenarios.hover_evaluation`, with the paper's
+    experimental points (0.90 / 0.82 within 0.1 m) marked."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    styles = {"adaptive": "-", "fixed": "--", "allocation": ":"}
+    for i, ((alpha, ctrl), summ) in enumerate(sorted(evaluation.items())):
+        exy = np.concatenate([np.hypot(r.result.errors_m()[:, 0], r.result.errors_m()[:, 1])
+                              for r in summ["runs"]])
+        xs = np.sort(exy)
+        c = _COLORS[[0.0, math.pi / 2].index(alpha) if alpha in (0.0, math.pi / 2) else 2]
+        ax.plot(xs, np.arange(1, xs.size + 1) / xs.size, styles.get(ctrl, "-"), color=c, lw=1.6,
+                label=f"alpha = {math.degrees(alpha):.0f} deg, {ctrl}: {summ['frac_mean']:.2f} "
+                      f"+- {summ['frac_std']:.2f} within 0.1 m ({len(summ['runs'])} seeds)")
+    for alpha, p in PAPER_WITHIN_0_1M.items():
+        ax.plot([0.1], [p], "o", ms=8, mfc="none", color=_COLORS[[0.0, math.pi / 2].index(alpha)],
+                label=f"paper, alpha = {math.degrees(alpha):.0f} deg: {p:.2f}")
+    ax.axvline(0.1, color="0.6", lw=0.8)
+    ax.set_xlim(0, 0.25)
+    ax.set_ylim(0, 1.01)
+    ax.set_xlabel("X-Y error (m)")
+    ax.set_ylabel("cumulative probability")
+    ax.set_title("hover in the lab conditions (morpho_sim.scenarios.LAB)")
+    ax.legend(fontsize=7, loc="lower right")
+    ax.grid(alpha=0.3)
     return _save(fig, Path(path))

@@ -11,6 +11,12 @@ morph          fold 0 -> pi/2 -> 0 hovering, then while moving        its own sc
 gap            the narrow-gap course with the planned mission (IV-E)  its own schedule
 =============  ====================================================  =====================
 
+``realistic=True`` (``morpho sim --realistic``) flies a scenario in :data:`LAB`, the
+conditions of the paper's indoor flights (see :class:`LabConditions`); off by default, so
+every scenario's default is the ideal vehicle the regression thresholds were set with.
+:func:`hover_evaluation` gives the paper's hover figure (fraction of time within 0.1 m at
+alpha = 0 and pi/2) over seeds, for the adaptive and the fixed law.
+
 Missions come from ``config/missions`` (the trajectory generator's files, solved by
 :func:`morpho_trajectory.trajectory.solve_mission`); a fixed-alpha scenario overrides the
 mission-level ``alpha``. Everything is seeded: the same (scenario, alpha, controller, seed)
@@ -26,10 +32,106 @@ import numpy as np
 from morpho_model.paths import config_path
 
 from .closed_loop import ClosedLoopResult, run_closed_loop
-from .disturbances import ImpulsePush, OscillatingFan
+from .disturbances import DrydenGust, ImpulsePush, OscillatingFan
 
 __all__ = ["Scenario", "SCENARIOS", "ScenarioRun", "run_scenario", "run_mission", "load_trajectory",
-           "perturbation_disturbances", "ScenarioError", "load_scenario", "load_scenario_file"]
+           "perturbation_disturbances", "ScenarioError", "load_scenario", "load_scenario_file",
+           "LabConditions", "LAB", "hover_evaluation"]
+
+
+@dataclass(frozen=True)
+class LabConditions:
+    """The paper's flights in a motion-capture lab (section IV), as plant/sensor settings.
+
+    What the paper gives: hover at (0, 0, -1.2) m on a 4S 3300 mAh LiPo from full charge
+    to the minimum voltage, 200.75 s unfolded and 171.56 s folded (IV-A); mocap position
+    feedback. Everything else is an estimate, stated here:
+
+    * ``turbulence_sigma_mps`` (u, v, w) / ``turbulence_length_m`` / ``turbulence_speed_mps``:
+      Dryden turbulence of the room's air. A hovering 1.8 kg vehicle blows its own jet
+      (induced velocity sqrt(T / (2 rho A)) ~ 13 m/s per rotor) into a closed room, which
+      comes back as recirculation; sigma 1.1 m/s horizontal (~8 % of that jet speed),
+      0.5 m/s vertical, eddies of 1.5 m (the height above the floor) convected at 1 m/s.
+      **Calibrated**: the horizontal sigma is set so the unfolded hover lands near the
+      paper's 0.90 within 0.1 m (0.9 m/s gives ~0.99, 1.2 m/s ~0.81).
+    * ``mocap_latency_s`` / ``mocap_jitter_s``: 10 ms (camera exposure, processing, the
+      ROS + MAVLink path) plus an exponential 3 ms per sample.
+    * ``motor_constant_sigma`` / ``motor_tau_sigma``: 3 % (1 sigma) spread of thrust per
+      command between the four motor/prop/ESC sets, 10 % of their time constants; drawn
+      per seed.
+    * ``battery``: the paper's pack from full (:class:`morpho_sim.battery.Battery`).
+    * ``rotor_gyro``: rotor gyroscopic terms on.
+    * ``overlap_lift_loss`` 0.07: the lower propellers' loss in the upper ones' downwash,
+      from the paper's flight times -- with this battery model the folded hover reaches
+      the empty voltage after 0.85 x the unfolded time (171.56 / 200.75) at 0.07
+      (test_realism checks it).
+    * ``wake_thrust_rms`` 0.06 / ``wake_correlation_s`` 0.1: the unsteadiness of that
+      downwash on the lower rotors (6 % of their thrust, 0.1 s). **Calibrated** too (the
+      paper gives no number): the one alpha-dependent disturbance here, zero unfolded,
+      set so the folded hover loses about the paper's 0.08 within 0.1 m.
+    * ``warmup_s`` 10: the paper's hover is measured after take-off, with the integrators
+      settled on the true vehicle and the sagging pack; the simulated flight starts in the
+      air with them empty, so it hovers at the first reference point for 10 s (three time
+      constants of the slowest, vertical integral mode) before the reference and the
+      metrics start.
+    """
+
+    turbulence_sigma_mps: tuple = (1.1, 1.1, 0.5)
+    turbulence_length_m: float = 1.5
+    turbulence_speed_mps: float = 1.0
+    mocap_latency_s: float = 0.01
+    mocap_jitter_s: float = 0.003
+    motor_constant_sigma: float = 0.03
+    motor_tau_sigma: float = 0.10
+    battery: bool = True
+    rotor_gyro: bool = True
+    overlap_lift_loss: float = 0.07
+    wake_thrust_rms: float = 0.06
+    wake_correlation_s: float = 0.1
+    warmup_s: float = 10.0
+
+    def draw(self, seed: int, vehicle) -> tuple[dict, dict, list]:
+        """(plant_kwargs, mocap_kwargs, disturbances) for one flight, deterministic in seed."""
+        from .battery import Battery
+
+        rng = np.random.default_rng([int(seed), 1404])
+        k = 1.0 + self.motor_constant_sigma * rng.standard_normal(4)
+        tau = float(vehicle.rotors.time_constant_s) * (1.0 + self.motor_tau_sigma * rng.standard_normal(4))
+        plant_kwargs = {"motor_constant_scale": tuple(np.clip(k, 0.5, 1.5)),
+                        "motor_time_constants_s": tuple(np.maximum(tau, 1e-3)),
+                        "battery": Battery() if self.battery else None,
+                        "rotor_gyro": self.rotor_gyro,
+                        "overlap_lift_loss": self.overlap_lift_loss,
+                        "wake_thrust_rms": self.wake_thrust_rms,
+                        "wake_correlation_s": self.wake_correlation_s}
+        mocap_kwargs = {"latency_s": self.mocap_latency_s, "jitter_s": self.mocap_jitter_s}
+        dist = []
+        if any(x > 0 for x in self.turbulence_sigma_mps):
+            dist.append(DrydenGust(sigma_mps=self.turbulence_sigma_mps,
+                                   length_scale_m=self.turbulence_length_m,
+                                   airspeed_mps=self.turbulence_speed_mps,
+                                   seed=int(rng.integers(1 << 31))))
+        return plant_kwargs, mocap_kwargs, dist
+
+
+#: the conditions of the paper's lab flights (``--realistic``)
+LAB = LabConditions()
+
+
+def _with_conditions(realistic, seed, vehicle, plant_kwargs, mocap_kwargs, disturbances):
+    """Merge the lab conditions (if asked) under the caller's own settings (which win);
+    also the closed loop's warm-up (0 without the lab conditions)."""
+    pk, mk, dist, warm = {}, {}, list(disturbances), 0.0
+    if realistic:
+        cond = LAB if realistic is True else realistic
+        if not isinstance(cond, LabConditions):
+            raise ScenarioError(f"realistic must be a bool or a LabConditions, got {realistic!r}")
+        pk, mk, lab_dist = cond.draw(seed, vehicle)
+        dist = lab_dist + dist
+        warm = cond.warmup_s
+    pk.update(plant_kwargs or {})
+    mk.update(mocap_kwargs or {})
+    return pk, mk, dist, warm
 
 
 class ScenarioError(ValueError):
@@ -207,10 +309,15 @@ def perturbation_disturbances(seed: int, duration_s: float, *, fan: bool = True,
 def run_scenario(name: str, alpha_rad: float | None = None, controller: str = "adaptive",
                  seed: int = 0, duration_s: float | None = None, *, vehicle=None,
                  noise: bool = True, mission_path=None, world_path=None,
-                 **closed_loop_kwargs) -> ScenarioRun:
+                 plant_kwargs: dict | None = None, mocap_kwargs: dict | None = None,
+                 disturbances=(), realistic=False, **closed_loop_kwargs) -> ScenarioRun:
     """Run one scenario at one fold angle (default: the scenario's first default alpha).
 
     ``mission_path``/``world_path`` override the scenario's files (``morpho sim --mission``).
+    ``plant_kwargs`` (Plant options: model mismatch, battery, C.O.M. offsets...),
+    ``mocap_kwargs`` (Mocap options) and ``disturbances`` are passed through;
+    ``realistic`` (True = :data:`LAB`, or a :class:`LabConditions`) adds the lab
+    conditions drawn for ``seed`` under them.
     Extra keyword arguments go to :func:`morpho_sim.closed_loop.run_closed_loop` (e.g.
     ``faults=FaultSchedule``; a scenario file's own ``faults`` are added to them).
     """
@@ -258,11 +365,16 @@ def run_scenario(name: str, alpha_rad: float | None = None, controller: str = "a
         traj = load_trajectory(mpath, vehicle, alpha)
         extra["mission_source"] = str(mpath)
     duration = traj.duration_s if duration_s is None else float(duration_s)
-    dist = list(closed_loop_kwargs.pop("disturbances", ()))
+    pk, mk, dist, warm = _with_conditions(realistic, seed, vehicle, plant_kwargs, mocap_kwargs,
+                                          disturbances)
+    closed_loop_kwargs.setdefault("warmup_s", warm)
     if sc.disturbances:
         dist += perturbation_disturbances(seed, duration)
+    if realistic:
+        extra["realistic"] = True
     res = run_closed_loop(vehicle, traj, duration, controller=controller, seed=seed,
-                          noise=noise, disturbances=dist, world=world, **closed_loop_kwargs)
+                          noise=noise, disturbances=dist, world=world, plant_kwargs=pk or None,
+                          mocap_kwargs=mk or None, **closed_loop_kwargs)
     return ScenarioRun(name, alpha, controller, seed, res, traj, world, extra)
 
 
@@ -277,8 +389,13 @@ def _world_module_available() -> bool:
 
 def run_mission(mission_path, world_path=None, alpha_rad: float | None = None,
                 controller: str = "adaptive", seed: int = 0, duration_s: float | None = None, *,
-                vehicle=None, noise: bool = True, **closed_loop_kwargs) -> ScenarioRun:
-    """Fly any mission file (optionally with a world for collisions and clearance)."""
+                vehicle=None, noise: bool = True, plant_kwargs: dict | None = None,
+                mocap_kwargs: dict | None = None, disturbances=(), realistic=False,
+                **closed_loop_kwargs) -> ScenarioRun:
+    """Fly any mission file (optionally with a world for collisions and clearance).
+
+    ``plant_kwargs``, ``mocap_kwargs``, ``disturbances`` and ``realistic`` as in
+    :func:`run_scenario`."""
     from pathlib import Path
 
     from morpho_model.vehicle import load_vehicle
@@ -287,6 +404,40 @@ def run_mission(mission_path, world_path=None, alpha_rad: float | None = None,
     world = load_world(world_path) if world_path is not None else None
     traj = load_trajectory(mission_path, vehicle, alpha_rad)
     duration = traj.duration_s if duration_s is None else float(duration_s)
+    pk, mk, dist, warm = _with_conditions(realistic, seed, vehicle, plant_kwargs, mocap_kwargs,
+                                          disturbances)
+    closed_loop_kwargs.setdefault("warmup_s", warm)
     res = run_closed_loop(vehicle, traj, duration, controller=controller, seed=seed,
-                          noise=noise, world=world, **closed_loop_kwargs)
-    return ScenarioRun(Path(mission_path).stem, alpha_rad, controller, seed, res, traj, world)
+                          noise=noise, world=world, plant_kwargs=pk or None,
+                          mocap_kwargs=mk or None, disturbances=dist, **closed_loop_kwargs)
+    return ScenarioRun(Path(mission_path).stem, alpha_rad, controller, seed, res, traj, world,
+                       extra={"realistic": True} if realistic else {})
+
+
+def hover_evaluation(alphas=(0.0, math.pi / 2), controllers=("adaptive", "fixed"),
+                     seeds=(0, 1, 2), duration_s: float = 30.0, *, conditions=True,
+                     vehicle=None) -> dict:
+    """The paper's hover figure (IV-A, the cumulative probability of the X-Y error at 0.1 m)
+    in the lab conditions, over seeds: {(alpha, controller): summary}.
+
+    A summary holds the per-seed ``frac_within_0_1m`` and ``rmse_xy_m`` lists, their
+    ``mean``/``std`` and ``runs`` (the ScenarioRuns). Seeds are paired: the same seed gives
+    both laws the same turbulence, motors and sensor noise, so a law's difference shows
+    against the seed-to-seed spread.
+    """
+    from morpho_model.vehicle import load_vehicle
+
+    vehicle = vehicle if vehicle is not None else load_vehicle()
+    out = {}
+    for a in alphas:
+        for c in controllers:
+            runs = [run_scenario("hover", a, c, s, duration_s, vehicle=vehicle, realistic=conditions)
+                    for s in seeds]
+            frac = [r.result.metrics()["frac_within_0_1m"] for r in runs]
+            rmse = [r.result.metrics()["rmse_xy_m"] for r in runs]
+            out[(float(a), c)] = {
+                "frac_within_0_1m": frac, "rmse_xy_m": rmse,
+                "frac_mean": float(np.mean(frac)), "frac_std": float(np.std(frac, ddof=1)) if len(frac) > 1 else 0.0,
+                "rmse_mean": float(np.mean(rmse)), "rmse_std": float(np.std(rmse, ddof=1)) if len(rmse) > 1 else 0.0,
+                "crashed": any(r.result.crashed for r in runs), "runs": runs}
+    return out

@@ -18,7 +18,10 @@ Mocap
     noise, a fixed latency and dropouts (a two-state burst model: a dropout starts with
     probability ``dropout_prob`` per sample and lasts an exponentially distributed time of
     mean ``dropout_mean_s``). :meth:`Mocap.poll` returns the samples that have *arrived*
-    by time t, each with its measurement stamp.
+    by time t, each with its measurement stamp. ``jitter_s`` > 0 adds to each sample a
+    random extra latency, exponentially distributed with mean ``jitter_s`` (processing and
+    network delays are skewed: mostly small, sometimes long); delivery stays in order (a
+    sample never overtakes an earlier one: its arrival is at least the previous one's).
 
     Injected faults (``faults``: a :class:`morpho_sim.faults.FaultInjector`): a dropout
     loses the samples; a freeze sends the last sample's pose again, bit-identical, with
@@ -132,13 +135,17 @@ class Mocap:
     def __init__(self, rate_hz: float = 120.0, *, pos_noise_m: float = 0.0005,
                  att_noise_rad: float = math.radians(0.1), latency_s: float = 0.01,
                  dropout_prob: float = 0.005, dropout_mean_s: float = 0.05,
-                 noise: bool = True, seed: int = 0, faults=None):
+                 noise: bool = True, seed: int = 0, faults=None, jitter_s: float = 0.0):
         self.rate_hz = float(rate_hz)
         if not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
             raise ValueError(f"Mocap.rate_hz must be > 0, got {rate_hz!r}")
         self.pos_noise = _nonneg("pos_noise_m", pos_noise_m)
         self.att_noise = _nonneg("att_noise_rad", att_noise_rad)
         self.latency = _nonneg("latency_s", latency_s)
+        self.jitter = _nonneg("jitter_s", jitter_s)
+        # its own stream, so a jitter leaves the noise and dropouts of a seed unchanged
+        self._jitter_rng = np.random.default_rng([seed, 7919])
+        self._last_arrival = -math.inf
         self.dropout_prob = _nonneg("dropout_prob", dropout_prob)
         if self.dropout_prob > 1.0:
             raise ValueError(f"dropout_prob must be in [0, 1], got {dropout_prob!r}")
@@ -159,6 +166,7 @@ class Mocap:
         self._next_t = float(t0)
         self._dropout_until = -math.inf
         self._last_sample = None
+        self._last_arrival = -math.inf
 
     def due(self, t: float) -> bool:
         """True when a measurement should be taken at time ``t`` (its own clock)."""
@@ -171,6 +179,8 @@ class Mocap:
             self._next_t = t + 1.0 / self.rate_hz
         self.n_sampled += 1
         latency = self.latency
+        if self.jitter > 0.0:
+            latency += self._jitter_rng.exponential(self.jitter)
         if self.faults is not None:
             st = self.faults.state(t)
             if not st.nominal:
@@ -184,7 +194,8 @@ class Mocap:
                         self.n_dropped += 1
                     else:
                         self.n_frozen += 1
-                        self._queue.append(MocapSample(t, t + latency, last.pos_ned, last.quat_xyzw))
+                        self._queue.append(MocapSample(t, self._arrival(t + latency), last.pos_ned,
+                                                       last.quat_xyzw))
                     return
         if t < self._dropout_until:
             self.n_dropped += 1
@@ -199,9 +210,16 @@ class Mocap:
             n = self._rng.normal(0.0, 1.0, 6)
             pos = pos + self.pos_noise * n[:3]
             R = small_rotation(self.att_noise * n[3:]) @ R
-        sample = MocapSample(t, t + latency, pos, R_to_quat_xyzw(R))
+        sample = MocapSample(t, self._arrival(t + latency), pos, R_to_quat_xyzw(R))
         self._last_sample = sample
         self._queue.append(sample)
+
+    def _arrival(self, t_arrive: float) -> float:
+        """In-order delivery: not before the previous sample's arrival."""
+        if t_arrive < self._last_arrival:
+            t_arrive = self._last_arrival
+        self._last_arrival = t_arrive
+        return t_arrive
 
     def poll(self, t: float) -> list:
         """Samples that have arrived by ``t`` (oldest first)."""

@@ -63,10 +63,14 @@ limits:
 gains:
   position_xy: {kp: 4.0, ki: 0.6, kv: 3.0}      # 1/s^2, 1/s^3, 1/s (acceleration per metre ...)
   position_z: {kp: 6.0, ki: 1.5, kv: 4.0}
-  attitude_roll_pitch: {kp: 2.2, ki: 0.3, kd: 0.30}   # N m / rad, N m / (rad s), N m s / rad at alpha = 0
-  attitude_yaw: {kp: 0.8, ki: 0.1, kd: 0.25}
-  integral_limit_position_m_s: 0.5
-  integral_limit_attitude_rad_s: 0.3
+  # Attitude ki and the integral limits are sized to trim a 2 cm C.O.M. offset of one arm and a
+  # 30 % loss of one motor (docs/paper-notes.md item 18): trim torque ki * limit =
+  # 0.6 N m roll/pitch, 0.18 N m yaw (the 30 % loss needs 0.345 / 0.104 N m, a 2 cm lower-arm
+  # offset 0.178 N m); kp/ki = 2.2 s roll/pitch, 2.7 s yaw (were 7.3 s, 8 s).
+  attitude_roll_pitch: {kp: 2.2, ki: 1.0, kd: 0.30}   # N m / rad, N m / (rad s), N m s / rad at alpha = 0
+  attitude_yaw: {kp: 0.8, ki: 0.3, kd: 0.25}
+  integral_limit_position_m_s: 0.5       # kept: 1.0 (the 30 % loss needs 1.05 m/s^2 in z) winds up on take-off
+  integral_limit_attitude_rad_s: 0.6
 
 paper_gains:                      # appendix table, [P, I, D]
   xy: [1.4, 1.4, 0.2]

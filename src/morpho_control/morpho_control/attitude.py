@@ -34,8 +34,10 @@ Corrections of the printed equations (see docs/simulation.md):
 * eq. (24): T = f_des . z_b is negative in FRD (thrust acts along -z_b); we use
   T = f_des . (-z_b), clamped at 0.
 
-Anti-windup: the integral is clamped per axis to +/- ``integral_limit_rad_s`` and frozen
-while the commanded thrust is below 30 % of the weight (on the ground / free fall).
+Anti-windup (:func:`integrate_attitude_error`): the integral is clamped per axis to
++/- ``integral_limit_rad_s``, integrates large errors less (down to ``INTEGRAL_MIN_FACTOR``
+beyond ``INTEGRAL_ERROR_FULL_RAD``) and is frozen while the commanded thrust is below 30 %
+of the weight (on the ground / free fall).
 Inputs must be finite (ValueError otherwise); outputs are then always finite.
 """
 from __future__ import annotations
@@ -52,7 +54,8 @@ from morpho_model.geometry import (adaptation_factors, effectiveness_matrix,
 from .frames import cross3, fc_to_body_rotation
 
 __all__ = ["CONTROLLERS", "AttitudeGains", "AttitudeOutput", "AttitudeController",
-           "attitude_error", "collective_thrust", "allocate_thrusts"]
+           "attitude_error", "integrate_attitude_error", "collective_thrust",
+           "allocate_thrusts", "INTEGRAL_ERROR_FULL_RAD", "INTEGRAL_MIN_FACTOR"]
 
 CONTROLLERS = ("adaptive", "fixed", "allocation")
 
@@ -100,6 +103,26 @@ def attitude_error(R: np.ndarray, R_des: np.ndarray) -> np.ndarray:
     """
     E = (R_des.T @ R).tolist()
     return 0.5 * np.array([E[2][1] - E[1][2], E[0][2] - E[2][0], E[1][0] - E[0][1]])
+
+
+#: Anti-windup by error size (PX4's rate-controller i-factor, here on the attitude error):
+#: an axis integrates its error weighted by max(INTEGRAL_MIN_FACTOR, 1 - (e_R / FULL)^2),
+#: so a trim (a small steady error) is integrated fully and a 10 deg step at 20 %: the
+#: integral does not wind up during a manoeuvre and overshoot after it. The floor keeps a
+#: large *persistent* error (a 30 % motor loss leans the vehicle 0.2 rad off R_des while
+#: the position integral is clamped) integrated: without it the P term would hold the trim
+#: with that error for ever (measured: 0.34 m steady position error).
+INTEGRAL_ERROR_FULL_RAD = 0.1
+INTEGRAL_MIN_FACTOR = 0.2
+
+
+def integrate_attitude_error(e_int: np.ndarray, e_R: np.ndarray, dt: float,
+                             limit_rad_s: float) -> np.ndarray:
+    """int e_R dt -- eq. (20), with anti-windup: each axis integrates e_R weighted by
+    max(INTEGRAL_MIN_FACTOR, 1 - (e_R / INTEGRAL_ERROR_FULL_RAD)^2) and is clamped to
+    +/- ``limit_rad_s``."""
+    f = np.maximum(INTEGRAL_MIN_FACTOR, 1.0 - (e_R / INTEGRAL_ERROR_FULL_RAD) ** 2)
+    return np.minimum(np.maximum(e_int + f * e_R * dt, -limit_rad_s), limit_rad_s)
 
 
 def collective_thrust(f_des_ned: np.ndarray, R: np.ndarray) -> float:
@@ -200,9 +223,7 @@ class AttitudeController:
 
         g = self.gains
         if T > 0.3 * self.vehicle.weight_n:              # integrate only when flying
-            lim = g.integral_limit_rad_s
-            self.e_int = np.minimum(np.maximum(self.e_int + e_R * dt, -lim), lim)
-            # eq. (20) with anti-windup
+            self.e_int = integrate_attitude_error(self.e_int, e_R, dt, g.integral_limit_rad_s)
         tau_p = -g.kp * e_R - g.kd * omega - g.ki * self.e_int   # eq. (23), e_W = -omega (21)
 
         thrusts = None

@@ -121,17 +121,46 @@ def test_yaw_error_takes_the_short_way():
 
 
 def test_integral_anti_windup():
+    from morpho_control.attitude import INTEGRAL_ERROR_FULL_RAD, INTEGRAL_MIN_FACTOR
+
     ac = AttitudeController(V)
-    for _ in range(5000):
-        out = ac.update(0.004, rot(0, 0.5), np.zeros(3), 0.0, I3, HOVER_F)
+    e = 0.5 * INTEGRAL_ERROR_FULL_RAD                  # a trim-sized error: integrated at 75 %
+    out = ac.update(0.004, rot(0, e), np.zeros(3), 0.0, I3, HOVER_F)
+    f = 1.0 - (out.e_R[0] / INTEGRAL_ERROR_FULL_RAD) ** 2     # e_R = sin(e) ~ e: f ~ 0.75
+    assert ac.e_int[0] == pytest.approx(f * out.e_R[0] * 0.004, rel=1e-9) and 0.74 < f < 0.76
     lim = ac.gains.integral_limit_rad_s
+    for _ in range(int(2 * lim / (0.75 * e * 0.004))):   # twice the time to reach the clamp
+        ac.update(0.004, rot(0, e), np.zeros(3), 0.0, I3, HOVER_F)
     assert ac.e_int[0] == pytest.approx(lim)
+    big = AttitudeController(V)                        # a manoeuvre-sized error: the floor only
+    out = big.update(0.004, rot(0, 0.5), np.zeros(3), 0.0, I3, HOVER_F)
+    assert big.e_int[0] == pytest.approx(INTEGRAL_MIN_FACTOR * out.e_R[0] * 0.004, rel=1e-9)
     ac2 = AttitudeController(V)                        # not integrating on the ground
     for _ in range(100):
-        ac2.update(0.004, rot(0, 0.5), np.zeros(3), 0.0, I3, 0.1 * HOVER_F)
+        ac2.update(0.004, rot(0, 0.05), np.zeros(3), 0.0, I3, 0.1 * HOVER_F)
     assert np.all(ac2.e_int == 0)
     ac.reset()
     assert np.all(ac.e_int == 0)
+
+
+def test_integral_limit_trims_a_2cm_com_offset_and_a_30pc_motor_loss():
+    """The trim torque the integral can hold (ki x limit) covers, with a 2x margin, the
+    first-order size of issue 14's worst cases: a 2 cm lower-arm C.O.M. offset moves the
+    C.O.M. 0.65 x 2 cm (upper-arm mass fraction 0.35), i.e. weight x 13 mm = 0.23 N m at most
+    on one axis; a rotor at 70 % loses 0.3 x the hover thrust (weight / 4 / cos 25 deg) at
+    the lever l sin 45 deg (roll and pitch) and its reaction moment K_m x that (yaw). The
+    exact trims (model, with the other rotors' response: 0.345 / 0.104 N m for the loss)
+    are checked in the closed loop (test_closed_loop.py, test_a_30pc_motor_loss_is_trimmed)."""
+    from morpho_control.attitude import AttitudeGains
+
+    g = AttitudeGains.from_vehicle(V)
+    held = g.ki * g.integral_limit_rad_s
+    com = V.weight_n * 0.65 * 0.02
+    t_hover = V.weight_n / 4 / math.cos(V.geometry.motor_tilt_rad)
+    loss_rp = 0.3 * t_hover * V.geometry.arm_length_m * math.sin(math.pi / 4)
+    loss_yaw = 0.3 * t_hover * V.rotors.moment_coefficient_m
+    assert held[0] >= 2.0 * max(com, loss_rp) and held[1] >= 2.0 * max(com, loss_rp)
+    assert held[2] >= 2.0 * loss_yaw
 
 
 finite = st.floats(-1e3, 1e3, allow_nan=False)

@@ -19,13 +19,55 @@ def test_scales_are_quad_x_with_the_vehicle_spins():
     assert M.thrust_scale == pytest.approx(np.ones(4))
 
 
-@pytest.mark.parametrize("tau", [[0, 0, 0], [0.3, 0, 0], [0, -0.4, 0], [0, 0, 0.05], [0.2, -0.1, 0.03]])
-def test_normalize_is_the_inverse_of_mix_at_alpha0(tau):
-    c = M.normalize(V.weight_n, tau)
-    assert not M.last_saturated or True
-    w = effectiveness_matrix(0.0, V) @ M.mix(c)
-    assert not M.last_saturated
-    assert w == pytest.approx([V.weight_n, *tau], abs=1e-9)
+def check_mixer_reproduces_wrench(mixer, wrench) -> list[str]:
+    """Problems with PX4's mix of normalize(T, tau) for a wrench the rotors can give.
+
+    Known answer: the rotor thrusts u that give [T, tau] at alpha = 0 solve B(0) u = wrench
+    (the model's effectiveness matrix, independent of the mixer's own tables); when they
+    lie inside [thrust_min_n, thrust_max_n] PX4 must not saturate and must produce them.
+    """
+    B0 = effectiveness_matrix(0.0, V)
+    u_known = np.linalg.solve(B0, wrench)
+    r = V.rotors
+    if not np.all((u_known > r.thrust_min_n) & (u_known < r.thrust_max_n)):
+        return [f"test input {wrench} is not feasible (rotor thrusts {u_known})"]
+    u = mixer.mix(mixer.normalize(wrench[0], wrench[1:]))
+    problems = []
+    if mixer.last_saturated:
+        problems.append(f"feasible wrench {wrench} saturated")
+    if not np.allclose(u, u_known, atol=1e-9):
+        problems.append(f"rotor thrusts {u} != B(0)^-1 wrench {u_known}")
+    if not np.allclose(B0 @ u, wrench, atol=1e-9):
+        problems.append(f"B(0) u = {B0 @ u} != wrench {wrench}")
+    return problems
+
+
+#: feasible wrenches [T, tau_x, tau_y, tau_z] around hover (rotor thrusts 2.5..7.5 N)
+FEASIBLE = [[V.weight_n, 0, 0, 0], [V.weight_n, 0.3, 0, 0], [V.weight_n, 0, -0.4, 0],
+            [V.weight_n, 0, 0, 0.05], [V.weight_n, 0.2, -0.1, 0.03], [0.6 * V.weight_n, -0.1, 0.1, -0.04]]
+
+
+@pytest.mark.parametrize("wrench", FEASIBLE)
+def test_normalize_is_the_inverse_of_mix_at_alpha0(wrench):
+    assert check_mixer_reproduces_wrench(M, np.array(wrench, dtype=float)) == []
+
+
+def test_an_infeasible_wrench_saturates():
+    """Known answer: at hover the roll torque is limited by one pair of rotors reaching
+    thrust_max_n (the other at thrust_min_n); twice that torque cannot be given, a little
+    less than half of it can."""
+    B0 = effectiveness_matrix(0.0, V)
+    r = V.rotors
+    # roll torque per newton of differential: B0's roll row; max = hover pair at the limits
+    roll_row = B0[1]
+    u_max = np.where(roll_row > 0, r.thrust_max_n, r.thrust_min_n)
+    tau_roll_max = float(roll_row @ u_max)
+    for factor, saturates in ((2.0, True), (0.4, False)):
+        M.mix(M.normalize(V.weight_n, [factor * tau_roll_max, 0.0, 0.0]))
+        assert M.last_saturated is saturates, (factor, tau_roll_max)
+    # and the saturated output never exceeds the rotors' range
+    u = M.mix(M.normalize(V.weight_n, [2.0 * tau_roll_max, 0.0, 0.0]))
+    assert np.all(u <= r.thrust_max_n + 1e-9) and np.all(u >= r.thrust_min_n - 1e-9)
 
 
 def test_hover_throttle():

@@ -180,7 +180,10 @@ class MissionSupervisor:
         p = self.p
         dt = max(0.0, now - self._t_last)
         self._t_last = now
-        fresh = self.odometry_fresh(now)
+        # after a stall of this node (its clock jumped) the odometry queued meanwhile has not
+        # been read yet: judge its age at the next tick, not now
+        stalled = dt > self.clock.max_step_s
+        fresh = self.odometry_fresh(now) or (stalled and self.odom is not None)
         if self.state in (RUNNING, RESUMING, RETURNING, FROZEN) and self._fold_check(now):
             obs = self.fold_obs[1]
             self._hold = self._at_rest(self._hold_or_current(now) if self.state != RUNNING

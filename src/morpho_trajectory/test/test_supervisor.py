@@ -108,3 +108,13 @@ def test_a_following_fold_never_faults():
 def test_min_jerk_ends():
     assert min_jerk(0.0) == (0.0, 0.0, 0.0) and min_jerk(1.0)[0] == 1.0
     assert min_jerk(0.5)[1] == pytest.approx(1.875)
+
+
+def test_a_stall_of_the_node_itself_is_no_odometry_outage():
+    sup = make()
+    c, t = fly(sup, 0.0, 1.0)
+    t += 1.5                                   # the node was starved for 1.5 s: its clock jumps
+    c = sup.step(t)
+    assert sup.state == RUNNING
+    c, t = fly(sup, t, t + 0.5)                # the queued odometry arrives: still running
+    assert sup.state == RUNNING

@@ -102,7 +102,12 @@ PYTHON_KEYS = {
     "rosbags": "python3-rosbags-pip",
     "mcap_ros2": "mcap-ros2-support",
     "mcap": "mcap-ros2-support",
+    "tqdm": "python3-tqdm",
 }
+#: imported only by an optional path (``morpho sim campaign --scheduler``: Dask) and with no
+#: rosdep key (ros/rosdistro rosdep/python.yaml at 8468e88 has none): pinned in
+#: requirements.lock, installed with pip on a ROS install (docs/campaign.md)
+PIP_ONLY = {"dask", "distributed"}
 #: ROS packages released for Jazzy (jazzy/distribution.yaml) that have no wheel in this
 #: virtualenv's ament index; their key is the package name, like every ROS package's.
 ROS_PACKAGES_NOT_IN_VENV = {"tf2_msgs", "mocap4r2_msgs"}
@@ -122,6 +127,8 @@ def rosdep_key(module: str, known_ros: set):
         return None
     if module in known_ros:
         return module
+    if module in PIP_ONLY:
+        return None
     return PYTHON_KEYS[module]
 
 

@@ -21,10 +21,16 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-pymavlink-pip</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <!-- `morpho sim campaign - -scheduler` runs on Dask distributed (Python modules distributed
+       and dask). rosdistro has no rosdep key for either (rosdep/python.yaml at 8468e88,
+       2026-08-22: no python3-dask, python3-distributed or -pip key), so they are not
+       declared here; they come from requirements.lock (pip). Without them the campaign
+       still runs on local cores. -->
 
   <test_depend>python3-pytest</test_depend>
-  <test_depend>python3-scipy</test_depend>
   <test_depend>morpho_mavlink_bridge</test_depend>
   <test_depend>nav_msgs</test_depend>
   <test_depend>sensor_msgs</test_depend>

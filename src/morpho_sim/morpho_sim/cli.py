@@ -21,10 +21,12 @@ EPILOG = """scenarios (paper section IV):
   diamond       diamond with stops at the corners             default alphas 0, 1, pi/2
   morph         fold 0 -> pi/2 -> 0 hovering and moving       its own fold schedule
   gap           the narrow-gap course (planned mission)       its own fold schedule
+  campaign      N randomized flights with model mismatch      morpho sim campaign --help
 
 Without --alpha a fixed-alpha scenario runs at each of its default alphas.
 examples:
   morpho sim hover --alpha 1.5708 --json
+  morpho sim hover --realistic --seed 1        the paper's lab conditions (docs/simulation.md)
   morpho sim figure8 --controller fixed --plots out/
   morpho sim --mission config/missions/fold_unfold.yaml --log run.csv
   morpho sim --mission my_gap.yaml --world config/worlds/gap_course.yaml --json
@@ -58,6 +60,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, metavar="S",
                    help="simulated seconds (default: the mission's duration)")
     p.add_argument("--no-noise", action="store_true", help="ideal sensors (no noise, no dropouts)")
+    p.add_argument("--realistic", action="store_true",
+                   help="fly in the paper's lab conditions (scenarios.LAB: Dryden room turbulence, "
+                        "mocap latency jitter, motor spread drawn per seed, battery sag, rotor "
+                        "gyroscopic terms, folded-propeller wake); default: the ideal vehicle")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON")
     p.add_argument("--plots", metavar="DIR", help="write the scenario's figure (sim_<name>.png) into DIR")
     p.add_argument("--fault", action="append", default=[], metavar="SPEC",
@@ -97,6 +103,10 @@ def _fmt(m: dict) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] == "campaign":          # its own parser: N randomized flights
+        from .campaign import main as campaign_main
+
+        return campaign_main(argv[1:])
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
@@ -125,6 +135,8 @@ def main(argv: list[str] | None = None) -> int:
     noise = not args.no_noise
     runs = []
     fkw = {"faults": faults} if faults else {}
+    if args.realistic:
+        fkw["realistic"] = True
     try:
         if args.mission is not None:
             runs.append(run_mission(args.mission, args.world, args.alpha, args.controller,

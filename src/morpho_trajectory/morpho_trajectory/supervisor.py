@@ -11,8 +11,9 @@ States (:data:`STATES`):
   wall than the footprint allows (``clearance``) is not flown: ``landing``;
 * ``resuming``: the trajectory's clock rate ramps 0 -> 1 over ``resume_s`` (time scaling: the
   same path, its velocity times the rate), then ``running``;
-* ``fold_fault``: the observed fold angle has disagreed with the command by more than
-  ``fold_fault_threshold_rad`` for ``fold_fault_time_s``: no further folding (the fold
+* ``fold_fault``: the observed fold angle has disagreed with the command (as the servo can
+  follow it: moved towards the command at most at ``fold_rate_rad_s``, from the first
+  observation) by more than ``fold_fault_threshold_rad`` for ``fold_fault_time_s``: no further folding (the fold
   setpoint stays at the observed angle), hold the point reached for ``fold_hold_s``, then
   ``landing``;
 * ``landing``: straight down from where the vehicle is at ``land_speed_mps`` to below the
@@ -49,6 +50,7 @@ class SupervisorParams:
     fold_fault_time_s: float = 0.5
     fold_hold_s: float = 2.0
     fold_timeout_s: float = 0.5         # an observation older than this is not compared
+    fold_rate_rad_s: float = math.inf   # the servo's fastest fold (the node: the vehicle's)
 
 
 _D = SupervisorParams()
@@ -117,6 +119,7 @@ class MissionSupervisor:
         self.fold_obs: tuple[float, float] | None = None
         self._fold_bad_since: float | None = None
         self.alpha_cmd: float | None = None
+        self.alpha_ref: float | None = None   # the command as the servo can follow it
         self._since = now                  # the current state began
         self._t_last = now
         self._hold: Command | None = None   # frozen / fold-fault point
@@ -135,6 +138,8 @@ class MissionSupervisor:
     def on_fold_observed(self, t: float, alpha_rad: float) -> None:
         if math.isfinite(alpha_rad):
             self.fold_obs = (float(t), float(alpha_rad))
+            if self.alpha_ref is None:
+                self.alpha_ref = float(alpha_rad)
 
     def odometry_fresh(self, now: float) -> bool:
         return self.odom is not None and now - self.odom[0] <= self.p.odometry_timeout_s
@@ -165,10 +170,10 @@ class MissionSupervisor:
 
     def _fold_check(self, now: float) -> bool:
         """True when the observed fold has disagreed with the command for too long."""
-        if self.fold_obs is None or self.alpha_cmd is None or now - self.fold_obs[0] > self.p.fold_timeout_s:
+        if self.fold_obs is None or self.alpha_ref is None or now - self.fold_obs[0] > self.p.fold_timeout_s:
             self._fold_bad_since = None
             return False
-        if abs(self.fold_obs[1] - self.alpha_cmd) <= self.p.fold_fault_threshold_rad:
+        if abs(self.fold_obs[1] - self.alpha_ref) <= self.p.fold_fault_threshold_rad:
             self._fold_bad_since = None
             return False
         if self._fold_bad_since is None:
@@ -180,6 +185,9 @@ class MissionSupervisor:
         p = self.p
         dt = max(0.0, now - self._t_last)
         self._t_last = now
+        if self.alpha_ref is not None and self.alpha_cmd is not None:
+            step = self.p.fold_rate_rad_s * dt
+            self.alpha_ref += min(max(self.alpha_cmd - self.alpha_ref, -step), step)
         # after a stall of this node (its clock jumped) the odometry queued meanwhile has not
         # been read yet: judge its age at the next tick, not now
         stalled = dt > self.clock.max_step_s
@@ -188,7 +196,7 @@ class MissionSupervisor:
             obs = self.fold_obs[1]
             self._hold = self._at_rest(self._hold_or_current(now) if self.state != RUNNING
                                        else self._sample(self.clock.t), alpha=obs)
-            self._enter(FOLD_FAULT, now, f"fold observed at {obs:.3f} rad, commanded {self.alpha_cmd:.3f} rad, for "
+            self._enter(FOLD_FAULT, now, f"fold observed at {obs:.3f} rad, commanded {self.alpha_ref:.3f} rad, for "
                                          f"{p.fold_fault_time_s:.2f} s: no further folding, holding, then landing")
         if self.state in (RUNNING, RESUMING, RETURNING) and not fresh:
             if self.state != RETURNING:

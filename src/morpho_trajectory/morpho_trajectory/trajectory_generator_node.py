@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 import sys
+from dataclasses import replace
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -70,7 +71,7 @@ class TrajectoryGeneratorNode(Node):
         self.max_clock_step_s = declare(self, "max_clock_step_s", 0.1, "a clock advance between two ticks beyond "
                                         "this counts as one period: after a stall the trajectory is flown late, "
                                         "never skipped [s]", lo=0.002, hi=5.0)
-        self.sup_params = supervisor_params(declare_specs(self, SUPERVISOR_SPECS))
+        self.sup_params_values = declare_specs(self, SUPERVISOR_SPECS)
         if self.max_clock_step_s < 1.0 / rate:
             raise ParameterError(self.get_name(), "max_clock_step_s", self.max_clock_step_s,
                                  f"must be at least one period (1 / rate_hz = {1.0 / rate:.4f} s)")
@@ -78,6 +79,8 @@ class TrajectoryGeneratorNode(Node):
             self.vehicle = load_vehicle(vehicle_file or None)
         except ConfigError as exc:
             raise ParameterError(self.get_name(), "vehicle_file", vehicle_file, str(exc)) from None
+        self.sup_params = replace(supervisor_params(self.sup_params_values),
+                                  fold_rate_rad_s=float(self.vehicle.fold.max_rate_rad_s))
         if not mission_file and not world_file:
             raise ParameterError(self.get_name(), "mission_file", mission_file,
                                  "set mission_file, world_file, or both (fly the mission, checked against the world)")

@@ -118,3 +118,19 @@ def test_a_stall_of_the_node_itself_is_no_odometry_outage():
     assert sup.state == RUNNING
     c, t = fly(sup, t, t + 0.5)                # the queued odometry arrives: still running
     assert sup.state == RUNNING
+
+
+def test_a_fold_the_servo_is_still_following_is_no_fault():
+    # the command jumps to 1.5 rad (the mission's first fold, streamed before the start): the
+    # servo needs 1.5 / rate s to get there, the monitor allows it that long
+    rate = 0.6
+    sup = make(fold_rate_rad_s=rate)
+    sup.table = type("Jump", (), {"at": lambda self, t: Setpoint(np.zeros(3), np.zeros(3), np.zeros(3), 0.0, 0.0,
+                                                                  1.5, 0.0)})()
+    c, t = fly(sup, 0.0, 4.0, fold=lambda t: min(1.5, rate * t))
+    assert sup.state == RUNNING
+    sup2 = make(fold_rate_rad_s=rate)
+    sup2.table = sup.table
+    c, t = fly(sup2, 0.0, 2.0, fold=lambda t: 0.0)               # the same command, a jammed servo
+    assert sup2.state == FOLD_FAULT
+    assert 0.2 / rate + 0.5 - 0.05 < sup2._since < 0.2 / rate + 0.5 + 0.1

@@ -4,7 +4,7 @@
     vehicle_file: ""
     mission_file: ""               # set exactly one of mission_file and world_file
     world_file: ""
-    margin_m: 0.03
+    margin_m: 0.06
     alpha_rad: -1.0                # -1 = the mission's own fold angle
     rate_hz: 50.0                  # setpoint rate (the position loop holds them to second order)
     auto_start: true               # start once PX4 reports armed + OFFBOARD

@@ -6,7 +6,7 @@
     vehicle_file: ""               # '' = the shipped MorphoCopter 4-2
     world_file: ""                 # walls and bounds on /morpho/viz/world
     mission_file: ""               # its trajectory on /morpho/viz/path ('' with a world: the plan of it)
-    margin_m: 0.03                 # planner margin when the path is planned from world_file
+    margin_m: 0.06                 # planner margin when the path is planned from world_file
     rate_hz: 10.0                  # /morpho/viz/vehicle, from the newest odometry and fold state
     trail_rate_hz: 1.0             # /morpho/viz/trail
     trail_step_m: 0.02             # a trail point every 2 cm flown

@@ -441,7 +441,7 @@ TRAJECTORY_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("vehicle_file", "", "vehicle YAML ('' = the shipped MorphoCopter 4-2)"),
     ParamSpec("mission_file", "", "mission YAML to fly (or set world_file)"),
     ParamSpec("world_file", "", "world YAML: plan through it (without mission_file)"),
-    ParamSpec("margin_m", 0.03, "planner safety margin around the real footprint [m]", 0.0, 1.0),
+    ParamSpec("margin_m", 0.06, "planner safety margin around the real footprint [m]", 0.0, 1.0),
     ParamSpec("alpha_rad", -1.0, "mission-level fold angle override (-1 = use the file's)", -1.0,
               math.pi / 2 + 1e-4),
     ParamSpec("rate_hz", 50.0, "setpoint rate [Hz]", 10.0, 1000.0),
@@ -1435,6 +1435,7 @@ def infer_trajectory_start(model: TrajectoryModel, messages: dict[str, list[Reco
     # the status reports the clock's time at the node's last tick before it: t0 is the start
     # or up to one period after it (1 ms resolution)
     lo_b, hi_b = max(t0 - period - 0.002, first - 2.0 * period), min(t0 + 0.002, first)
+    lo_b = min(lo_b, hi_b - period)      # a first setpoint up to 50 ms late: still a range to scan
     grid = np.linspace(lo_b, hi_b, max(3, int(round((hi_b - lo_b) / 0.001)) + 1))
     step = grid[1] - grid[0]
     for _, i, p in sorted(cands, key=lambda c: c[:2])[:3]:

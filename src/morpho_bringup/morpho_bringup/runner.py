@@ -263,7 +263,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="upper bound on simulated seconds per wall second (sim only); the simulator runs in "
                          "lockstep with the stack, so a machine that cannot keep up flies slower, never worse")
     ap.add_argument("--seed", type=int, default=0, help="simulator noise seed")
-    ap.add_argument("--margin", type=float, default=0.03, help="planner clearance margin [m]")
+    ap.add_argument("--margin", type=float, default=0.06, help="planner clearance margin [m] (default 0.06: the wind and model mismatch of the robustness campaign eat 30 mm; docs/campaign.md)")
     ap.add_argument("--timeout", type=float, default=None, help="wall-clock limit [s] (default from the mission)")
     ap.add_argument("--max-error", type=float, default=0.25,
                     help="largest position tracking error [m] a successful run may have")

@@ -23,7 +23,7 @@ VISUALIZER_SPECS = (
               "the path is planned through it, as the trajectory generator plans it ('' = no world)"),
     ParamSpec("mission_file", "", "mission YAML whose trajectory is drawn on /morpho/viz/path ('' = none, "
               "or the plan of world_file)"),
-    ParamSpec("margin_m", 0.03, "planner safety margin when the path is planned from world_file [m]", 0.0, 1.0),
+    ParamSpec("margin_m", 0.06, "planner safety margin when the path is planned from world_file [m]", 0.0, 1.0),
     ParamSpec("rate_hz", 10.0, "rate of /morpho/viz/vehicle, from the newest odometry and fold state [Hz]",
               1.0, 60.0),
     ParamSpec("trail_rate_hz", 1.0, "rate of /morpho/viz/trail [Hz]", 0.1, 10.0),

@@ -53,9 +53,13 @@ __all__ = ["Course", "COURSES", "FlightSpec", "CampaignConfig", "fly_one", "fly"
 HOVER_FRAC_WITHIN_0_1M = 0.82
 #: The paper's perturbation test (IV-B): "mostly" (a majority of samples) within 0.2 m.
 PERTURBATION_FRAC_WITHIN_0_2M = 0.5
-#: The margin config/missions/gap_course.yaml was planned with (`morpho plan --margin 0.03`):
+#: The margin config/missions/gap_course.yaml was planned with (`morpho plan --margin 0.06`):
 #: a flight that keeps its planned clearance has a normalised margin of 1.
-GAP_PLANNED_MARGIN_M = 0.03
+GAP_PLANNED_MARGIN_M = 0.06
+#: Each flight first hovers this long at its start point, as the take-off and the hover
+#: before the mission give a real flight (and `morpho run`): the integrators have trimmed the
+#: drawn mismatch before the measured part begins.
+WARMUP_S = 5.0
 
 
 @dataclass(frozen=True)
@@ -164,6 +168,8 @@ def fly(spec: FlightSpec):
     kw = mm.to_kwargs()
     alpha = float(sc.alphas[spec.seed % len(sc.alphas)]) if sc.alphas else None
     extra = {"world_path": spec.world_path} if spec.world_path is not None else {}
+    if not spec.realistic:        # the lab conditions bring their own (10 s)
+        extra["warmup_s"] = WARMUP_S
     out = {"course": spec.course, "seed": int(spec.seed), "alpha_rad": alpha,
            "controller": spec.controller, "realistic": bool(spec.realistic),
            "duration_arg_s": spec.duration_s,

@@ -153,7 +153,19 @@ class ClosedLoopResult:
         """The issue's metrics (plus a few more), plain floats/bools for JSON."""
         e = self.errors_m()
         if len(e) == 0:
-            raise ValueError("empty run")
+            if not self.crashed:
+                raise ValueError("empty run")
+            # it crashed before anything was logged (in the warm-up): no tracking figures
+            nan = float("nan")
+            out = {"controller": self.controller, "duration_s": 0.0, "rmse_xy_m": nan, "rmse_z_m": nan,
+                   "max_err_m": nan, "frac_within_0_1m": 0.0, "motor_saturation_frac": float(self.saturation_frac),
+                   "crashed": True, "crash_time_s": float(self.crash_time_s), "crash_reason": self.crash_reason,
+                   "alpha_min_flown_rad": nan, "alpha_max_flown_rad": nan, "max_tilt_deg": nan,
+                   "mocap_dropped_frac": float(self.mocap_dropped_frac),
+                   "ground_impact_speed_mps": float(self.ground_impact_speed_mps)}
+            if self.world:
+                out["min_clearance_m"] = -0.0
+            return out
         exy = np.hypot(e[:, 0], e[:, 1])
         out = {
             "controller": self.controller,

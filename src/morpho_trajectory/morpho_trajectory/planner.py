@@ -1,7 +1,7 @@
 """Automatic narrow-gap planning for the MorphoCopter (beyond the paper, whose authors set the
 waypoints by hand and leave planning as future work).
 
-``plan(world, vehicle, margin_m=0.03)`` returns a :class:`~morpho_trajectory.mission.Mission`
+``plan(world, vehicle, margin_m=0.06)`` returns a :class:`~morpho_trajectory.mission.Mission`
 (waypoints with times, yaw and alpha) whose sampled trajectory keeps the real footprint
 (rotor discs and arms, yaw- and alpha-dependent, :mod:`morpho_trajectory.clearance`) at
 least ``margin_m`` from every obstacle. The steps:
@@ -58,7 +58,7 @@ from .mission import Mission, Waypoint, mission_from_dict, mission_to_dict
 from .trajectory import Trajectory, solve_mission
 from .world import World
 
-DEFAULT_MARGIN_M = 0.03
+DEFAULT_MARGIN_M = 0.06
 
 
 @dataclass(frozen=True)

@@ -61,7 +61,7 @@ class TrajectoryGeneratorNode(Node):
         mission_file = declare(self, "mission_file", "", "mission YAML to fly (or set world_file)")
         world_file = declare(self, "world_file", "", "world YAML: plan through it (without mission_file), "
                              "and refuse any trajectory whose footprint comes closer than margin_m to its walls")
-        margin = declare(self, "margin_m", 0.03, "planner safety margin around the real footprint [m]", lo=0.0, hi=1.0)
+        margin = declare(self, "margin_m", 0.06, "planner safety margin around the real footprint [m]", lo=0.0, hi=1.0)
         alpha = declare(self, "alpha_rad", -1.0, "mission-level fold angle override (-1 = use the file's)", lo=-1.0, hi=math.pi / 2 + 1e-4)
         rate = declare(self, "rate_hz", 50.0, "setpoint rate [Hz] (the position loop holds each setpoint to "
                        "second order until the next)", lo=10.0, hi=1000.0)

@@ -118,7 +118,10 @@ def test_plan_no_path_exits_2(tmp_path, capsys):
                  "  - {name: b, min: [1.4, 0.06, -3], max: [1.6, 1.5, 0]}\n")
     assert plan_main([str(w), "-o", str(tmp_path / "m.yaml")]) == 2
     err = capsys.readouterr().err
-    assert "120 mm wide" in err and "'a' and 'b'" in err and "needs 198 mm" in err
+    from morpho_trajectory.planner import DEFAULT_MARGIN_M
+
+    need = 138.4 + 2000.0 * DEFAULT_MARGIN_M          # folded width + the default margin each side
+    assert "120 mm wide" in err and "'a' and 'b'" in err and f"needs {need:.0f} mm" in err
     assert not (tmp_path / "m.yaml").exists()
 
 

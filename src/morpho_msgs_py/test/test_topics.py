@@ -20,7 +20,7 @@ NODES = {
     "visualizer": ["morpho_bringup/morpho_bringup/visualizer_node.py"],
 }
 # subscriptions whose topic is a parameter or a constant
-PARAM_TOPICS = {"mocap_topic": "/mocap/pose", "DIAGNOSTICS_TOPIC": "/diagnostics"}
+PARAM_TOPICS = {"mocap_topic": "/mocap/pose", "upper_topic": "/mocap/upper_arm", "DIAGNOSTICS_TOPIC": "/diagnostics"}
 
 
 def subscriptions(node: str) -> set[str]:

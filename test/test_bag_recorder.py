@@ -56,10 +56,12 @@ def _publish_and_record(tmp_path, **recorder_kwargs):
 def test_sqlite3_storage_and_patterns(tmp_path):
     bag, counts = _publish_and_record(tmp_path, storage="sqlite3",
                                       patterns=("/morpho/odometry", "/morpho/fold/*"))
-    assert sorted(counts) == ["/morpho/fold/setpoint", "/morpho/fold/state", "/morpho/odometry"]
+    assert sorted(counts) == ["/morpho/fold/measured", "/morpho/fold/setpoint", "/morpho/fold/state",
+                              "/morpho/odometry"]
     for t in ("/morpho/odometry", "/morpho/fold/state"):
         assert counts[t].received == counts[t].written == N
     assert counts["/morpho/fold/setpoint"].received == 0     # subscribed up front, nobody published
+    assert counts["/morpho/fold/measured"].received == 0
     assert (bag / "metadata.yaml").is_file() and list(bag.glob("*.db3"))
     from morpho_bringup.replay import read_topics
 

@@ -510,7 +510,9 @@ class Runner:
                     continue
             if last is not None and now - last > self.silence_s:
                 cause = ""
-                silent = self.onboard_unreachable() if p.spec.host == "onboard" else None
+                # a ground node falls silent too when the onboard side goes (it carries /clock):
+                # the onboard side is the cause whichever silence is seen first
+                silent = self.onboard_unreachable()
                 if silent is not None:
                     onboard = ", ".join(q.spec.name for q in self.procs if q.spec.host == "onboard")
                     raise RunFailure(

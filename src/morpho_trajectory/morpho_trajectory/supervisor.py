@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from morpho_msgs_py.param_spec import ParamSpec
 
+from .table import Setpoint
 from .takeoff import MissionClock
 
 RUNNING, FROZEN, RETURNING, RESUMING, FOLD_FAULT, LANDING, COMPLETE = (
@@ -78,15 +79,8 @@ def supervisor_params(values: dict) -> SupervisorParams:
     return SupervisorParams(**{s.name: values[s.name] for s in SUPERVISOR_SPECS})
 
 
-@dataclass(frozen=True)
-class Command:
-    pos_ned: np.ndarray
-    vel_ned: np.ndarray
-    acc_ned: np.ndarray
-    yaw_rad: float
-    yaw_rate_rad_s: float
-    alpha_rad: float
-    alpha_rate_rad_s: float
+#: what the supervisor commands per tick: the node's setpoint (the trajectory table's sample type)
+Command = Setpoint
 
 
 _Z3 = np.zeros(3)

@@ -51,7 +51,8 @@ def test_the_wrong_attitude_law_diverges(golden, wrong):
     ("position_controller", "shape8_a90", {"gains.xy.kv": 3.3}, ATT_SP, ("f_des_over_m_ned", "R_des")),
     ("position_controller", "hover_a0", {"gains.z.kp": 6.6}, ATT_SP, ("f_des_over_m_ned", "R_des")),
     ("attitude_controller", "shape8_a90", {"gains.roll_pitch.kd": 0.33}, WRENCH, ("torque_frd",)),
-    ("attitude_controller", "gap_course", {"gains.roll_pitch.kp": 2.42}, WRENCH, ("torque_frd",)),
+    # thrust_n too: the wrong gain makes the input alignment pick another setpoint sample
+    ("attitude_controller", "gap_course", {"gains.roll_pitch.kp": 2.42}, WRENCH, ("torque_frd", "thrust_n")),
     ("state_estimator", "shape8_a90", {"accel_noise_mps2": 4.4}, ODOM, ("pos_ned", "vel_ned")),
     ("trajectory_generator", "hover_a0", {"takeoff_min_time_s": 3.3}, TRAJ_SP, ("pos_ned", "vel_ned", "acc_ned")),
     ("trajectory_generator", "shape8_a90", {"alpha_rad": 1.4137}, FOLD_SP, ("alpha_rad",)),

@@ -61,16 +61,20 @@ limits:
 # [P, I, D] = [1.4, 1.4, 0.2] gives s^3 + 0.2 s^2 + 1.4 s + 1.4, which Routh-Hurwitz
 # rejects (0.2 * 1.4 < 1.4). They are kept below as paper_gains for reference.
 gains:
-  position_xy: {kp: 4.0, ki: 0.6, kv: 3.0}      # 1/s^2, 1/s^3, 1/s (acceleration per metre ...)
-  position_z: {kp: 6.0, ki: 1.5, kv: 4.0}
-  # Attitude ki and the integral limits are sized to trim a 2 cm C.O.M. offset of one arm and a
-  # 30 % loss of one motor (docs/paper-notes.md item 18): trim torque ki * limit =
-  # 0.6 N m roll/pitch, 0.18 N m yaw (the 30 % loss needs 0.345 / 0.104 N m, a 2 cm lower-arm
-  # offset 0.178 N m); kp/ki = 2.2 s roll/pitch, 2.7 s yaw (were 7.3 s, 8 s).
-  attitude_roll_pitch: {kp: 2.2, ki: 1.0, kd: 0.30}   # N m / rad, N m / (rad s), N m s / rad at alpha = 0
-  attitude_yaw: {kp: 0.8, ki: 0.3, kd: 0.25}
-  integral_limit_position_m_s: 0.5       # kept: 1.0 (the 30 % loss needs 1.05 m/s^2 in z) winds up on take-off
-  integral_limit_attitude_rad_s: 0.6
+  # Position ki sized for the campaign's winds and C.O.M. offsets (docs/paper-notes.md item 19):
+  # xy s^3 + 3 s^2 + 4 s + 2 = (s + 1)(s^2 + 2 s + 2), a 1 s integral mode (was ~6 s with ki
+  # 0.6); ki x limit = 1.0 m/s^2 xy (a 3 m/s gust's drag plus a 2 cm offset's tilt), 1.25 z
+  # (the 30 % motor loss's 1.05 m/s^2 deficit, an 8 % heavier vehicle with weak motors).
+  position_xy: {kp: 4.0, ki: 2.0, kv: 3.0}      # 1/s^2, 1/s^3, 1/s (acceleration per metre ...)
+  position_z: {kp: 6.0, ki: 2.5, kv: 4.0}
+  # Attitude ki and the integral limit trim a 2 cm C.O.M. offset of one arm and a 30 % loss of
+  # one motor (docs/paper-notes.md items 18, 19): trim torque ki * limit = 0.9 N m roll/pitch,
+  # 0.18 N m yaw (the 30 % loss needs 0.345 / 0.104 N m, a 2 cm lower-arm offset 0.178 N m);
+  # kp/ki = 0.73 s roll/pitch, 1.3 s yaw, so the trim is in place within a 5 s hover.
+  attitude_roll_pitch: {kp: 2.2, ki: 3.0, kd: 0.30}   # N m / rad, N m / (rad s), N m s / rad at alpha = 0
+  attitude_yaw: {kp: 0.8, ki: 0.6, kd: 0.25}
+  integral_limit_position_m_s: 0.5       # 1.0 winds up on take-off (the integrator has no error-size anti-windup)
+  integral_limit_attitude_rad_s: 0.3
 
 paper_gains:                      # appendix table, [P, I, D]
   xy: [1.4, 1.4, 0.2]

@@ -34,9 +34,19 @@ Corrections of the printed equations (see docs/simulation.md):
 * eq. (24): T = f_des . z_b is negative in FRD (thrust acts along -z_b); we use
   T = f_des . (-z_b), clamped at 0.
 
+The integral holds its trim at the mixer's input (beyond the paper, see docs/paper-notes.md
+item 19). A rotor that gives less thrust than commanded (a motor-constant spread) needs the
+same roll/pitch/yaw command at the mixer at every alpha (the mixer's torque and the rotor's
+error scale alike with the fold); eq. (23)'s plain integral, scaled by k(alpha) in eq. (25),
+changes that command at every fold by k, and the integral must re-trim while the vehicle is
+already in the gap. So e_int enters eq. (23) as ki e_int / k and integrates k e_R: its output
+at the mixer, ki e_int, does not change with alpha, and its time constant at each alpha is
+the paper's. ``fixed`` keeps the plain integral (k = 1), the baseline a normal quad flies.
+
 Anti-windup (:func:`integrate_attitude_error`): the integral is clamped per axis to
-+/- ``integral_limit_rad_s``, integrates large errors less (down to ``INTEGRAL_MIN_FACTOR``
-beyond ``INTEGRAL_ERROR_FULL_RAD``) and is frozen while the commanded thrust is below 30 %
++/- ``integral_limit_rad_s``, integrates large errors and errors while the axis turns fast
+less (down to ``INTEGRAL_MIN_FACTOR`` beyond ``INTEGRAL_ERROR_FULL_RAD`` and
+``INTEGRAL_RATE_FULL_RAD_S``) and is frozen while the commanded thrust is below 30 %
 of the weight (on the ground / free fall).
 Inputs must be finite (ValueError otherwise); outputs are then always finite.
 """
@@ -55,7 +65,8 @@ from .frames import cross3, fc_to_body_rotation
 
 __all__ = ["CONTROLLERS", "AttitudeGains", "AttitudeOutput", "AttitudeController",
            "attitude_error", "integrate_attitude_error", "collective_thrust",
-           "allocate_thrusts", "INTEGRAL_ERROR_FULL_RAD", "INTEGRAL_MIN_FACTOR"]
+           "allocate_thrusts", "INTEGRAL_ERROR_FULL_RAD", "INTEGRAL_MIN_FACTOR",
+           "INTEGRAL_RATE_FULL_RAD_S"]
 
 CONTROLLERS = ("adaptive", "fixed", "allocation")
 
@@ -114,15 +125,26 @@ def attitude_error(R: np.ndarray, R_des: np.ndarray) -> np.ndarray:
 #: with that error for ever (measured: 0.34 m steady position error).
 INTEGRAL_ERROR_FULL_RAD = 0.1
 INTEGRAL_MIN_FACTOR = 0.2
+#: ... and by max(INTEGRAL_MIN_FACTOR, 1 - (omega / RATE_FULL)^2) (PX4's rate-controller
+#: i-factor on the rate): a trim is an error held while the axis is still, a manoeuvre's
+#: error comes with the rotation that removes it. With the trim-sized ki of the vehicle file
+#: (kp / ki = 0.73 s) the error weight alone let a 10 deg step wind the integral up (4 %
+#: overshoot, 1.05 s to settle within 2 %); with the rate weight: 1.6 %, 0.25 s.
+INTEGRAL_RATE_FULL_RAD_S = 0.5
 
 
 def integrate_attitude_error(e_int: np.ndarray, e_R: np.ndarray, dt: float,
-                             limit_rad_s: float) -> np.ndarray:
-    """int e_R dt -- eq. (20), with anti-windup: each axis integrates e_R weighted by
-    max(INTEGRAL_MIN_FACTOR, 1 - (e_R / INTEGRAL_ERROR_FULL_RAD)^2) and is clamped to
-    +/- ``limit_rad_s``."""
+                             limit_rad_s: float, rate_scale=1.0, omega=None) -> np.ndarray:
+    """int k e_R dt -- eq. (20), with anti-windup: each axis integrates e_R weighted by
+    max(INTEGRAL_MIN_FACTOR, 1 - (e_R / INTEGRAL_ERROR_FULL_RAD)^2), by
+    max(INTEGRAL_MIN_FACTOR, 1 - (omega / INTEGRAL_RATE_FULL_RAD_S)^2) when the body rates
+    ``omega`` are given, and by ``rate_scale``
+    (k of eq. (25) for the integral held at the mixer, see the module docstring), and is clamped
+    to +/- ``limit_rad_s``."""
     f = np.maximum(INTEGRAL_MIN_FACTOR, 1.0 - (e_R / INTEGRAL_ERROR_FULL_RAD) ** 2)
-    return np.minimum(np.maximum(e_int + f * e_R * dt, -limit_rad_s), limit_rad_s)
+    if omega is not None:
+        f = f * np.maximum(INTEGRAL_MIN_FACTOR, 1.0 - (omega / INTEGRAL_RATE_FULL_RAD_S) ** 2)
+    return np.minimum(np.maximum(e_int + rate_scale * f * e_R * dt, -limit_rad_s), limit_rad_s)
 
 
 def collective_thrust(f_des_ned: np.ndarray, R: np.ndarray) -> float:
@@ -168,6 +190,7 @@ class AttitudeController:
         self._J0_inv = np.linalg.inv(inertia_tensor_frd(0.0, vehicle))
         self._alpha_cache = None
         self._factors = (1.0, 1.0)
+        self._trim = np.ones(3)
         self._B = None
         self._J = None
         self._alloc_weights = None
@@ -177,13 +200,19 @@ class AttitudeController:
         """Forget the attitude integral."""
         self.e_int = np.zeros(3)
 
+    def integral_tau_prime(self) -> np.ndarray:
+        """The integral's share of eq. (23)'s tau' at the last update's alpha (N m)."""
+        return -self.gains.ki * self._trim * self.e_int
+
     def _update_alpha(self, alpha: float) -> None:
         if self._alpha_cache is not None and abs(alpha - self._alpha_cache) < 1e-9:
             return
         self._alpha_cache = alpha
         self._Rz = fc_to_body_rotation(alpha)
-        if self.mode == "adaptive":
+        if self.mode != "fixed":
             kr, kp = adaptation_factors(alpha, self.vehicle, pitch=self.pitch)
+            self._trim = np.array([1.0 / kr, 1.0 / kp, 1.0])    # e_int -> its share of tau'
+        if self.mode == "adaptive":
             self._factors = (float(kr), float(kp))
         elif self.mode == "allocation":
             v = self.vehicle
@@ -222,9 +251,12 @@ class AttitudeController:
         T = collective_thrust(f_des, R)                  # eq. (24), FRD sign
 
         g = self.gains
+        trim = self._trim
         if T > 0.3 * self.vehicle.weight_n:              # integrate only when flying
-            self.e_int = integrate_attitude_error(self.e_int, e_R, dt, g.integral_limit_rad_s)
-        tau_p = -g.kp * e_R - g.kd * omega - g.ki * self.e_int   # eq. (23), e_W = -omega (21)
+            self.e_int = integrate_attitude_error(self.e_int, e_R, dt, g.integral_limit_rad_s,
+                                                  rate_scale=1.0 / trim, omega=omega)
+        # eq. (23), e_W = -omega (21), the integral held at the mixer's input (module docstring)
+        tau_p = -g.kp * e_R - g.kd * omega - g.ki * trim * self.e_int
 
         thrusts = None
         saturated = False

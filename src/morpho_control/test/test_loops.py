@@ -46,7 +46,7 @@ def test_position_loop_resets_the_integral_while_disarmed():
         loop.on_odometry(k * 0.01, [0.0, 0.0, 0.0], np.zeros(3), LEVEL)
         loop.on_setpoint(k * 0.01, PositionTargets(np.array([0.0, 0.0, -1.2]), np.zeros(3), np.zeros(3), 0.0))
         loop.tick(k * 0.01 + 0.001)
-    assert abs(loop.ctrl.e_i[2]) > 0.05      # integrates once armed
+    assert abs(loop.ctrl.e_i[2]) > 2 * 0.012   # integrates once armed (until the thrust saturates)
 
 
 def make_att(mode="adaptive"):

@@ -50,10 +50,10 @@ class LabConditions:
     * ``turbulence_sigma_mps`` (u, v, w) / ``turbulence_length_m`` / ``turbulence_speed_mps``:
       Dryden turbulence of the room's air. A hovering 1.8 kg vehicle blows its own jet
       (induced velocity sqrt(T / (2 rho A)) ~ 13 m/s per rotor) into a closed room, which
-      comes back as recirculation; sigma 1.1 m/s horizontal (~8 % of that jet speed),
+      comes back as recirculation; sigma 1.35 m/s horizontal (~10 % of that jet speed),
       0.5 m/s vertical, eddies of 1.5 m (the height above the floor) convected at 1 m/s.
-      **Calibrated**: the horizontal sigma is set so the unfolded hover lands near the
-      paper's 0.90 within 0.1 m (0.9 m/s gives ~0.99, 1.2 m/s ~0.81).
+      **Calibrated**: the horizontal sigma is set so the unfolded hover with the flown
+      gains lands near the paper's 0.90 within 0.1 m (1.3 m/s gives 0.93, 1.5 m/s 0.82).
     * ``mocap_latency_s`` / ``mocap_jitter_s``: 10 ms (camera exposure, processing, the
       ROS + MAVLink path) plus an exponential 3 ms per sample.
     * ``motor_constant_sigma`` / ``motor_tau_sigma``: 3 % (1 sigma) spread of thrust per
@@ -76,7 +76,7 @@ class LabConditions:
       metrics start.
     """
 
-    turbulence_sigma_mps: tuple = (1.1, 1.1, 0.5)
+    turbulence_sigma_mps: tuple = (1.35, 1.35, 0.5)
     turbulence_length_m: float = 1.5
     turbulence_speed_mps: float = 1.0
     mocap_latency_s: float = 0.01

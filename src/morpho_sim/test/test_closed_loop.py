@@ -326,7 +326,7 @@ def check_trim(res, att, pos, alpha, com_offsets_m=COM_OFFSETS_M) -> list[str]:
     if np.abs(e[last]).max() > 1.5e-3:
         problems.append(f"steady error {np.abs(e[last]).max(axis=0)} m, not ~0 (integrators)")
     tau_trim, a_h = trim_wrench(alpha, com_offsets_m)
-    held = att.gains.ki * att.e_int
+    held = -att.integral_tau_prime()
     for i, axis in enumerate(("roll", "pitch")):
         if abs(tau_trim[i]) > 0.02 and abs(held[i] + tau_trim[i]) > 0.03 * abs(tau_trim[i]):
             problems.append(f"{axis} integral holds {held[i]:+.4f} N m, trim needs {-tau_trim[i]:+.4f} N m")
@@ -417,7 +417,7 @@ def check_motor_loss_trim(res, att, pos, alpha, motor) -> list[str]:
         return [f"crashed: {res.crash_reason}"]
     problems = []
     tau, T = motor_loss_trim(alpha, motor)
-    held = att.gains.ki * att.e_int
+    held = -att.integral_tau_prime()
     for i, axis in enumerate(("roll", "pitch", "yaw")):
         if abs(held[i] + tau[i]) > 0.03 * abs(tau[i]):
             problems.append(f"{axis} integral holds {held[i]:+.4f} N m, trim needs {-tau[i]:+.4f} N m")

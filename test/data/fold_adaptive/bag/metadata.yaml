@@ -7,19 +7,19 @@ rosbag2_bagfile_information:
   files:
   - duration:
       nanoseconds: 4000000000
-    message_count: 4845
+    message_count: 4936
     path: bag.mcap
     starting_time:
-      nanoseconds_since_epoch: 18840000000
-  message_count: 4845
+      nanoseconds_since_epoch: 16340000000
+  message_count: 4936
   relative_file_paths:
   - bag.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 18840000000
+    nanoseconds_since_epoch: 16340000000
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 686
+  - message_count: 707
     topic_metadata:
       name: /tf
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -41,7 +41,7 @@ rosbag2_bagfile_information:
       type: tf2_msgs/msg/TFMessage
       type_description_hash: 
         RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087
-  - message_count: 440
+  - message_count: 467
     topic_metadata:
       name: /mocap/pose
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -52,7 +52,18 @@ rosbag2_bagfile_information:
       type: geometry_msgs/msg/PoseStamped
       type_description_hash: 
         RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8
-  - message_count: 485
+  - message_count: 0
+    topic_metadata:
+      name: /mocap/upper_arm
+      offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
+        {nsec: 0, sec: 0}\n  depth: 5\n  durability: 2\n  history: 1\n  lifespan:
+        {nsec: 0, sec: 0}\n  liveliness: 1\n  liveliness_lease_duration: {nsec: 0,
+        sec: 0}\n  reliability: 1"
+      serialization_format: cdr
+      type: geometry_msgs/msg/PoseStamped
+      type_description_hash: 
+        RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8
+  - message_count: 506
     topic_metadata:
       name: /morpho/odometry
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -118,7 +129,7 @@ rosbag2_bagfile_information:
       type: trajectory_msgs/msg/MultiDOFJointTrajectory
       type_description_hash: 
         RIHS01_3a18fd095292a65cfde8833c72985a30af981f3ec44494655c6267262b443a4a
-  - message_count: 485
+  - message_count: 506
     topic_metadata:
       name: /morpho/attitude/setpoint
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -184,7 +195,7 @@ rosbag2_bagfile_information:
       type: diagnostic_msgs/msg/DiagnosticArray
       type_description_hash: 
         RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
-  - message_count: 9
+  - message_count: 10
     topic_metadata:
       name: /morpho/sim/status
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -195,7 +206,7 @@ rosbag2_bagfile_information:
       type: diagnostic_msgs/msg/DiagnosticArray
       type_description_hash: 
         RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
-  - message_count: 57
+  - message_count: 58
     topic_metadata:
       name: /diagnostics
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -239,7 +250,7 @@ rosbag2_bagfile_information:
       type: visualization_msgs/msg/MarkerArray
       type_description_hash: 
         RIHS01_86cb8800b6fb05b5eff1abd7a56f62a5641d3ae9a1c29e78e67e704f1d067dcf
-  - message_count: 2
+  - message_count: 1
     topic_metadata:
       name: /morpho/viz/trail
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:

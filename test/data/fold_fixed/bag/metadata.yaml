@@ -3,23 +3,23 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 3000000000
+    nanoseconds: 2980000000
   files:
   - duration:
-      nanoseconds: 3000000000
-    message_count: 3746
+      nanoseconds: 2980000000
+    message_count: 3646
     path: bag.mcap
     starting_time:
-      nanoseconds_since_epoch: 14840000000
-  message_count: 3746
+      nanoseconds_since_epoch: 18440000000
+  message_count: 3646
   relative_file_paths:
   - bag.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 14840000000
+    nanoseconds_since_epoch: 18440000000
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 541
+  - message_count: 521
     topic_metadata:
       name: /tf
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -41,7 +41,7 @@ rosbag2_bagfile_information:
       type: tf2_msgs/msg/TFMessage
       type_description_hash: 
         RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087
-  - message_count: 361
+  - message_count: 333
     topic_metadata:
       name: /mocap/pose
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -52,7 +52,18 @@ rosbag2_bagfile_information:
       type: geometry_msgs/msg/PoseStamped
       type_description_hash: 
         RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8
-  - message_count: 390
+  - message_count: 0
+    topic_metadata:
+      name: /mocap/upper_arm
+      offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
+        {nsec: 0, sec: 0}\n  depth: 5\n  durability: 2\n  history: 1\n  lifespan:
+        {nsec: 0, sec: 0}\n  liveliness: 1\n  liveliness_lease_duration: {nsec: 0,
+        sec: 0}\n  reliability: 1"
+      serialization_format: cdr
+      type: geometry_msgs/msg/PoseStamped
+      type_description_hash: 
+        RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8
+  - message_count: 371
     topic_metadata:
       name: /morpho/odometry
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -63,7 +74,7 @@ rosbag2_bagfile_information:
       type: nav_msgs/msg/Odometry
       type_description_hash: 
         RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0
-  - message_count: 755
+  - message_count: 750
     topic_metadata:
       name: /morpho/imu
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -74,7 +85,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/Imu
       type_description_hash: 
         RIHS01_7d9a00ff131080897a5ec7e26e315954b8eae3353c3f995c55faf71574000b5b
-  - message_count: 151
+  - message_count: 150
     topic_metadata:
       name: /morpho/fold/state
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -96,7 +107,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 151
+  - message_count: 150
     topic_metadata:
       name: /morpho/fold/setpoint
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -107,7 +118,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 151
+  - message_count: 150
     topic_metadata:
       name: /morpho/trajectory/setpoint
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -118,7 +129,7 @@ rosbag2_bagfile_information:
       type: trajectory_msgs/msg/MultiDOFJointTrajectory
       type_description_hash: 
         RIHS01_3a18fd095292a65cfde8833c72985a30af981f3ec44494655c6267262b443a4a
-  - message_count: 390
+  - message_count: 371
     topic_metadata:
       name: /morpho/attitude/setpoint
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -129,7 +140,7 @@ rosbag2_bagfile_information:
       type: trajectory_msgs/msg/MultiDOFJointTrajectory
       type_description_hash: 
         RIHS01_3a18fd095292a65cfde8833c72985a30af981f3ec44494655c6267262b443a4a
-  - message_count: 755
+  - message_count: 750
     topic_metadata:
       name: /morpho/wrench/setpoint
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -239,7 +250,7 @@ rosbag2_bagfile_information:
       type: visualization_msgs/msg/MarkerArray
       type_description_hash: 
         RIHS01_86cb8800b6fb05b5eff1abd7a56f62a5641d3ae9a1c29e78e67e704f1d067dcf
-  - message_count: 2
+  - message_count: 1
     topic_metadata:
       name: /morpho/viz/trail
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:

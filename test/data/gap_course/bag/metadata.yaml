@@ -7,19 +7,19 @@ rosbag2_bagfile_information:
   files:
   - duration:
       nanoseconds: 3980000000
-    message_count: 4882
+    message_count: 4843
     path: bag.mcap
     starting_time:
-      nanoseconds_since_epoch: 23000000000
-  message_count: 4882
+      nanoseconds_since_epoch: 18840000000
+  message_count: 4843
   relative_file_paths:
   - bag.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 23000000000
+    nanoseconds_since_epoch: 18840000000
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 700
+  - message_count: 690
     topic_metadata:
       name: /tf
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -41,7 +41,7 @@ rosbag2_bagfile_information:
       type: tf2_msgs/msg/TFMessage
       type_description_hash: 
         RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087
-  - message_count: 446
+  - message_count: 437
     topic_metadata:
       name: /mocap/pose
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -52,7 +52,18 @@ rosbag2_bagfile_information:
       type: geometry_msgs/msg/PoseStamped
       type_description_hash: 
         RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8
-  - message_count: 500
+  - message_count: 0
+    topic_metadata:
+      name: /mocap/upper_arm
+      offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
+        {nsec: 0, sec: 0}\n  depth: 5\n  durability: 2\n  history: 1\n  lifespan:
+        {nsec: 0, sec: 0}\n  liveliness: 1\n  liveliness_lease_duration: {nsec: 0,
+        sec: 0}\n  reliability: 1"
+      serialization_format: cdr
+      type: geometry_msgs/msg/PoseStamped
+      type_description_hash: 
+        RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8
+  - message_count: 490
     topic_metadata:
       name: /morpho/odometry
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -118,7 +129,7 @@ rosbag2_bagfile_information:
       type: trajectory_msgs/msg/MultiDOFJointTrajectory
       type_description_hash: 
         RIHS01_3a18fd095292a65cfde8833c72985a30af981f3ec44494655c6267262b443a4a
-  - message_count: 500
+  - message_count: 490
     topic_metadata:
       name: /morpho/attitude/setpoint
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:

@@ -3,23 +3,23 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 3980000000
+    nanoseconds: 4000000000
   files:
   - duration:
-      nanoseconds: 3980000000
-    message_count: 4868
+      nanoseconds: 4000000000
+    message_count: 4871
     path: bag.mcap
     starting_time:
-      nanoseconds_since_epoch: 18000000000
-  message_count: 4868
+      nanoseconds_since_epoch: 19840000000
+  message_count: 4871
   relative_file_paths:
   - bag.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 18000000000
+    nanoseconds_since_epoch: 19840000000
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 693
+  - message_count: 692
     topic_metadata:
       name: /tf
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -41,7 +41,7 @@ rosbag2_bagfile_information:
       type: tf2_msgs/msg/TFMessage
       type_description_hash: 
         RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087
-  - message_count: 451
+  - message_count: 440
     topic_metadata:
       name: /mocap/pose
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -52,7 +52,18 @@ rosbag2_bagfile_information:
       type: geometry_msgs/msg/PoseStamped
       type_description_hash: 
         RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8
-  - message_count: 493
+  - message_count: 0
+    topic_metadata:
+      name: /mocap/upper_arm
+      offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
+        {nsec: 0, sec: 0}\n  depth: 5\n  durability: 2\n  history: 1\n  lifespan:
+        {nsec: 0, sec: 0}\n  liveliness: 1\n  liveliness_lease_duration: {nsec: 0,
+        sec: 0}\n  reliability: 1"
+      serialization_format: cdr
+      type: geometry_msgs/msg/PoseStamped
+      type_description_hash: 
+        RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8
+  - message_count: 491
     topic_metadata:
       name: /morpho/odometry
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -63,7 +74,7 @@ rosbag2_bagfile_information:
       type: nav_msgs/msg/Odometry
       type_description_hash: 
         RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0
-  - message_count: 1000
+  - message_count: 1005
     topic_metadata:
       name: /morpho/imu
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -74,7 +85,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/Imu
       type_description_hash: 
         RIHS01_7d9a00ff131080897a5ec7e26e315954b8eae3353c3f995c55faf71574000b5b
-  - message_count: 200
+  - message_count: 201
     topic_metadata:
       name: /morpho/fold/state
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -96,7 +107,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 200
+  - message_count: 201
     topic_metadata:
       name: /morpho/fold/setpoint
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -107,7 +118,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 200
+  - message_count: 201
     topic_metadata:
       name: /morpho/trajectory/setpoint
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -118,7 +129,7 @@ rosbag2_bagfile_information:
       type: trajectory_msgs/msg/MultiDOFJointTrajectory
       type_description_hash: 
         RIHS01_3a18fd095292a65cfde8833c72985a30af981f3ec44494655c6267262b443a4a
-  - message_count: 493
+  - message_count: 491
     topic_metadata:
       name: /morpho/attitude/setpoint
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -129,7 +140,7 @@ rosbag2_bagfile_information:
       type: trajectory_msgs/msg/MultiDOFJointTrajectory
       type_description_hash: 
         RIHS01_3a18fd095292a65cfde8833c72985a30af981f3ec44494655c6267262b443a4a
-  - message_count: 1000
+  - message_count: 1005
     topic_metadata:
       name: /morpho/wrench/setpoint
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -140,7 +151,7 @@ rosbag2_bagfile_information:
       type: geometry_msgs/msg/WrenchStamped
       type_description_hash: 
         RIHS01_8dc3deaf06b2ab281f9f9a742a8961c328ca7cec16e3fd6586d3a5c83fa78f77
-  - message_count: 8
+  - message_count: 9
     topic_metadata:
       name: /morpho/px4/status
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -184,7 +195,7 @@ rosbag2_bagfile_information:
       type: diagnostic_msgs/msg/DiagnosticArray
       type_description_hash: 
         RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
-  - message_count: 9
+  - message_count: 11
     topic_metadata:
       name: /morpho/sim/status
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:
@@ -195,7 +206,7 @@ rosbag2_bagfile_information:
       type: diagnostic_msgs/msg/DiagnosticArray
       type_description_hash: 
         RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
-  - message_count: 57
+  - message_count: 60
     topic_metadata:
       name: /diagnostics
       offered_qos_profiles: "- avoid_ros_namespace_conventions: false\n  deadline:

@@ -197,9 +197,12 @@ def drain(procs: dict, logs: dict):
                 logs[pipes[pipe]] += chunk.decode(errors="replace")
 
 
-def start_and_stop(install: Path, home: Path, exes: dict):
-    """Start every executable as `ros2 run` would, wait until each node is on the graph,
-    then SIGINT each: it must exit 0 without a traceback."""
+def start_and_stop(install: Path, home: Path, exes: dict, ready: dict | None = None):
+    """Start every executable as `ros2 run` would, wait until each node is on the graph
+    (and has logged ``ready[name]``: a node is on the graph before it logs its start-up,
+    so a loaded machine would otherwise stop it first), then SIGINT each: it must exit 0
+    without a traceback."""
+    ready = ready or {}
     env = install_env(install, home)
     config = share_config(install)
     expected = {name: name for name in exes}            # node name == executable name
@@ -217,9 +220,10 @@ def start_and_stop(install: Path, home: Path, exes: dict):
             assert not died, f"exited before coming up: {died}\n" + "\n".join(
                 f"--- {n}\n{logs[n][-4000:]}" for n in died)
             missing = set(expected.values()) - graph.names()
+            missing |= {n for n, text in ready.items() if text not in logs[n]}
             if not missing:
                 break
-            assert time.monotonic() < deadline, f"not on the ROS graph after {UP_TIMEOUT_S} s: {missing}"
+            assert time.monotonic() < deadline, f"not up (on the graph, start-up logged) after {UP_TIMEOUT_S} s: {missing}"
             time.sleep(0.1)
         for p in procs.values():
             p.send_signal(signal.SIGINT)
@@ -273,7 +277,9 @@ def test_full_build_installs_every_executable_and_the_config(full_install, tmp_p
 def test_every_installed_node_starts_from_the_install_space(full_install, tmp_path):
     exes = installed_executables(full_install)
     nodes = {name: exe for name, exe in exes.items() if name != "morpho"}
-    logs = start_and_stop(full_install, tmp_path, nodes)
+    logs = start_and_stop(full_install, tmp_path, nodes,
+                          ready={"state_estimator": "mocap /mocap/pose",
+                                 "trajectory_generator": "hover.yaml"})
     assert "mocap /mocap/pose" in logs["state_estimator"]
     assert "hover.yaml" in logs["trajectory_generator"]
 

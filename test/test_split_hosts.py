@@ -153,10 +153,15 @@ def test_split_flight_discovers_across_the_link_and_flies(pair, tmp_path):
     assert all(b - a < 0.5 for a, b in episodes), episodes      # seen: 0.004-0.23 s
     assert in_safe_output < 0.05 * (t_disarm - t_armed), episodes
     m = json.loads((out / "metrics.json").read_text())
-    # a stale setpoint only when the simulator stopped waiting for the stack (a lockstep
-    # timeout: the machine was too busy for the stack to answer within lockstep_timeout_s)
+    # a stale setpoint in flight only when the simulator stopped waiting for the stack (a
+    # lockstep timeout: the machine was too busy for the stack to answer within
+    # lockstep_timeout_s). Before arming one may be: the first wrench crosses the link while
+    # the graph is still starting (seen once in a fresh clone under load), nothing flies it.
+    bridge = log(out, "px4_bridge")
+    armed_at = bridge.find("arm: ACCEPTED")
+    assert armed_at >= 0, bridge[-2000:]
     if m["sim"]["lockstep"]["timeouts"] == 0:
-        assert "stale" not in log(out, "px4_bridge")
+        assert "stale" not in bridge[armed_at:], bridge[armed_at:][-2000:]
     assert m["mission"]["completed"] and m["failure"] is None
     assert m["tracking"]["max_err_m"] < 0.25          # the runner's default --max-error
     assert not sim_events(out, "^CRASH")

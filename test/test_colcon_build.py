@@ -177,6 +177,26 @@ class Graph:
     def names(self) -> set:
         return {name for name, _ in self.node.get_node_names_and_namespaces()}
 
+    def spinning(self, name: str, timeout_s: float = 0.5) -> bool:
+        """The node answers its parameter service, so it is in its executor's loop (a node
+        is on the graph while still starting; a SIGINT then was seen to hang it)."""
+        from rcl_interfaces.srv import ListParameters
+        from rclpy.executors import SingleThreadedExecutor
+
+        cli = self.node.create_client(ListParameters, f"/{name}/list_parameters")
+        executor = SingleThreadedExecutor(context=self.context)
+        try:
+            if not cli.wait_for_service(timeout_sec=timeout_s):
+                return False
+            fut = cli.call_async(ListParameters.Request())
+            executor.add_node(self.node)
+            executor.spin_until_future_complete(fut, timeout_sec=timeout_s)
+            return fut.done() and fut.result() is not None
+        finally:
+            executor.remove_node(self.node)
+            executor.shutdown()
+            self.node.destroy_client(cli)
+
     def close(self):
         self.node.destroy_node()
         self.rclpy.shutdown(context=self.context)
@@ -198,15 +218,16 @@ def drain(procs: dict, logs: dict):
 
 
 def start_and_stop(install: Path, home: Path, exes: dict, ready: dict | None = None):
-    """Start every executable as `ros2 run` would, wait until each node is on the graph
-    (and has logged ``ready[name]``: a node is on the graph before it logs its start-up,
-    so a loaded machine would otherwise stop it first), then SIGINT each: it must exit 0
-    without a traceback."""
+    """Start every executable as `ros2 run` would, wait until each node is on the graph,
+    has logged ``ready[name]`` and answers its parameter service (a node is on the graph
+    before it has started up; a loaded machine stopped one before it logged, and a SIGINT
+    during start-up once hung one), then SIGINT each: it must exit 0 without a traceback."""
     ready = ready or {}
     env = install_env(install, home)
     config = share_config(install)
     expected = {name: name for name in exes}            # node name == executable name
     procs, logs = {}, {name: "" for name in exes}
+    spinning: set = set()
     graph = Graph()
     try:
         for name, exe in exes.items():
@@ -222,8 +243,11 @@ def start_and_stop(install: Path, home: Path, exes: dict, ready: dict | None = N
             missing = set(expected.values()) - graph.names()
             missing |= {n for n, text in ready.items() if text not in logs[n]}
             if not missing:
+                spinning |= {n for n in expected.values() if n not in spinning and graph.spinning(n)}
+                missing = set(expected.values()) - spinning
+            if not missing:
                 break
-            assert time.monotonic() < deadline, f"not up (on the graph, start-up logged) after {UP_TIMEOUT_S} s: {missing}"
+            assert time.monotonic() < deadline, f"not up (on the graph, start-up logged, spinning) after {UP_TIMEOUT_S} s: {missing}"
             time.sleep(0.1)
         for p in procs.values():
             p.send_signal(signal.SIGINT)

@@ -191,6 +191,7 @@ class AttitudeController:
         self._alpha_cache = None
         self._factors = (1.0, 1.0)
         self._trim = np.ones(3)
+        self._k_int = np.ones(3)
         self._B = None
         self._J = None
         self._alloc_weights = None
@@ -211,7 +212,8 @@ class AttitudeController:
         self._Rz = fc_to_body_rotation(alpha)
         if self.mode != "fixed":
             kr, kp = adaptation_factors(alpha, self.vehicle, pitch=self.pitch)
-            self._trim = np.array([1.0 / kr, 1.0 / kp, 1.0])    # e_int -> its share of tau'
+            self._k_int = np.array([float(kr), float(kp), 1.0])  # the integral's rate scale
+            self._trim = 1.0 / self._k_int                        # e_int -> its share of tau'
         if self.mode == "adaptive":
             self._factors = (float(kr), float(kp))
         elif self.mode == "allocation":
@@ -254,7 +256,7 @@ class AttitudeController:
         trim = self._trim
         if T > 0.3 * self.vehicle.weight_n:              # integrate only when flying
             self.e_int = integrate_attitude_error(self.e_int, e_R, dt, g.integral_limit_rad_s,
-                                                  rate_scale=1.0 / trim, omega=omega)
+                                                  rate_scale=self._k_int, omega=omega)
         # eq. (23), e_W = -omega (21), the integral held at the mixer's input (module docstring)
         tau_p = -g.kp * e_R - g.kd * omega - g.ki * trim * self.e_int
 

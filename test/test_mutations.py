@@ -1,7 +1,7 @@
 """Mutation checks: break an important core and the key test's check function must report it.
 
 Each key test is written as ``check_xxx(...) -> list[str]`` (problems), asserted empty by
-the real test (src/morpho_sim/test/test_closed_loop.py, src/morpho_control/test/test_mixer.py)
+the real test (src/morpho_sim/test/test_closed_loop.py, src/morpho_model/test/test_px4_mixer.py)
 and asserted non-empty here with the core monkeypatched. A check that still passes on a
 broken controller would be a test that cannot fail. Cheap: short runs, ~20 s CPU in all.
 """
@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 
 import morpho_control.attitude as attitude_mod
-import morpho_control.mixer as mixer_mod
+import morpho_model.px4_mixer as mixer_mod
 import morpho_control.position as position_mod
 from morpho_control.attitude import AttitudeGains
-from morpho_control.frames import rot_z
+from morpho_model.frames import rot_z
 from morpho_model.geometry import effectiveness_matrix
 from morpho_model.vehicle import load_vehicle
 from morpho_sim.closed_loop import run_closed_loop
@@ -34,7 +34,7 @@ def _load(name, rel):
 
 
 CL = _load("_mut_closed_loop_tests", "src/morpho_sim/test/test_closed_loop.py")
-MX = _load("_mut_mixer_tests", "src/morpho_control/test/test_mixer.py")
+MX = _load("_mut_mixer_tests", "src/morpho_model/test/test_px4_mixer.py")
 
 
 def test_adaptive_scaling_set_to_one_is_caught(monkeypatch):

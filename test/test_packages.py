@@ -5,6 +5,7 @@ package.xml (`test_every_import_is_declared`, rules below). `colcon build` and r
 the installed executables: test_colcon_build.py.
 """
 import ast
+import subprocess
 import sys
 import xml.etree.ElementTree as ET
 from configparser import ConfigParser
@@ -223,3 +224,27 @@ def run_closure(pkg: str) -> set:
 def test_every_executable_reaches_the_config_package(pkg):
     """`colcon build --packages-up-to <pkg>` installs the config tree its nodes read."""
     assert "morpho_config" in run_closure(pkg)
+
+
+# --- layers: the bridge and the simulated vehicle stand on morpho_model ----------------------
+
+#: modules -> the packages they must not load, even indirectly: the bridge and the simulated
+#: vehicle (plant, sensors, the simulated PX4 and its node) use the vehicle-hardware layer of
+#: morpho_model (frames, fold servo and wiring, PX4's mixer), never the controllers; the
+#: simulated PX4 stays independent of the bridge it is tested against, and the bridge of it.
+LAYERS = {
+    ("morpho_mavlink_bridge.px4_bridge_node",): ("morpho_control", "morpho_sim", "morpho_trajectory"),
+    ("morpho_sim.sim_node", "morpho_sim.px4_sitl", "morpho_sim.plant", "morpho_sim.sensors",
+     "morpho_sim.faults", "morpho_sim.mismatch"): ("morpho_control", "morpho_mavlink_bridge", "morpho_trajectory"),
+}
+
+
+@pytest.mark.parametrize("modules", list(LAYERS), ids=lambda m: m[0])
+def test_layers(modules):
+    forbidden = LAYERS[modules]
+    code = ("import importlib, sys\n"
+            f"for m in {list(modules)!r}: importlib.import_module(m)\n"
+            f"print(sorted(n for n in sys.modules if n.split('.')[0] in {list(forbidden)!r}))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]", f"{modules} load {out.stdout.strip()}"

@@ -127,7 +127,7 @@ def test_valid_missions_round_trip_through_save_and_load(tmp_path, wps, timed, o
 
 from morpho_control.attitude import CONTROLLERS, AttitudeController  # noqa: E402
 from morpho_control.loops import AttitudeLoop, PositionLoop, PositionTargets  # noqa: E402
-from morpho_control.mixer import Px4Mixer  # noqa: E402
+from morpho_model.px4_mixer import Px4Mixer  # noqa: E402
 from morpho_control.position import PositionController  # noqa: E402
 from morpho_model.geometry import effectiveness_matrix  # noqa: E402
 

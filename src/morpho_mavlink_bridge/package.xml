@@ -9,7 +9,6 @@
 
   <exec_depend>morpho_model</exec_depend>
   <exec_depend>morpho_msgs_py</exec_depend>
-  <exec_depend>morpho_control</exec_depend>
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>

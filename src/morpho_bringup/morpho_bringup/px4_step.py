@@ -81,7 +81,7 @@ def step_metrics(t: np.ndarray, y: np.ndarray, target: float) -> tuple[float, fl
 
 def run_case(case: str, step_deg: float = 10.0, alpha_rad: float = math.pi / 2, seed: int = 0,
              t_step: float = 4.0, t_after: float = 2.0) -> StepResult:
-    from morpho_control.frames import R_body_from_imu
+    from morpho_model.frames import R_body_from_imu
     from morpho_control.position import PositionController
     from morpho_mavlink_bridge.core import BridgeConfig, BridgeCore
     from morpho_model.vehicle import load_vehicle

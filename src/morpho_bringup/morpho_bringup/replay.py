@@ -1132,7 +1132,7 @@ def _adopt_state(est, msg, pose_dt_s: float) -> None:
     position, velocity, attitude, rates and the two variances; the position-velocity
     covariance, which the message does not carry, at the filter's steady-state correlation
     for samples ``pose_dt_s`` apart."""
-    from morpho_control.frames import quat_xyzw_to_R
+    from morpho_model.frames import quat_xyzw_to_R
     from morpho_msgs_py import convert
 
     o = convert.odometry_from_msg(msg)

@@ -1,7 +1,7 @@
 """Alpha-aware attitude controller (paper section III-B, eqs. 17-25). Pure numpy.
 
 Equation numbers follow the order of the ``equation`` environments in the paper's .tex
-(see :mod:`morpho_control.frames`): (18) FC attitude -> body attitude, (19) e_R,
+(see :mod:`morpho_model.frames`): (18) FC attitude -> body attitude, (19) e_R,
 (20) its integral, (21) e_W = -omega, (22) FC rates -> body rates, (23) tau', (24) T,
 (25) the adaptive gain scaling. (The issue numbers (19), (24), (25) as 19/20, 25, 26.)
 
@@ -25,7 +25,7 @@ Three laws, selected by name (``CONTROLLERS``):
 Corrections of the printed equations (see docs/simulation.md):
 
 * eq. (18): the FC attitude is turned into the body attitude by right-multiplication,
-  R = R_IMU Rz(alpha/2)^T (:func:`morpho_control.frames.R_body_from_imu`).
+  R = R_IMU Rz(alpha/2)^T (:func:`morpho_model.frames.R_body_from_imu`).
 * eq. (19): the printed ``(R_des R^T - R^T R_des)^vee`` is not a rotation error. We use
   Lee's geometric error e_R = 1/2 vee(R_des^T R - R^T R_des), which is +theta*axis for
   R = R_des exp(theta*axis^); eq. (23) is then written tau' = -kp e_R + kd e_W - ki int e_R
@@ -61,7 +61,7 @@ from scipy.optimize import lsq_linear
 from morpho_model.geometry import (adaptation_factors, effectiveness_matrix,
                                    inertia_tensor_frd)
 
-from .frames import cross3, fc_to_body_rotation
+from morpho_model.frames import attitude_error, collective_thrust, cross3, fc_to_body_rotation
 
 __all__ = ["CONTROLLERS", "AttitudeGains", "AttitudeOutput", "AttitudeController",
            "attitude_error", "integrate_attitude_error", "collective_thrust",
@@ -106,16 +106,6 @@ def _finite(name: str, value, shape) -> np.ndarray:
     return a
 
 
-def attitude_error(R: np.ndarray, R_des: np.ndarray) -> np.ndarray:
-    """e_R = 1/2 vee(R_des^T R - R^T R_des) -- eq. (19), corrected to Lee's geometric error.
-
-    Positive along an axis when R is rotated positively about it past R_des, so the
-    restoring torque is -kp e_R.
-    """
-    E = (R_des.T @ R).tolist()
-    return 0.5 * np.array([E[2][1] - E[1][2], E[0][2] - E[2][0], E[1][0] - E[0][1]])
-
-
 #: Anti-windup by error size (PX4's rate-controller i-factor, here on the attitude error):
 #: an axis integrates its error weighted by max(INTEGRAL_MIN_FACTOR, 1 - (e_R / FULL)^2),
 #: so a trim (a small steady error) is integrated fully and a 10 deg step at 20 %: the
@@ -145,11 +135,6 @@ def integrate_attitude_error(e_int: np.ndarray, e_R: np.ndarray, dt: float,
     if omega is not None:
         f = f * np.maximum(INTEGRAL_MIN_FACTOR, 1.0 - (omega / INTEGRAL_RATE_FULL_RAD_S) ** 2)
     return np.minimum(np.maximum(e_int + rate_scale * f * e_R * dt, -limit_rad_s), limit_rad_s)
-
-
-def collective_thrust(f_des_ned: np.ndarray, R: np.ndarray) -> float:
-    """T = f_des . (-z_b), >= 0 -- eq. (24) with the FRD sign (thrust acts along -z_b)."""
-    return max(0.0, -float(np.dot(f_des_ned, R[:, 2])))
 
 
 def allocate_thrusts(B: np.ndarray, wrench: np.ndarray, lo: float, hi: float,

@@ -18,7 +18,7 @@ node (and of the simulator's closed loop):
 * status by sample age: ``ok`` (<= ``predict_s``), ``predicting`` (<= ``stale_s``), ``stale``;
 * the rigid body is defined on the lower arm (with the flight controller), whose frame is
   the body frame yawed by +alpha/2: R_body = R_marker Rz(alpha/2)^T (corrected eq. 18,
-  see :mod:`morpho_control.frames`); :meth:`set_alpha` gives the current fold angle;
+  see :mod:`morpho_model.frames`); :meth:`set_alpha` gives the current fold angle;
 * body rates from successive attitudes, omega = log(R_prev^T R)/dt, first-order filtered
   with ``omega_filter_tau_s``;
 * the fold measured (optional, :class:`ArmFoldMeter`): with a second rigid body on the upper
@@ -35,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .frames import R_body_from_imu, R_to_quat_xyzw, quat_xyzw_to_R
+from morpho_model.frames import R_body_from_imu, R_to_quat_xyzw, quat_xyzw_to_R
 
 __all__ = ["STATUS_UNINITIALISED", "STATUS_OK", "STATUS_PREDICTING", "STATUS_STALE",
            "STATUS_FROZEN", "EstimatorParams", "Estimate", "MocapEstimator", "StatusLog",

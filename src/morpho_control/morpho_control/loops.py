@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .attitude import AttitudeController
-from .frames import R_body_from_imu, quat_xyzw_to_R
+from morpho_model.frames import R_body_from_imu, quat_xyzw_to_R
 from .landing import GROUND_CONTACT, LANDED, MAYBE_LANDED, ImuVelocity, TouchdownDetector
 from .position import PositionController, desired_rotation
 

@@ -1,7 +1,7 @@
 """Position controller of the cascade (paper section III-A, eqs. 11-16). Pure numpy.
 
 Equation numbers follow the order of the ``equation`` environments in the paper's .tex
-(see :mod:`morpho_control.frames`): (11) the desired force, (12) desired body z, (13) the
+(see :mod:`morpho_model.frames`): (11) the desired force, (12) desired body z, (13) the
 heading vector, (14)-(15) desired body y and x, (16) R_des. The issue calls these 10-15.
 
 World NED, body FRD. Gains are accelerations per unit error (eq. 11 multiplies them by the

@@ -8,7 +8,7 @@ from scipy.spatial.transform import Rotation
 
 from morpho_control.attitude import (CONTROLLERS, AttitudeController, allocate_thrusts,
                                      attitude_error, collective_thrust)
-from morpho_control.frames import R_imu_from_body
+from morpho_model.frames import R_imu_from_body
 from morpho_model.geometry import adaptation_factors, effectiveness_matrix
 from morpho_model.vehicle import load_vehicle
 

@@ -154,7 +154,7 @@ def test_two_arm_bodies_give_alpha(alpha, R_body):
 
 def test_the_main_body_is_the_lower_arm_the_fc_frame():
     """The lower-arm body is the FC frame the estimator already corrects (R_body Rz(alpha/2))."""
-    from morpho_control.frames import R_imu_from_body
+    from morpho_model.frames import R_imu_from_body
     R_lower, _ = _arm_bodies(R_TILTED, 1.1)
     assert R_lower == pytest.approx(R_imu_from_body(R_TILTED, 1.1), abs=1e-12)
 

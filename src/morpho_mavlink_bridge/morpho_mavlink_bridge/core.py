@@ -22,7 +22,7 @@ output driver only). Both carry PX4's ``actuator_outputs`` topic, in the output'
 unit: PWM microseconds on a PWM output, for the 'Peripheral via Actuator Set' function too
 (PX4 maps its [-1, 1] through the output's PWM min/max). The PWM is turned back into a servo
 angle (:meth:`ServoCalibration.servo_from_pwm`) and the servo + linkage model
-(:class:`morpho_control.fold.FoldServo`) runs forward from it (``fold_source`` px4_output).
+(:class:`morpho_model.fold_servo.FoldServo`) runs forward from it (``fold_source`` px4_output).
 While the output shows the bridge's recent commands on time (``fold_output_confirms``), PX4
 drove each command when it arrived, so the estimate is the model run on the commands at the
 times they were sent: the observed servo without the report's delay (up to one report
@@ -50,16 +50,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from morpho_control.fold import FoldServo
-from morpho_control.frames import R_to_quat_xyzw, quat_xyzw_to_R
+from morpho_model.fold_servo import FoldServo, FoldWiringConfig, ServoCalibration
+from morpho_model.frames import R_to_quat_xyzw, quat_xyzw_to_R
 
 from . import protocol as P
 from .fold_schedule import FoldSchedule, ScheduleConfig
 from .mav import encoder, mavlink2
 from .param_sync import ParamSync, SyncConfig, same
 from .px4_info import MODE_CHOICES, SETPOINT_MODES, AutopilotInfo, info_from_msg, resolve_mode, usable_modes
-from .scaling import (ActuatorScaling, RateLimiter, RatePGains, ServoCalibration,
-                      attitude_target, odometry_fc, rates_target)
+from .scaling import ActuatorScaling, RateLimiter, RatePGains, attitude_target, odometry_fc, rates_target
 
 #: modes whose setpoint is /morpho/attitude/setpoint (the others: /morpho/wrench/setpoint)
 ATTITUDE_INPUT_MODES = ("attitude_rates", "attitude", "rates_scheduled")
@@ -76,7 +75,7 @@ TYPE_MASK_RATES = 128
 
 
 @dataclass
-class BridgeConfig:
+class BridgeConfig(FoldWiringConfig):   # + the fold servo's wiring (fold_*)
     setpoint_mode: str = "actuator_control"
     system_id: int = 1
     component_id: int = P.MAV_COMP_ID_ONBOARD_COMPUTER
@@ -100,12 +99,6 @@ class BridgeConfig:
     battery_rate_hz: float = 1.0
     attitude_max_age_s: float = 0.1
     fold_output: str = "actuator_set"
-    fold_actuator_set: int = 1
-    fold_servo_output: int = 9
-    fold_value_at_alpha_min: float = -1.0
-    fold_value_at_alpha_max: float = 1.0
-    fold_pwm_at_alpha_min_us: float = 1000.0
-    fold_pwm_at_alpha_max_us: float = 2000.0
     fold_rate_limit_rad_s: float = 0.0        # 0: the vehicle's fold.max_rate_rad_s
     fold_refresh_s: float = 1.0
     fold_initial_alpha_rad: float = 0.0
@@ -135,16 +128,13 @@ class BridgeConfig:
             raise ValueError(f"fold_output must be one of {FOLD_OUTPUTS}")
         if self.odometry_frame not in ODOMETRY_FRAMES:
             raise ValueError(f"odometry_frame must be one of {tuple(ODOMETRY_FRAMES)}")
-        if not 1 <= self.fold_actuator_set <= 6:
-            raise ValueError("fold_actuator_set must be 1..6 (Peripheral via Actuator Set 1..6)")
+        self.fold_wiring()                        # validates the fold_* fields
         if self.watchdog_rate_hz < 10.0:
             raise ValueError("watchdog_rate_hz must be >= 10 Hz (offboard sequence and setpoint-loss checks)")
         if not 0 < self.setpoint_max_age_s < self.setpoint_timeout_s:
             raise ValueError("setpoint_max_age_s must be > 0 and below setpoint_timeout_s")
         if not 0 <= self.fold_output_port <= 1:
             raise ValueError("fold_output_port must be 0 or 1 (PX4's SERVO_OUTPUT_RAW_0 / _1)")
-        if not 1 <= self.fold_servo_output <= 16:
-            raise ValueError("fold_servo_output must be 1..16 (SERVO_OUTPUT_RAW servo1_raw..servo16_raw)")
         if self.fold_output_timeout_s * self.fold_output_rate_hz < 2.0:
             raise ValueError(f"fold_output_timeout_s ({self.fold_output_timeout_s}) must span at least two "
                              f"reports at fold_output_rate_hz ({self.fold_output_rate_hz})")
@@ -198,9 +188,7 @@ class BridgeCore:
         self.fold_mismatch: tuple[float, float, float] | None = None  # (PWM, alpha PX4, alpha ours) while on
         rate = cfg.fold_rate_limit_rad_s or vehicle.fold.max_rate_rad_s
         self.fold_limiter = RateLimiter(rate)
-        self.servo_cal = ServoCalibration(self.fold.servo_max, cfg.fold_value_at_alpha_min,
-                                          cfg.fold_value_at_alpha_max, cfg.fold_pwm_at_alpha_min_us,
-                                          cfg.fold_pwm_at_alpha_max_us)
+        self.servo_cal = ServoCalibration(self.fold.servo_max, cfg.fold_wiring())
         self.fold_target: float | None = None
         self._fold_last_sent: tuple[float, float] | None = None     # (value, t)
         self._fold_t: float | None = None

@@ -1,14 +1,14 @@
-"""Numbers the bridge puts into MAVLink setpoints: controls, attitude targets, servo values.
+"""Numbers the bridge puts into MAVLink setpoints: controls, attitude targets, odometry.
 
 Pure numpy (no rclpy, no pymavlink). Frames: world NED, body FRD on the arms' midline; the
 flight controller (FC) frame is the body frame yawed by +alpha/2 (it sits on the lower arm).
-Conversions between the two are :mod:`morpho_control.frames` (paper eq. (18) corrected and
+Conversions between the two are :mod:`morpho_model.frames` (paper eq. (18) corrected and
 eq. (22); equation numbers count the ``equation`` environments of the paper's .tex).
 
 ``actuator_control`` (SET_ACTUATOR_CONTROL_TARGET, group 0)
     PX4's legacy mixer turns controls into motor outputs with the *fixed* alpha = 0 quad-X
     geometry. The scaling is the exact inverse of that unsaturated mix at alpha = 0
-    (:meth:`morpho_control.mixer.Px4Mixer.normalize`): thrust T (N) and body torque tau
+    (:meth:`morpho_model.px4_mixer.Px4Mixer.normalize`): thrust T (N) and body torque tau
     (N m) -> [roll, pitch, yaw] in [-1, 1] and throttle in [0, 1]. The torque is *not*
     rotated into the FC frame: the mixer's roll/pitch/yaw are motor patterns (right vs left
     motors, front vs rear, spin pairs), and those patterns act about the *body* axes at any
@@ -27,14 +27,14 @@ import math
 
 import numpy as np
 
-from morpho_control.attitude import attitude_error, collective_thrust
-from morpho_control.frames import (R_body_from_imu, R_imu_from_body, R_to_quat_xyzw,
-                                   omega_imu_from_body)
-from morpho_control.mixer import Px4Mixer
+from morpho_model.frames import (R_body_from_imu, R_imu_from_body, R_to_quat_xyzw, attitude_error,
+                                 collective_thrust, fc_to_body_rotation, omega_imu_from_body,
+                                 quat_xyzw_to_R)
+from morpho_model.px4_mixer import Px4Mixer
 from morpho_model.geometry import effectiveness_matrix
 
 __all__ = ["ActuatorScaling", "attitude_target", "rates_target", "RatePGains",
-           "ServoCalibration", "RateLimiter", "odometry_fc", "urt21", "quat_wxyz"]
+           "RateLimiter", "odometry_fc", "urt21", "quat_wxyz"]
 
 
 def quat_wxyz(R: np.ndarray) -> list[float]:
@@ -110,7 +110,7 @@ def rates_target(R_des_body: np.ndarray, f_des_over_m_ned, R_fc_now: np.ndarray,
     """SET_ATTITUDE_TARGET body rates (FC frame, rad/s) and thrust in [0, 1].
 
     omega_des_body = clip(-kp e_R), e_R = 1/2 vee(R_des^T R - R^T R_des) (eq. (19) corrected,
-    :func:`morpho_control.attitude.attitude_error`), with R the current body attitude from
+    :func:`morpho_model.frames.attitude_error`), with R the current body attitude from
     the FC attitude (eq. (18) corrected); then omega_fc = Rz(alpha/2)^T omega_body (inverse of
     eq. (22)). Thrust as in :func:`attitude_target` (eq. (24)).
     """
@@ -120,54 +120,6 @@ def rates_target(R_des_body: np.ndarray, f_des_over_m_ned, R_fc_now: np.ndarray,
     omega_fc = omega_imu_from_body(omega_body, alpha_rad)
     f_des = scaling.vehicle.mass_kg * np.asarray(f_des_over_m_ned, dtype=float)
     return [float(v) for v in omega_fc], scaling.throttle(collective_thrust(f_des, R_body))
-
-
-class ServoCalibration:
-    """Servo angle (rad, 0 at the alpha = 0 toggle) -> actuator value in [-1, 1] and PWM (us).
-
-    A hobby servo's angle is linear in its pulse width, so both maps are linear between two
-    calibration endpoints: the value (and PWM) that put the horn at the alpha = 0 toggle and
-    at the other end of the linkage's input range. Swap the endpoints for a reversed servo.
-    """
-
-    def __init__(self, input_range_rad: float, value_at_alpha_min: float = -1.0,
-                 value_at_alpha_max: float = 1.0, pwm_at_alpha_min_us: float = 1000.0,
-                 pwm_at_alpha_max_us: float = 2000.0):
-        if not input_range_rad > 0:
-            raise ValueError("servo input range must be positive")
-        for name, v in (("value_at_alpha_min", value_at_alpha_min), ("value_at_alpha_max", value_at_alpha_max)):
-            if not -1.0 <= v <= 1.0:
-                raise ValueError(f"{name} = {v} must be in [-1, 1] (DO_SET_ACTUATOR range)")
-        if value_at_alpha_min == value_at_alpha_max:
-            raise ValueError("servo value endpoints must differ")
-        for name, v in (("pwm_at_alpha_min_us", pwm_at_alpha_min_us), ("pwm_at_alpha_max_us", pwm_at_alpha_max_us)):
-            if not 500.0 <= v <= 2500.0:
-                raise ValueError(f"{name} = {v} must be in [500, 2500] us")
-        if pwm_at_alpha_min_us == pwm_at_alpha_max_us:
-            raise ValueError("servo PWM endpoints must differ")
-        self.input_range_rad = float(input_range_rad)
-        self.v0, self.v1 = float(value_at_alpha_min), float(value_at_alpha_max)
-        self.p0, self.p1 = float(pwm_at_alpha_min_us), float(pwm_at_alpha_max_us)
-
-    def _fraction(self, servo_rad: float) -> float:
-        return min(1.0, max(0.0, float(servo_rad) / self.input_range_rad))
-
-    def actuator_value(self, servo_rad: float) -> float:
-        s = self._fraction(servo_rad)
-        return self.v0 + s * (self.v1 - self.v0)
-
-    def pwm_us(self, servo_rad: float) -> float:
-        s = self._fraction(servo_rad)
-        return self.p0 + s * (self.p1 - self.p0)
-
-    def servo_from_value(self, value: float) -> float:
-        """Inverse of :meth:`actuator_value` (what a servo does with a received value)."""
-        s = (float(value) - self.v0) / (self.v1 - self.v0)
-        return min(1.0, max(0.0, s)) * self.input_range_rad
-
-    def servo_from_pwm(self, pwm_us: float) -> float:
-        s = (float(pwm_us) - self.p0) / (self.p1 - self.p0)
-        return min(1.0, max(0.0, s)) * self.input_range_rad
 
 
 class RateLimiter:
@@ -216,8 +168,6 @@ def odometry_fc(pos_ned, quat_xyzw_body, vel_ned, omega_body, alpha_rad: float,
     block is world-frame and unchanged; the orientation block and the twist (child-frame)
     blocks are rotated by Rz(alpha/2)^T.
     """
-    from morpho_control.frames import fc_to_body_rotation, quat_xyzw_to_R
-
     R_body = quat_xyzw_to_R(quat_xyzw_body)
     R_fc = R_imu_from_body(R_body, alpha_rad)
     v_fc = R_fc.T @ np.asarray(vel_ned, dtype=float)

@@ -228,6 +228,11 @@ def test_bridge_against_scripted_px4(processes, ros):
         def stream():
             publish()
 
+        # the publisher sees the bridge's subscription before the bridge sees the publisher
+        # (discovery is not symmetric): stream until the first setpoint comes through
+        deadline = time.monotonic() + 20.0
+        while not peer.of_type("SET_ACTUATOR_CONTROL_TARGET") and time.monotonic() < deadline:
+            ros.spin(0.05, each=stream)
         ros.spin(0.3, each=stream)
         sp = peer.wait_for("SET_ACTUATOR_CONTROL_TARGET")
         assert sp, processes.log_text(proc)

@@ -1,15 +1,15 @@
-"""Numbers in the setpoints: wrench -> controls, attitude targets with the alpha/2 yaw, servo values."""
+"""Numbers in the setpoints: wrench -> controls, attitude targets with the alpha/2 yaw, odometry."""
 import math
 
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from morpho_control.frames import quat_xyzw_to_R
+from morpho_model.frames import quat_xyzw_to_R
 from morpho_model import linkage as lk
 from morpho_model.geometry import effectiveness_matrix
 from morpho_model.vehicle import load_vehicle
-from morpho_mavlink_bridge.scaling import (ActuatorScaling, RateLimiter, RatePGains, ServoCalibration,
+from morpho_mavlink_bridge.scaling import (ActuatorScaling, RateLimiter, RatePGains,
                                            attitude_target, odometry_fc, quat_wxyz, rates_target, urt21)
 
 
@@ -116,41 +116,6 @@ def test_rates_target_p_law_and_fc_rotation(vehicle, scaling):
     rates, _ = rates_target(np.eye(3), [0, 0, -9.81], Rotation.from_euler("X", 2.0).as_matrix(), 0.0,
                             scaling, g)
     assert rates[0] == pytest.approx(-g.max_rate[0])
-
-
-# --- fold servo ----------------------------------------------------------------------------------------
-
-def test_servo_values_across_the_fold_range(vehicle):
-    link = vehicle.linkage.mechanism()
-    cal = ServoCalibration(link.input_range_rad)
-    alphas = np.linspace(0.0, vehicle.fold.alpha_max_rad, 31)
-    servo = np.asarray(lk.inverse(link, alphas))
-    values = np.array([cal.actuator_value(s) for s in servo])
-    pwm = np.array([cal.pwm_us(s) for s in servo])
-    # alpha = 0 and alpha_max are the linkage's toggles, where d alpha / d servo = 0: the servo
-    # angle for an alpha right at a toggle is only defined to a fraction of a degree
-    assert values[0] == pytest.approx(-1.0, abs=5e-3) and values[-1] == pytest.approx(1.0, abs=5e-3)
-    assert pwm[0] == pytest.approx(1000.0, abs=2.5) and pwm[-1] == pytest.approx(2000.0, abs=2.5)
-    assert np.all(np.diff(values) > 0) and np.all(np.diff(pwm) > 0)
-    # linear in servo angle, and the servo's received value puts the arm back at alpha
-    np.testing.assert_allclose(values, -1.0 + 2.0 * servo / link.input_range_rad, atol=1e-12)
-    back = np.asarray(lk.forward(link, np.array([cal.servo_from_value(v) for v in values])))
-    np.testing.assert_allclose(back, alphas, atol=1e-7)
-    # the linkage makes the map non-linear in alpha: mid-fold is not mid-travel
-    mid = cal.actuator_value(float(lk.inverse(link, vehicle.fold.alpha_max_rad / 2)))
-    assert abs(mid) > 0.01
-
-
-def test_reversed_servo_calibration():
-    cal = ServoCalibration(2.0, value_at_alpha_min=0.8, value_at_alpha_max=-0.6,
-                           pwm_at_alpha_min_us=1900, pwm_at_alpha_max_us=1100)
-    assert cal.actuator_value(0.0) == pytest.approx(0.8) and cal.actuator_value(2.0) == pytest.approx(-0.6)
-    assert cal.pwm_us(1.0) == pytest.approx(1500.0)
-    assert cal.actuator_value(5.0) == pytest.approx(-0.6)            # clipped to the travel
-    for bad in (dict(value_at_alpha_min=-1.5), dict(value_at_alpha_min=0.3, value_at_alpha_max=0.3),
-                dict(pwm_at_alpha_max_us=3000)):
-        with pytest.raises(ValueError):
-            ServoCalibration(2.0, **bad)
 
 
 def test_rate_limiter():

@@ -13,7 +13,7 @@ Part frames (each FRD-style: x along the part, z down), relative to the body:
   (``geometry.rotor_z_upper_m``). Rotors 0 and 1 sit at x = +l and -l of it.
 * ``lower_arm``: x toward rotor 2 (front-left), yawed by -A, origin at the lower rotor plane.
 * ``fc``: the flight controller, on the lower arm: the body frame yawed by +alpha/2
-  (paper eq. 18 / 22, ``morpho_control.frames``), at the lower arm's origin (the vehicle
+  (paper eq. 18 / 22, ``morpho_model.frames``), at the lower arm's origin (the vehicle
   file gives no offset of the board from the joint). It is fixed to the lower arm: yawed
   +pi/4 from it at every alpha.
 

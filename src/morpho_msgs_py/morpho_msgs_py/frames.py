@@ -10,7 +10,7 @@ where other conventions are translated (mavros' conventions):
 
 Quaternions are (x, y, z, w) arrays, scipy's order, and always body -> world. The
 flight controller's alpha/2 yaw (paper eq. 18, 22) is vehicle math and lives in
-``morpho_control.frames``.
+``morpho_model.frames``.
 
 The quaternion <-> matrix math (:func:`quat_to_matrix`, :func:`matrix_to_quat`,
 :func:`quat_from_yaw`, :func:`yaw_of_quat`) is plain floats for one rotation, numpy for

@@ -44,10 +44,10 @@ import numpy as np
 from morpho_control.attitude import CONTROLLERS, AttitudeController
 from morpho_control.estimator import (STATUS_OK, STATUS_PREDICTING, EstimatorParams,
                                       MocapEstimator)
-from morpho_control.fold import FoldServo
-from morpho_control.frames import R_to_quat_xyzw, euler_frd_from_R
+from morpho_model.fold_servo import FoldServo
+from morpho_model.frames import R_to_quat_xyzw, euler_frd_from_R
 from morpho_control.loops import AttitudeLoop, PositionLoop, PositionTargets
-from morpho_control.mixer import Px4Mixer
+from morpho_model.px4_mixer import Px4Mixer
 from morpho_control.position import PositionController
 from morpho_model.geometry import effectiveness_matrix
 

@@ -49,7 +49,7 @@ Physics
   (exponentially correlated, ``wake_correlation_s``) random process seeded from ``seed``
   -- a rotor working in another's turbulent slipstream sees a fluctuating inflow. Zero
   at alpha = 0 (no overlap), largest stacked. Default 0.
-* **Fold**: :class:`morpho_control.fold.FoldServo` -- command alpha -> servo angle (linkage
+* **Fold**: :class:`morpho_model.fold_servo.FoldServo` -- command alpha -> servo angle (linkage
   inverse) -> rate-limited servo -> alpha (linkage forward), mechanically limited.
   ``step(rotor_cmd_n, alpha_cmd_rad, dt)`` takes the *fold angle* command (what the
   trajectory and the ROS fold setpoint carry); ``servo_cmd_rad=`` takes a servo angle
@@ -82,7 +82,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from morpho_control.fold import FoldServo
+from morpho_model.fold_servo import FoldServo
 from morpho_model.geometry import (inertia_tensor_frd, rotor_positions_frd,
                                    rotor_thrust_axes_frd, arm_angle_A)
 

@@ -20,7 +20,7 @@ DESIGN.md section 5):
   1.14+: thrust ignored (bit 6) means thrust 0 and yaw rate ignored (bit 2) holds the yaw
   rate, as PX4's zero-initialised setpoints do; in attitude mode body_yaw_rate is the yaw
   feed-forward.
-* **Mixing** -- 1.13: :class:`morpho_control.mixer.Px4Mixer`: PX4's quad-X mixer with the fixed
+* **Mixing** -- 1.13: :class:`morpho_model.px4_mixer.Px4Mixer`: PX4's quad-X mixer with the fixed
   alpha = 0 geometry. 1.14+: :class:`morpho_sim.px4_allocation.ControlAllocator`: PX4's
   effectiveness from CA_ROTOR*, pseudo-inverse, normalisation and sequential
   desaturation; CA_* changes take effect only while disarmed (pending until disarm; unless
@@ -86,8 +86,9 @@ import numpy as np
 os.environ["MAVLINK20"] = "1"
 from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
 
-from morpho_control.frames import R_to_quat_xyzw, quat_xyzw_to_R, rot_z  # noqa: E402
-from morpho_control.mixer import Px4Mixer  # noqa: E402
+from morpho_model.fold_servo import FoldServo, FoldWiringConfig, ServoCalibration  # noqa: E402
+from morpho_model.frames import R_to_quat_xyzw, quat_xyzw_to_R, rot_z  # noqa: E402
+from morpho_model.px4_mixer import Px4Mixer  # noqa: E402
 
 from . import px4_allocation as _v115  # noqa: E402
 from .plant import Plant  # noqa: E402
@@ -157,7 +158,7 @@ _STREAMS = {  # message id -> name
 
 
 @dataclass
-class SitlConfig:
+class SitlConfig(FoldWiringConfig):   # + the fold servo's wiring (fold_*)
     system_id: int = 1
     component_id: int = 1
     px4_version: str = "1.13"
@@ -172,12 +173,6 @@ class SitlConfig:
     imu_rate_hz: float = 250.0
     battery_rate_hz: float = 1.0
     sensor_noise: bool = True
-    fold_actuator_set: int = 1
-    fold_servo_output: int = 9
-    fold_value_at_alpha_min: float = -1.0
-    fold_value_at_alpha_max: float = 1.0
-    fold_pwm_at_alpha_min_us: float = 1000.0
-    fold_pwm_at_alpha_max_us: float = 2000.0
     initial_pos_ned: tuple = (0.0, 0.0, 0.0)
     initial_yaw_rad: float = 0.0
     initial_alpha_rad: float = 0.0
@@ -196,23 +191,16 @@ class SitlConfig:
             raise ValueError(f"px4_version must be one of {PX4_VERSIONS}, got {self.px4_version!r}")
         if self.offboard_loss_action not in LOSS_ACTIONS:
             raise ValueError(f"offboard_loss_action must be one of {LOSS_ACTIONS}")
-        if not 1 <= self.fold_actuator_set <= 6:
-            raise ValueError("fold_actuator_set must be 1..6")
+        self.fold_wiring()                        # validates the fold_* fields
         if not self.com_of_loss_t_s > 0:
             raise ValueError("com_of_loss_t_s must be > 0")
         ratio = self.physics_rate_hz / self.control_rate_hz
         if abs(ratio - round(ratio)) > 1e-9 or ratio < 1:
             raise ValueError("physics_rate_hz must be a whole multiple of control_rate_hz")
-        if self.fold_value_at_alpha_min == self.fold_value_at_alpha_max:
-            raise ValueError("fold value endpoints must differ")
-        if self.fold_pwm_at_alpha_min_us == self.fold_pwm_at_alpha_max_us:
-            raise ValueError("fold PWM endpoints must differ")
         if self.fault_clock not in FAULT_CLOCKS:
             raise ValueError(f"fault_clock must be one of {FAULT_CLOCKS}, got {self.fault_clock!r}")
         if not (math.isfinite(self.param_interval_s) and self.param_interval_s >= 0.0):
             raise ValueError("param_interval_s must be >= 0")
-        if not 1 <= self.fold_servo_output <= 16:
-            raise ValueError("fold_servo_output must be 1..16")
         if not 500.0 <= self.fold_output_pwm_min_us < self.fold_output_pwm_max_us <= 2500.0:
             raise ValueError("fold_output_pwm_min_us < fold_output_pwm_max_us, both in [500, 2500]")
 
@@ -430,10 +418,9 @@ class Px4Sitl:
         self._was_on_ground = self.plant.on_ground
         self._alt_max = max(0.0, -float(self.plant.y[2]))
         self._crash_reported = False
-        from morpho_control.fold import FoldServo
-        self._servo_range = FoldServo(vehicle).servo_max
+        self._servo_cal = ServoCalibration(FoldServo(vehicle).servo_max, cfg.fold_wiring())
         #: PX4's output on the fold servo's channel (PWM us); starts where the servo is
-        self.servo_output_us = self._pwm_from_servo(self.plant.fold.servo_rad)
+        self.servo_output_us = self._servo_cal.pwm_us(self.plant.fold.servo_rad)
         if not self.legacy:
             self.events.extend((0.0, note) for note in self.param_notes)
 
@@ -558,7 +545,7 @@ class Px4Sitl:
             if int(round(p[6])) == 0:
                 v = p[self.cfg.fold_actuator_set - 1]
                 if math.isfinite(v):
-                    self.servo_cmd_rad = self._servo_from_value(v)
+                    self.servo_cmd_rad = self._servo_cal.servo_from_value(v)
                     c = self.cfg            # PX4: [-1, 1] onto the output's PWM min..max
                     u = min(1.0, max(-1.0, v))
                     self.servo_output_us = c.fold_output_pwm_min_us + 0.5 * (u + 1.0) * (
@@ -569,7 +556,7 @@ class Px4Sitl:
                 self._ack(m, cmd, MAV_RESULT_UNSUPPORTED)
             else:
                 if int(round(p[0])) == self.cfg.fold_servo_output and math.isfinite(p[1]):
-                    self.servo_cmd_rad = self._servo_from_pwm(p[1])
+                    self.servo_cmd_rad = self._servo_cal.servo_from_pwm(p[1])
                     self.servo_output_us = float(p[1])
                 self._ack(m, cmd, MAV_RESULT_ACCEPTED)
         elif cmd == mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL:
@@ -666,21 +653,6 @@ class Px4Sitl:
         uid2[0] = (c.system_id - 1) & 0xFF                  # SITL: + sysid - 1
         return self.enc.autopilot_version_encode(CAPABILITIES[c.px4_version], sw, sw, 0, 0, [0] * 8, [0] * 8,
                                                  [0] * 8, 0, 0, c.system_id - 1, uid2)
-
-    def _servo_from_value(self, v: float) -> float:
-        c = self.cfg
-        s = (v - c.fold_value_at_alpha_min) / (c.fold_value_at_alpha_max - c.fold_value_at_alpha_min)
-        return min(1.0, max(0.0, s)) * self._servo_range
-
-    def _pwm_from_servo(self, servo_rad: float) -> float:
-        c = self.cfg
-        s = min(1.0, max(0.0, float(servo_rad) / self._servo_range))
-        return c.fold_pwm_at_alpha_min_us + s * (c.fold_pwm_at_alpha_max_us - c.fold_pwm_at_alpha_min_us)
-
-    def _servo_from_pwm(self, pwm: float) -> float:
-        c = self.cfg
-        s = (pwm - c.fold_pwm_at_alpha_min_us) / (c.fold_pwm_at_alpha_max_us - c.fold_pwm_at_alpha_min_us)
-        return min(1.0, max(0.0, s)) * self._servo_range
 
     # --- arming state ---------------------------------------------------------------------------
     def _landed(self) -> bool:

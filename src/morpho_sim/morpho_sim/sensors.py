@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from morpho_control.frames import R_to_quat_xyzw
+from morpho_model.frames import R_to_quat_xyzw
 
 __all__ = ["Imu", "ImuSample", "Mocap", "MocapSample", "small_rotation"]
 

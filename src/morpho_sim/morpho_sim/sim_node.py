@@ -55,7 +55,7 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
-from morpho_control.frames import rot_z
+from morpho_model.frames import rot_z
 from morpho_model.config import ConfigError
 from morpho_model.vehicle import load_vehicle
 from morpho_msgs_py import convert, frames

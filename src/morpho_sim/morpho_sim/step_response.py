@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from morpho_control.attitude import AttitudeController
-from morpho_control.frames import euler_frd_from_R
-from morpho_control.mixer import Px4Mixer
+from morpho_model.frames import euler_frd_from_R
+from morpho_model.px4_mixer import Px4Mixer
 
 from .plant import Plant
 from .sensors import Imu

@@ -82,7 +82,7 @@ def test_scenario_within_regression_thresholds(name, alpha):
     assert check_paper_bounds(run.result, name, alpha) == []
     check(m, name)
     if alpha is not None:      # the fold reaches the commanded alpha (or the linkage's stop)
-        from morpho_control.fold import FoldServo
+        from morpho_model.fold_servo import FoldServo
 
         assert m["alpha_max_flown_rad"] == pytest.approx(min(alpha, FoldServo(V).alpha_max_rad), abs=1e-3)
     else:                                           # morph folds to pi/2 and back
@@ -294,7 +294,7 @@ def trim_torque_prime(alpha, com_offsets_m=COM_OFFSETS_M):
 def pivot_errors_m(res, alpha, com_offsets_m=COM_OFFSETS_M):
     """Joint pivot (what the mocap tracks and the controller holds) minus the setpoint.
     pos_ned is the C.O.M., which sits R r_c away from the pivot (a known offset)."""
-    from morpho_control.frames import quat_xyzw_to_R
+    from morpho_model.frames import quat_xyzw_to_R
     from morpho_sim.plant import Plant
 
     rc = Plant(V, 500.0, arm_com_offsets_m=com_offsets_m).com_offset_frd(alpha)

@@ -11,7 +11,7 @@ import pytest
 
 from morpho_control.attitude import AttitudeController
 from morpho_control.loops import AttitudeLoop
-from morpho_control.mixer import Px4Mixer
+from morpho_model.px4_mixer import Px4Mixer
 from morpho_model.geometry import effectiveness_matrix
 from morpho_model.vehicle import load_vehicle
 from morpho_sim.plant import Plant

@@ -32,7 +32,7 @@ def test_sim_upper_arm_body_gives_the_plants_alpha_through_the_estimator(process
     from geometry_msgs.msg import PoseStamped
     from sensor_msgs.msg import JointState
 
-    from morpho_control.fold import FoldServo
+    from morpho_model.fold_servo import FoldServo
     from morpho_model.vehicle import load_vehicle
     from morpho_msgs_py import convert
     from morpho_msgs_py.qos import qos_for

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from morpho_control.attitude import AttitudeController
-from morpho_control.frames import R_imu_from_body
+from morpho_model.frames import R_imu_from_body
 from morpho_model.geometry import effectiveness_matrix
 from morpho_model.vehicle import load_vehicle
 from morpho_sim.plant import Plant

@@ -193,7 +193,7 @@ def test_centre_of_mass_moves_with_alpha():
 
 
 def test_servo_command_path_and_imu_helper():
-    from morpho_control.fold import vehicle_linkage
+    from morpho_model.fold_servo import vehicle_linkage
     from morpho_model import linkage as lk
 
     p = Plant(V)

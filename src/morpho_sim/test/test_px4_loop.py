@@ -14,7 +14,7 @@ os.environ["MAVLINK20"] = "1"
 from pymavlink.dialects.v20 import common as mav  # noqa: E402
 
 from morpho_control.attitude import AttitudeController  # noqa: E402
-from morpho_control.frames import quat_xyzw_to_R  # noqa: E402
+from morpho_model.frames import quat_xyzw_to_R  # noqa: E402
 from morpho_control.position import PositionController  # noqa: E402
 from morpho_mavlink_bridge.core import BridgeConfig, BridgeCore  # noqa: E402
 from morpho_model.vehicle import load_vehicle  # noqa: E402

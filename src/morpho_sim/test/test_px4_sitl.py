@@ -329,3 +329,15 @@ def test_initial_output_is_the_servos_start_and_streams_can_be_absent(vehicle):
     assert g.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, 50000) == FAILED
     g.run(2.0)
     assert g.of_type("SERVO_OUTPUT_RAW") == [] and g.of_type("ACTUATOR_OUTPUT_STATUS") == []
+
+
+def test_configurations_share_the_wiring():
+    """The bridge and the simulated PX4 read the same fold_* fields into one ServoWiring."""
+    from morpho_mavlink_bridge.core import BridgeConfig
+    from morpho_model.fold_servo import ServoWiring
+    from morpho_sim.px4_sitl import SitlConfig
+
+    for cfg_type in (BridgeConfig, SitlConfig):
+        assert ServoWiring.of(cfg_type()) == ServoWiring()
+        with pytest.raises(ValueError, match="fold_value_at_alpha_max"):
+            cfg_type(fold_value_at_alpha_min=0.5, fold_value_at_alpha_max=0.5)

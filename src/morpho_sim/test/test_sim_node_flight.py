@@ -87,7 +87,7 @@ class Flyer:
         self.alpha = convert.fold_from_msg(msg)[1]
 
     def on_imu(self, msg):
-        from morpho_control.frames import quat_xyzw_to_R
+        from morpho_model.frames import quat_xyzw_to_R
         from morpho_msgs_py import convert
         t, q, w, _ = convert.imu_from_msg(msg)
         self.imu = (self.now(), quat_xyzw_to_R(q), w)

@@ -49,6 +49,8 @@ __all__ = [
     "R_to_quat_xyzw",
     "yaw_of_R",
     "euler_frd_from_R",
+    "attitude_error",
+    "collective_thrust",
 ]
 
 
@@ -157,3 +159,18 @@ def euler_frd_from_R(R: np.ndarray) -> np.ndarray:
     roll = math.atan2(R[2, 1], R[2, 2])
     yaw = math.atan2(R[1, 0], R[0, 0])
     return np.array([roll, pitch, yaw])
+
+
+def attitude_error(R: np.ndarray, R_des: np.ndarray) -> np.ndarray:
+    """e_R = 1/2 vee(R_des^T R - R^T R_des) -- eq. (19), corrected to Lee's geometric error.
+
+    Positive along an axis when R is rotated positively about it past R_des, so the
+    restoring torque is -kp e_R.
+    """
+    E = (R_des.T @ R).tolist()
+    return 0.5 * np.array([E[2][1] - E[1][2], E[0][2] - E[2][0], E[1][0] - E[0][1]])
+
+
+def collective_thrust(f_des_ned: np.ndarray, R: np.ndarray) -> float:
+    """T = f_des . (-z_b), >= 0 -- eq. (24) with the FRD sign (thrust acts along -z_b)."""
+    return max(0.0, -float(np.dot(f_des_ned, R[:, 2])))

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from morpho_control.frames import (R_body_from_imu, R_imu_from_body, R_to_quat_xyzw, cross3,
+from morpho_model.frames import (R_body_from_imu, R_imu_from_body, R_to_quat_xyzw, cross3,
                                    euler_frd_from_R, fc_to_body_rotation, hat,
                                    omega_body_from_imu, omega_imu_from_body, quat_xyzw_to_R,
                                    vee)

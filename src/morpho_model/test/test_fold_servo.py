@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from morpho_control.fold import FoldServo, vehicle_linkage
+from morpho_model.fold_servo import FoldServo, ServoCalibration, ServoWiring, vehicle_linkage
 from morpho_model import linkage as lk
 from morpho_model.vehicle import load_vehicle
 
@@ -75,3 +75,40 @@ def test_ideal_rate_limited_fold():
     assert f.alpha_rate_rad_s == pytest.approx(V.fold.max_rate_rad_s)
     t, _ = run_until_still(f)
     assert f.alpha_rad == pytest.approx(math.pi / 2)
+
+
+def test_servo_values_across_the_fold_range():
+    vehicle = V
+    link = vehicle.linkage.mechanism()
+    cal = ServoCalibration(link.input_range_rad)
+    alphas = np.linspace(0.0, vehicle.fold.alpha_max_rad, 31)
+    servo = np.asarray(lk.inverse(link, alphas))
+    values = np.array([cal.actuator_value(s) for s in servo])
+    pwm = np.array([cal.pwm_us(s) for s in servo])
+    # alpha = 0 and alpha_max are the linkage's toggles, where d alpha / d servo = 0: the servo
+    # angle for an alpha right at a toggle is only defined to a fraction of a degree
+    assert values[0] == pytest.approx(-1.0, abs=5e-3) and values[-1] == pytest.approx(1.0, abs=5e-3)
+    assert pwm[0] == pytest.approx(1000.0, abs=2.5) and pwm[-1] == pytest.approx(2000.0, abs=2.5)
+    assert np.all(np.diff(values) > 0) and np.all(np.diff(pwm) > 0)
+    # linear in servo angle, and the servo's received value puts the arm back at alpha
+    np.testing.assert_allclose(values, -1.0 + 2.0 * servo / link.input_range_rad, atol=1e-12)
+    back = np.asarray(lk.forward(link, np.array([cal.servo_from_value(v) for v in values])))
+    np.testing.assert_allclose(back, alphas, atol=1e-7)
+    # the linkage makes the map non-linear in alpha: mid-fold is not mid-travel
+    mid = cal.actuator_value(float(lk.inverse(link, vehicle.fold.alpha_max_rad / 2)))
+    assert abs(mid) > 0.01
+
+
+def test_reversed_servo_calibration():
+    cal = ServoCalibration(2.0, ServoWiring(value_at_alpha_min=0.8, value_at_alpha_max=-0.6,
+                                            pwm_at_alpha_min_us=1900, pwm_at_alpha_max_us=1100))
+    assert cal.actuator_value(0.0) == pytest.approx(0.8) and cal.actuator_value(2.0) == pytest.approx(-0.6)
+    assert cal.pwm_us(1.0) == pytest.approx(1500.0)
+    assert cal.actuator_value(5.0) == pytest.approx(-0.6)            # clipped to the travel
+    for bad in (dict(value_at_alpha_min=-1.5), dict(value_at_alpha_min=0.3, value_at_alpha_max=0.3),
+                dict(pwm_at_alpha_max_us=3000), dict(actuator_set=7), dict(servo_output=0)):
+        with pytest.raises(ValueError, match="fold_" + next(iter(bad))):
+            ServoWiring(**bad)
+    with pytest.raises(ValueError):
+        ServoCalibration(0.0)
+

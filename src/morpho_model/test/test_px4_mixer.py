@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from morpho_control.mixer import Px4Mixer
+from morpho_model.px4_mixer import Px4Mixer
 from morpho_model.geometry import effectiveness_matrix
 from morpho_model.vehicle import load_vehicle
 

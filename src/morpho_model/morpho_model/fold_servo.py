@@ -17,16 +17,21 @@ Servo speed: the vehicle file's ``fold.full_fold_time_s`` is the time for the wh
 travel (the linkage's input range), i.e. servo rate = input_range / full_fold_time_s.
 
 With ``linkage=None`` the model is an ideal rate-limited alpha (``fold.max_rate_rad_s``).
+How PX4 drives the servo (:class:`ServoWiring`, :class:`ServoCalibration`) is described once
+here, for the bridge (what it commands, how it reads PX4's reported output back) and the
+simulated PX4 (what a received command does to the servo).
+
 Forward kinematics are tabulated on 2001 points at construction and interpolated
 (error < 1e-6 rad), so a servo step costs a few microseconds.
 """
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, fields
 
 import numpy as np
 
-__all__ = ["FoldServo", "vehicle_linkage"]
+__all__ = ["FoldServo", "FoldWiringConfig", "SERVO_WIRING", "ServoCalibration", "ServoWiring", "vehicle_linkage"]
 
 _TABLE_POINTS = 2001
 
@@ -135,3 +140,104 @@ class FoldServo:
     @property
     def moving(self) -> bool:
         return self.servo_target_rad != self.servo_rad
+
+
+@dataclass(frozen=True)
+class ServoWiring:
+    """Where the fold servo hangs on PX4's outputs and its two calibration endpoints.
+
+    ``actuator_set``: the Peripheral via Actuator Set (DO_SET_ACTUATOR index) PX4 maps onto
+    the servo's output; ``servo_output``: that output's number (servoN_raw of
+    SERVO_OUTPUT_RAW); ``value_at_alpha_*`` / ``pwm_at_alpha_*_us``: the actuator value and
+    pulse width that put the horn at the alpha = 0 toggle and at the other end of the
+    linkage's input range (swap them for a reversed servo). The bridge's and the simulator's
+    ``fold_<field>`` parameters are these fields.
+    """
+
+    actuator_set: int = 1
+    servo_output: int = 9
+    value_at_alpha_min: float = -1.0
+    value_at_alpha_max: float = 1.0
+    pwm_at_alpha_min_us: float = 1000.0
+    pwm_at_alpha_max_us: float = 2000.0
+
+    def __post_init__(self):
+        if not 1 <= self.actuator_set <= 6:
+            raise ValueError(f"fold_actuator_set = {self.actuator_set} must be 1..6 (Peripheral via "
+                             "Actuator Set 1..6)")
+        if not 1 <= self.servo_output <= 16:
+            raise ValueError(f"fold_servo_output = {self.servo_output} must be 1..16 (SERVO_OUTPUT_RAW "
+                             "servo1_raw..servo16_raw)")
+        for name in ("value_at_alpha_min", "value_at_alpha_max"):
+            v = getattr(self, name)
+            if not -1.0 <= v <= 1.0:
+                raise ValueError(f"fold_{name} = {v} must be in [-1, 1] (DO_SET_ACTUATOR range)")
+        if self.value_at_alpha_min == self.value_at_alpha_max:
+            raise ValueError("fold_value_at_alpha_min and fold_value_at_alpha_max must differ")
+        for name in ("pwm_at_alpha_min_us", "pwm_at_alpha_max_us"):
+            v = getattr(self, name)
+            if not 500.0 <= v <= 2500.0:
+                raise ValueError(f"fold_{name} = {v} must be in [500, 2500] us")
+        if self.pwm_at_alpha_min_us == self.pwm_at_alpha_max_us:
+            raise ValueError("fold_pwm_at_alpha_min_us and fold_pwm_at_alpha_max_us must differ")
+
+    @classmethod
+    def of(cls, cfg) -> "ServoWiring":
+        """The wiring of a configuration with ``fold_<field>`` attributes (bridge, simulated PX4)."""
+        return cls(**{f.name: getattr(cfg, "fold_" + f.name) for f in fields(cls)})
+
+
+#: the wiring the shipped configuration assumes (the configurations' defaults)
+SERVO_WIRING = ServoWiring()
+
+
+@dataclass
+class FoldWiringConfig:
+    """The fold servo's wiring as a configuration's flat ``fold_*`` fields (the names of the
+    bridge's and the simulated PX4's parameters): both configurations derive from this."""
+
+    fold_actuator_set: int = SERVO_WIRING.actuator_set
+    fold_servo_output: int = SERVO_WIRING.servo_output
+    fold_value_at_alpha_min: float = SERVO_WIRING.value_at_alpha_min
+    fold_value_at_alpha_max: float = SERVO_WIRING.value_at_alpha_max
+    fold_pwm_at_alpha_min_us: float = SERVO_WIRING.pwm_at_alpha_min_us
+    fold_pwm_at_alpha_max_us: float = SERVO_WIRING.pwm_at_alpha_max_us
+
+    def fold_wiring(self) -> ServoWiring:
+        """The fields as a validated :class:`ServoWiring` (ValueError naming the field)."""
+        return ServoWiring.of(self)
+
+
+class ServoCalibration:
+    """Servo angle (rad, 0 at the alpha = 0 toggle) <-> actuator value in [-1, 1] and PWM (us).
+
+    A hobby servo's angle is linear in its pulse width, so both maps are linear between the
+    :class:`ServoWiring`'s endpoints over ``input_range_rad`` (the linkage's input range,
+    :attr:`FoldServo.servo_max`); angles and inverses are clipped to the travel.
+    """
+
+    def __init__(self, input_range_rad: float, wiring: ServoWiring = SERVO_WIRING):
+        if not input_range_rad > 0:
+            raise ValueError("servo input range must be positive")
+        self.input_range_rad = float(input_range_rad)
+        self.wiring = wiring
+        self.v0, self.v1 = float(wiring.value_at_alpha_min), float(wiring.value_at_alpha_max)
+        self.p0, self.p1 = float(wiring.pwm_at_alpha_min_us), float(wiring.pwm_at_alpha_max_us)
+
+    def _fraction(self, servo_rad: float) -> float:
+        return min(1.0, max(0.0, float(servo_rad) / self.input_range_rad))
+
+    def actuator_value(self, servo_rad: float) -> float:
+        return self.v0 + self._fraction(servo_rad) * (self.v1 - self.v0)
+
+    def pwm_us(self, servo_rad: float) -> float:
+        return self.p0 + self._fraction(servo_rad) * (self.p1 - self.p0)
+
+    def servo_from_value(self, value: float) -> float:
+        """Inverse of :meth:`actuator_value` (what a servo does with a received value)."""
+        s = (float(value) - self.v0) / (self.v1 - self.v0)
+        return min(1.0, max(0.0, s)) * self.input_range_rad
+
+    def servo_from_pwm(self, pwm_us: float) -> float:
+        s = (float(pwm_us) - self.p0) / (self.p1 - self.p0)
+        return min(1.0, max(0.0, s)) * self.input_range_rad

@@ -62,10 +62,6 @@ _STAMPED = frozenset(f"{t}" for t in (
 _STAMP = struct.Struct("<iI")
 
 
-def _empty(*keys) -> Series:
-    return Series(np.zeros(0), {k: np.zeros((0, 3)) for k in keys})
-
-
 def load_flight(path: str | Path) -> FlightData:
     """Deserialize the standard topics of a bag; raises FileNotFoundError/ValueError clearly."""
     path = Path(path)

@@ -426,11 +426,6 @@ def read_topics(bag: str | Path, topics) -> dict[str, list[Recorded]]:
     return out
 
 
-def crop(messages: dict[str, list[Recorded]], t0: float, t1: float) -> dict[str, list[Recorded]]:
-    """Messages whose stamp is in [t0, t1]."""
-    return {k: [m for m in v if t0 <= m.stamp <= t1] for k, v in messages.items()}
-
-
 # --------------------------------------------------------------------------------------------
 # node parameters: the node's own specs, its parameter file and overrides, resolved as it does
 # --------------------------------------------------------------------------------------------

@@ -68,10 +68,12 @@ FOLD_SOURCE_PX4 = "px4_output"
 FOLD_SOURCE_MODEL = "command_model"
 ODOMETRY_FRAMES = {"local_ned": mavlink2.MAV_FRAME_LOCAL_NED, "local_frd": mavlink2.MAV_FRAME_LOCAL_FRD}
 
-#: SET_ATTITUDE_TARGET type_mask: bits 0-2 ignore body roll/pitch/yaw rate, bit 6 throttle,
-#: bit 7 attitude. 7 = quaternion + thrust, 128 = body rates + thrust (DESIGN.md section 5).
-TYPE_MASK_ATTITUDE = 7
-TYPE_MASK_RATES = 128
+#: SET_ATTITUDE_TARGET type_mask: quaternion + thrust (the rates ignored), body rates + thrust
+#: (the attitude ignored); DESIGN.md section 5
+TYPE_MASK_ATTITUDE = (mavlink2.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
+                      | mavlink2.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
+                      | mavlink2.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE)
+TYPE_MASK_RATES = mavlink2.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
 
 
 @dataclass
@@ -198,7 +200,6 @@ class BridgeCore:
         self.odom: Setpoint | None = None
         self._odom_sent_rx: float | None = None
         self.att_fc: tuple[float, np.ndarray, np.ndarray] | None = None   # (t, R_fc, omega_fc)
-        self.last_setpoint_t: float | None = None                         # last forwarded
         self.counts = dict(rejected_setpoints=0, stale_setpoints=0, saturated=0, sent_setpoints=0,
                            bad_mavlink=0, unknown_mavlink=0, ignored_mavlink=0, sent_odometry=0,
                            fold_commands=0, fold_output_reports=0, fold_output_unusable=0)
@@ -264,7 +265,6 @@ class BridgeCore:
         """The setpoint just received, on the wire if the stream is on (compute on arrival)."""
         if not (self.offboard.streaming and self.setpoint_fresh(t)):
             return []
-        self.last_setpoint_t = t
         self.counts["sent_setpoints"] += 1
         return [self._setpoint_message(t)]
 

@@ -1,6 +1,6 @@
 """PX4 offboard protocol logic: link tracking, command/ACK bookkeeping, the offboard sequence.
 
-Pure Python (no rclpy, no sockets). Every class takes the time ``t`` (seconds, any
+No rclpy, no sockets; MAVLink's and PX4's constants are pymavlink's. Every class takes the time ``t`` (seconds, any
 monotonic clock: the node passes its ROS clock, tests a fake one) and explicit inputs, and
 returns what must be sent; nothing here blocks or reads a clock.
 
@@ -29,78 +29,57 @@ from collections import OrderedDict, deque
 from dataclasses import dataclass
 from typing import Callable
 
-# --- MAVLink constants (common.xml) ------------------------------------------------------------
+from .mav import mavlink2 as _mav, mavutil as _mavutil
 
-MAV_CMD_NAV_LAND = 21
-MAV_CMD_DO_SET_MODE = 176
-MAV_CMD_DO_SET_SERVO = 183
-MAV_CMD_DO_SET_ACTUATOR = 187
-MAV_CMD_COMPONENT_ARM_DISARM = 400
-MAV_CMD_SET_MESSAGE_INTERVAL = 511
-MAV_CMD_REQUEST_MESSAGE = 512
+# --- MAVLink constants: pymavlink's (common.xml), under the names the bridge uses ------------------
 
-COMMAND_NAMES = {
-    MAV_CMD_REQUEST_MESSAGE: "REQUEST_MESSAGE",
-    MAV_CMD_NAV_LAND: "NAV_LAND",
-    MAV_CMD_DO_SET_MODE: "DO_SET_MODE",
-    MAV_CMD_DO_SET_SERVO: "DO_SET_SERVO",
-    MAV_CMD_DO_SET_ACTUATOR: "DO_SET_ACTUATOR",
-    MAV_CMD_COMPONENT_ARM_DISARM: "COMPONENT_ARM_DISARM",
-    MAV_CMD_SET_MESSAGE_INTERVAL: "SET_MESSAGE_INTERVAL",
-}
+MAV_CMD_NAV_LAND = _mav.MAV_CMD_NAV_LAND
+MAV_CMD_DO_SET_MODE = _mav.MAV_CMD_DO_SET_MODE
+MAV_CMD_DO_SET_SERVO = _mav.MAV_CMD_DO_SET_SERVO
+MAV_CMD_DO_SET_ACTUATOR = _mav.MAV_CMD_DO_SET_ACTUATOR
+MAV_CMD_COMPONENT_ARM_DISARM = _mav.MAV_CMD_COMPONENT_ARM_DISARM
+MAV_CMD_SET_MESSAGE_INTERVAL = _mav.MAV_CMD_SET_MESSAGE_INTERVAL
+MAV_CMD_REQUEST_MESSAGE = _mav.MAV_CMD_REQUEST_MESSAGE
 
-MAV_RESULT_ACCEPTED = 0
-MAV_RESULT_TEMPORARILY_REJECTED = 1
-MAV_RESULT_DENIED = 2
-MAV_RESULT_UNSUPPORTED = 3
-MAV_RESULT_FAILED = 4
-MAV_RESULT_IN_PROGRESS = 5
-MAV_RESULT_CANCELLED = 6
+#: the commands the bridge sends, by id -> name without MAV_CMD_
+COMMAND_NAMES = {c: _mav.enums["MAV_CMD"][c].name.removeprefix("MAV_CMD_")
+                 for c in (MAV_CMD_REQUEST_MESSAGE, MAV_CMD_NAV_LAND, MAV_CMD_DO_SET_MODE, MAV_CMD_DO_SET_SERVO,
+                           MAV_CMD_DO_SET_ACTUATOR, MAV_CMD_COMPONENT_ARM_DISARM, MAV_CMD_SET_MESSAGE_INTERVAL)}
 
-RESULT_NAMES = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED",
-                4: "FAILED", 5: "IN_PROGRESS", 6: "CANCELLED", 7: "COMMAND_LONG_ONLY",
-                8: "COMMAND_INT_ONLY", 9: "UNSUPPORTED_MAV_FRAME"}
+MAV_RESULT_ACCEPTED = _mav.MAV_RESULT_ACCEPTED
+MAV_RESULT_TEMPORARILY_REJECTED = _mav.MAV_RESULT_TEMPORARILY_REJECTED
+MAV_RESULT_DENIED = _mav.MAV_RESULT_DENIED
+MAV_RESULT_UNSUPPORTED = _mav.MAV_RESULT_UNSUPPORTED
+MAV_RESULT_FAILED = _mav.MAV_RESULT_FAILED
+MAV_RESULT_IN_PROGRESS = _mav.MAV_RESULT_IN_PROGRESS
 
-MAV_MODE_FLAG_SAFETY_ARMED = 128
-MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
-MAV_TYPE_GCS = 6
-MAV_TYPE_ONBOARD_CONTROLLER = 18
-MAV_AUTOPILOT_PX4 = 12
-MAV_AUTOPILOT_INVALID = 8
-MAV_STATE_ACTIVE = 4
-MAV_COMP_ID_AUTOPILOT1 = 1
-MAV_COMP_ID_ONBOARD_COMPUTER = 191
+#: MAV_RESULT names; CANCELLED (6) and UNSUPPORTED_MAV_FRAME (9) are common.xml's, newer than
+#: pymavlink 2.4.50's
+RESULT_NAMES = {6: "CANCELLED", 9: "UNSUPPORTED_MAV_FRAME"} | {
+    v: e.name.removeprefix("MAV_RESULT_") for v, e in _mav.enums["MAV_RESULT"].items() if not e.name.endswith("ENUM_END")}
 
+MAV_MODE_FLAG_SAFETY_ARMED = _mav.MAV_MODE_FLAG_SAFETY_ARMED
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = _mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+MAV_TYPE_GCS = _mav.MAV_TYPE_GCS
+MAV_TYPE_ONBOARD_CONTROLLER = _mav.MAV_TYPE_ONBOARD_CONTROLLER
+MAV_AUTOPILOT_PX4 = _mav.MAV_AUTOPILOT_PX4
+MAV_AUTOPILOT_INVALID = _mav.MAV_AUTOPILOT_INVALID
+MAV_STATE_ACTIVE = _mav.MAV_STATE_ACTIVE
+MAV_COMP_ID_AUTOPILOT1 = _mav.MAV_COMP_ID_AUTOPILOT1
+MAV_COMP_ID_ONBOARD_COMPUTER = _mav.MAV_COMP_ID_ONBOARD_COMPUTER
+
+#: param2 of COMPONENT_ARM_DISARM that forces it (PX4 Commander; not in common.xml)
 ARM_FORCE_MAGIC = 21196
 
-# --- PX4 custom modes (src/modules/commander/px4_custom_mode.h) ---------------------------------
+# --- PX4 custom modes (px4_custom_mode.h): pymavlink's mavutil.PX4_CUSTOM_* -------------------------
 
-PX4_MAIN_MANUAL = 1
-PX4_MAIN_ALTCTL = 2
-PX4_MAIN_POSCTL = 3
-PX4_MAIN_AUTO = 4
-PX4_MAIN_ACRO = 5
-PX4_MAIN_OFFBOARD = 6
-PX4_MAIN_STABILIZED = 7
-PX4_MAIN_RATTITUDE = 8
-
-PX4_SUB_AUTO_READY = 1
-PX4_SUB_AUTO_TAKEOFF = 2
-PX4_SUB_AUTO_LOITER = 3
-PX4_SUB_AUTO_MISSION = 4
-PX4_SUB_AUTO_RTL = 5
-PX4_SUB_AUTO_LAND = 6
-PX4_SUB_AUTO_FOLLOW_TARGET = 8
-PX4_SUB_AUTO_PRECLAND = 9
-
-_MAIN_NAMES = {0: "UNKNOWN", PX4_MAIN_MANUAL: "MANUAL", PX4_MAIN_ALTCTL: "ALTCTL",
-               PX4_MAIN_POSCTL: "POSCTL", PX4_MAIN_AUTO: "AUTO", PX4_MAIN_ACRO: "ACRO",
-               PX4_MAIN_OFFBOARD: "OFFBOARD", PX4_MAIN_STABILIZED: "STABILIZED",
-               PX4_MAIN_RATTITUDE: "RATTITUDE"}
-_AUTO_SUB_NAMES = {PX4_SUB_AUTO_READY: "READY", PX4_SUB_AUTO_TAKEOFF: "TAKEOFF",
-                   PX4_SUB_AUTO_LOITER: "LOITER", PX4_SUB_AUTO_MISSION: "MISSION",
-                   PX4_SUB_AUTO_RTL: "RTL", PX4_SUB_AUTO_LAND: "LAND",
-                   PX4_SUB_AUTO_FOLLOW_TARGET: "FOLLOW_TARGET", PX4_SUB_AUTO_PRECLAND: "PRECLAND"}
+PX4_MAIN_AUTO = _mavutil.PX4_CUSTOM_MAIN_MODE_AUTO
+PX4_MAIN_OFFBOARD = _mavutil.PX4_CUSTOM_MAIN_MODE_OFFBOARD
+_MAIN_NAMES = {0: "UNKNOWN"} | {getattr(_mavutil, n): n.removeprefix("PX4_CUSTOM_MAIN_MODE_")
+                                for n in dir(_mavutil) if n.startswith("PX4_CUSTOM_MAIN_MODE_")}
+#: AUTO sub modes; PRECLAND (9) is PX4's but not in pymavlink 2.4.50's list
+_AUTO_SUB_NAMES = {9: "PRECLAND"} | {getattr(_mavutil, n): n.removeprefix("PX4_CUSTOM_SUB_MODE_AUTO_")
+                                     for n in dir(_mavutil) if n.startswith("PX4_CUSTOM_SUB_MODE_AUTO_")}
 
 
 def decode_custom_mode(custom_mode: int) -> tuple[int, int]:
@@ -339,7 +318,6 @@ class CommandTracker:
         self._in_flight: dict[int, CommandRequest] = {}
         self.last_acks: OrderedDict[int, tuple[int, float]] = OrderedDict()
         self.history: deque[CommandRequest] = deque(maxlen=32)
-        self.unmatched_acks = 0
 
     # submission -----------------------------------------------------------------------------------
     def submit(self, request: CommandRequest, t: float) -> CommandRequest:
@@ -357,9 +335,6 @@ class CommandTracker:
             out.extend(q)
         return out
 
-    def busy(self, command: int) -> bool:
-        return command in self._in_flight or bool(self._queues.get(command))
-
     # acknowledgements -----------------------------------------------------------------------------
     def on_ack(self, t: float, command: int, result: int) -> list[CommandRequest]:
         """Handle a COMMAND_ACK; returns the requests it finished."""
@@ -370,7 +345,6 @@ class CommandTracker:
             self.last_acks.popitem(last=False)
         req = self._in_flight.get(command)
         if req is None:
-            self.unmatched_acks += 1
             return []
         req.result = result
         req.acked_t = float(t)

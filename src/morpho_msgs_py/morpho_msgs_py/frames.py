@@ -55,10 +55,6 @@ def vec_flu_to_frd(v):
     return FRD_FROM_FLU @ np.asarray(v, dtype=float)
 
 
-def vec_frd_to_flu(v):
-    return FRD_FROM_FLU.T @ np.asarray(v, dtype=float)
-
-
 def _signed_permutation(M: np.ndarray) -> tuple[tuple[int, int, int], tuple[float, float, float]]:
     """(index, sign) with (M @ v)[i] == sign[i] * v[index[i]], for a signed permutation matrix M."""
     idx = tuple(int(np.argmax(np.abs(row))) for row in M)

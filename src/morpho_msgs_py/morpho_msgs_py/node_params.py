@@ -96,19 +96,6 @@ def clock_ready(node: Node) -> bool:
     return node.get_clock().now().nanoseconds > 0
 
 
-def declare_tunable(node: Node, params: dict, on_change: Callable[[str, Any], None], *, lo=None,
-                    hi=None) -> dict:
-    """Declare run-time tunable parameters ``{name: (default, description)}`` with one range.
-
-    Returns the validated start values; later changes are validated the same way and
-    passed to ``on_change(name, value)`` (a rejected change leaves everything unchanged).
-    """
-    values = {name: declare(node, name, default, desc, lo=lo, hi=hi) for name, (default, desc) in params.items()}
-    specs = {name: {"default": default, "lo": lo, "hi": hi} for name, (default, _) in params.items()}
-    on_set(node, {name: (lambda v, name=name: on_change(name, v)) for name in params}, specs)
-    return values
-
-
 #: The executors a node can be spun with (``MORPHO_EXECUTOR``; default :data:`DEFAULT_EXECUTOR`).
 EXECUTORS = ("events", "single")
 DEFAULT_EXECUTOR = "events"

@@ -62,5 +62,6 @@ def test_body_pose_frd_to_flu():
         t, p_child_frd = rng.normal(size=3), rng.normal(size=3)
         R2, t2 = f.body_pose_frd_to_flu(R, t)
         p_parent_frd = R @ p_child_frd + t
-        assert R2 @ f.vec_frd_to_flu(p_child_frd) + t2 == pytest.approx(f.vec_frd_to_flu(p_parent_frd))
+        flu = f.FRD_FROM_FLU.T       # FRD -> FLU
+        assert R2 @ (flu @ p_child_frd) + t2 == pytest.approx(flu @ p_parent_frd)
         assert np.linalg.det(R2) == pytest.approx(1.0)

@@ -415,9 +415,6 @@ class FaultSchedule:
     def specs(self) -> list[str]:
         return [f.spec for f in self.faults]
 
-    def of_kind(self, *kinds) -> "FaultSchedule":
-        return FaultSchedule(tuple(f for f in self.faults if f.kind in kinds), self.description, self.source)
-
     def without(self, *kinds) -> "FaultSchedule":
         return FaultSchedule(tuple(f for f in self.faults if f.kind not in kinds), self.description, self.source)
 

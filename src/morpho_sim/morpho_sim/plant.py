@@ -411,7 +411,6 @@ class Plant:
         self.last_impact_speed = 0.0
         self._contact_dv_ned = None            # velocity the ground took away since the last read
         self._sf_read_t = self.t
-        self._ext_cache = None
 
     def hover_thrusts(self, alpha_rad: float | None = None) -> np.ndarray:
         """Rotor thrusts that hold the weight with zero moment at alpha (this plant's wrench)."""
@@ -652,10 +651,6 @@ class Plant:
             self._update_gain()
             self.rotor_cmd = self._cmd_ok * self._gain
             self._wc = None
-
-    def rotor_speeds_rad_s(self) -> np.ndarray:
-        """Rotor speeds from the actual thrusts, Omega = sqrt(T / k_f) (k_f at full voltage)."""
-        return np.sqrt(np.maximum(self.thrusts, 0.0) / self._k_f)
 
     def rotor_gyro_torque_frd(self) -> np.ndarray:
         """Reaction of the rotors' angular momentum on the body (a 3-tuple, N m, FRD, C.O.M.):

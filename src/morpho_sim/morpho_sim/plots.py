@@ -175,30 +175,6 @@ def plot_runs(scenario: str, runs, out_dir) -> Path:
     return plot_timeseries(runs[0], path, f"{scenario}: desired vs actual, fold marked")
 
 
-def plot_adaptation(vehicle, path, alpha_rad: float = math.pi / 2) -> Path:
-    """Roll steps at alpha = 0 and at ``alpha_rad`` for each attitude law (docs figure)."""
-    from morpho_control.attitude import CONTROLLERS
-
-    from .step_response import attitude_step
-
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(7, 4))
-    ref = attitude_step(vehicle, 0.0, "fixed")
-    ax.plot(ref.t, np.degrees(ref.angle_rad), "k--", lw=1.2, label="alpha = 0 (all laws)")
-    for i, c in enumerate(CONTROLLERS):
-        r = attitude_step(vehicle, alpha_rad, c)
-        m = r.metrics
-        ax.plot(r.t, np.degrees(r.angle_rad), color=_COLORS[i], lw=1.4,
-                label=f"{c} at alpha = {alpha_rad:.2f}: overshoot {100 * m['overshoot_frac']:.0f} %, "
-                      f"IAE {m['iae_rad_s'] * 1000:.1f} mrad s")
-    ax.axhline(np.degrees(ref.step_rad), color="gray", lw=0.6)
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("roll (deg)")
-    ax.set_title("10 deg roll step: does the alpha adaptation (eq. 25) matter?")
-    ax.legend(fontsize=8, loc="lower right")
-    return _save(fig, Path(path))
-
-
 def plot_hover_evaluation(evaluation, path) -> Path:
     """Cumulative probability of the X-Y hover error, pooled over the seeds of each
     (alpha, controller) of :func:`morpho_sim.scenarios.hover_evaluation`, with the paper's

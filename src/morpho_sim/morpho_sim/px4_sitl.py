@@ -84,6 +84,7 @@ from dataclasses import dataclass
 import numpy as np
 
 os.environ["MAVLINK20"] = "1"
+from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
 
 from morpho_model.fold_servo import FoldServo, FoldWiringConfig, ServoCalibration  # noqa: E402
@@ -132,22 +133,11 @@ LOSS_ACTIONS = ("land", "hold")
 FAULT_CLOCKS = ("armed", "sim")
 
 # PX4 custom modes (main, sub)
-NAV_OFFBOARD = (6, 0)
-NAV_LOITER = (4, 3)
-NAV_LAND = (4, 6)
+NAV_OFFBOARD = (mavutil.PX4_CUSTOM_MAIN_MODE_OFFBOARD, 0)
+NAV_LOITER = (mavutil.PX4_CUSTOM_MAIN_MODE_AUTO, mavutil.PX4_CUSTOM_SUB_MODE_AUTO_LOITER)
+NAV_LAND = (mavutil.PX4_CUSTOM_MAIN_MODE_AUTO, mavutil.PX4_CUSTOM_SUB_MODE_AUTO_LAND)
 _NAV_NAMES = {NAV_OFFBOARD: "OFFBOARD", NAV_LOITER: "AUTO.LOITER", NAV_LAND: "AUTO.LAND"}
 
-MAV_RESULT_ACCEPTED = 0
-MAV_RESULT_TEMPORARILY_REJECTED = 1
-MAV_RESULT_DENIED = 2
-MAV_RESULT_UNSUPPORTED = 3
-MAV_RESULT_FAILED = 4
-
-_ATT_MASK_THROTTLE_IGNORE = 64
-_ATT_MASK_ATTITUDE_IGNORE = 128
-_ATT_MASK_ROLL_RATE_IGNORE = 1
-_ATT_MASK_PITCH_RATE_IGNORE = 2
-_ATT_MASK_YAW_RATE_IGNORE = 4
 
 _STREAMS = {  # message id -> name
     mavlink2.MAVLINK_MSG_ID_HEARTBEAT: "HEARTBEAT",
@@ -426,10 +416,6 @@ class Px4Sitl:
 
     # --- helpers --------------------------------------------------------------------------
     @property
-    def main_sub(self) -> tuple[int, int]:
-        return self.nav
-
-    @property
     def mode_name(self) -> str:
         return _NAV_NAMES[self.nav]
 
@@ -498,22 +484,24 @@ class Px4Sitl:
             self.counts["ignored_setpoints"] += 1
             return
         mask = int(m.type_mask)
-        thrust = None if mask & _ATT_MASK_THROTTLE_IGNORE else float(m.thrust)
-        if not mask & _ATT_MASK_ATTITUDE_IGNORE:
+        thrust = None if mask & mavlink2.ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE else float(m.thrust)
+        if not mask & mavlink2.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE:
             w, x, y, z = (float(v) for v in m.q)
             n = math.sqrt(w * w + x * x + y * y + z * z)
             if not (math.isfinite(n) and n > 0.5) or (thrust is not None and not math.isfinite(thrust)):
                 self.counts["ignored_setpoints"] += 1
                 return
             self.setpoint = _Setpoint(self.t, "attitude", (quat_xyzw_to_R([x, y, z, w]), thrust))
-            if not self.legacy and not mask & _ATT_MASK_YAW_RATE_IGNORE and math.isfinite(m.body_yaw_rate):
+            if (not self.legacy and not mask & mavlink2.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE
+                    and math.isfinite(m.body_yaw_rate)):
                 self.setpoint.yawspeed = float(m.body_yaw_rate)
-        elif not mask & (_ATT_MASK_ROLL_RATE_IGNORE | _ATT_MASK_PITCH_RATE_IGNORE):
+        elif not mask & (mavlink2.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
+                         | mavlink2.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE):
             rates = np.array([m.body_roll_rate, m.body_pitch_rate, m.body_yaw_rate], dtype=float)
             if not np.all(np.isfinite(rates)) or (thrust is not None and not math.isfinite(thrust)):
                 self.counts["ignored_setpoints"] += 1
                 return
-            if not self.legacy and mask & _ATT_MASK_YAW_RATE_IGNORE:
+            if not self.legacy and mask & mavlink2.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE:
                 rates[2] = math.nan                      # mc_rate_control holds the current yaw rate
             self.setpoint = _Setpoint(self.t, "rates", (rates, thrust))
         else:
@@ -540,7 +528,7 @@ class Px4Sitl:
         elif cmd == mavlink2.MAV_CMD_NAV_LAND:
             self._set_nav(NAV_LAND, "commanded")
             self.failsafe = False
-            self._ack(m, cmd, MAV_RESULT_ACCEPTED)
+            self._ack(m, cmd, mavlink2.MAV_RESULT_ACCEPTED)
         elif cmd == mavlink2.MAV_CMD_DO_SET_ACTUATOR:
             if int(round(p[6])) == 0:
                 v = p[self.cfg.fold_actuator_set - 1]
@@ -550,15 +538,15 @@ class Px4Sitl:
                     u = min(1.0, max(-1.0, v))
                     self.servo_output_us = c.fold_output_pwm_min_us + 0.5 * (u + 1.0) * (
                         c.fold_output_pwm_max_us - c.fold_output_pwm_min_us)
-            self._ack(m, cmd, MAV_RESULT_ACCEPTED)
+            self._ack(m, cmd, mavlink2.MAV_RESULT_ACCEPTED)
         elif cmd == mavlink2.MAV_CMD_DO_SET_SERVO:
             if self.cfg.px4_version != "1.13":
-                self._ack(m, cmd, MAV_RESULT_UNSUPPORTED)
+                self._ack(m, cmd, mavlink2.MAV_RESULT_UNSUPPORTED)
             else:
                 if int(round(p[0])) == self.cfg.fold_servo_output and math.isfinite(p[1]):
                     self.servo_cmd_rad = self._servo_cal.servo_from_pwm(p[1])
                     self.servo_output_us = float(p[1])
-                self._ack(m, cmd, MAV_RESULT_ACCEPTED)
+                self._ack(m, cmd, mavlink2.MAV_RESULT_ACCEPTED)
         elif cmd == mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL:
             self._ack(m, cmd, self._set_interval(p))
         elif cmd == mavlink2.MAV_CMD_REQUEST_MESSAGE:
@@ -566,37 +554,37 @@ class Px4Sitl:
         elif cmd == mavlink2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
             self._ack(m, cmd, self._request_message(mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION))
         else:
-            self._ack(m, cmd, MAV_RESULT_UNSUPPORTED)
+            self._ack(m, cmd, mavlink2.MAV_RESULT_UNSUPPORTED)
 
     def _do_set_mode(self, p) -> int:
         base, main, sub = int(p[0]), int(round(p[1])), int(round(p[2]))
         if not base & 1:                                # MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-            return MAV_RESULT_TEMPORARILY_REJECTED
+            return mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
         if main == 6:
             if not self.offboard_signal():
                 self._event("Switching to Offboard is currently not available", mavlink2.MAV_SEVERITY_CRITICAL)
-                return MAV_RESULT_TEMPORARILY_REJECTED
+                return mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
             self.failsafe = False
             self._set_nav(NAV_OFFBOARD)
-            return MAV_RESULT_ACCEPTED
+            return mavlink2.MAV_RESULT_ACCEPTED
         if main == 4 and sub in (3, 6):
             self.failsafe = False
             self._set_nav(NAV_LOITER if sub == 3 else NAV_LAND, "commanded")
-            return MAV_RESULT_ACCEPTED
+            return mavlink2.MAV_RESULT_ACCEPTED
         # manual modes need RC, which SITL here has not; other AUTO modes are not emulated
-        return MAV_RESULT_TEMPORARILY_REJECTED
+        return mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
 
     def _arm_disarm(self, p) -> int:
         action = _lround(p[0])              # PX4: lroundf(param1), 0.5 -> 1
         forced = _lround(p[1]) == 21196
         if action == 1:
             if self.armed:
-                return MAV_RESULT_ACCEPTED
+                return mavlink2.MAV_RESULT_ACCEPTED
             if self.plant.crashed:
-                return MAV_RESULT_TEMPORARILY_REJECTED
+                return mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
             if self.nav == NAV_OFFBOARD and not self.offboard_signal() and not forced:
                 self._event("Arming denied: no offboard signal", mavlink2.MAV_SEVERITY_CRITICAL)
-                return MAV_RESULT_TEMPORARILY_REJECTED
+                return mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
             self.armed, self.armed_t, self.took_off = True, self.t, not self.plant.on_ground
             self.rate_ctrl.reset()
             self.pos_ctrl.reset()
@@ -606,24 +594,24 @@ class Px4Sitl:
                 if self.faults.schedule:
                     self.events.append((self.t, f"fault clock started at arming "
                                                 f"({len(self.faults.schedule)} fault(s) scheduled)"))
-            return MAV_RESULT_ACCEPTED
+            return mavlink2.MAV_RESULT_ACCEPTED
         if action == 0:
             if not self.armed:
-                return MAV_RESULT_ACCEPTED
+                return mavlink2.MAV_RESULT_ACCEPTED
             if not (self._landed() or forced):
                 self._event("Disarming denied: not landed", mavlink2.MAV_SEVERITY_CRITICAL)
-                return MAV_RESULT_TEMPORARILY_REJECTED
+                return mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
             self._disarm("commanded")
-            return MAV_RESULT_ACCEPTED
-        return MAV_RESULT_DENIED
+            return mavlink2.MAV_RESULT_ACCEPTED
+        return mavlink2.MAV_RESULT_DENIED
 
     def _set_interval(self, p) -> int:
         msg_id = int(round(p[0])) if math.isfinite(p[0]) else -1
         if msg_id not in self._intervals:
-            return MAV_RESULT_FAILED
+            return mavlink2.MAV_RESULT_FAILED
         us = p[1]
         if not math.isfinite(us):
-            return MAV_RESULT_FAILED
+            return mavlink2.MAV_RESULT_FAILED
         if us == 0:
             self._intervals[msg_id] = self._defaults[msg_id]
         elif us < 0:
@@ -631,19 +619,19 @@ class Px4Sitl:
         else:
             self._intervals[msg_id] = max(us * 1e-6, self.dt)
         self._next_due[msg_id] = self.t
-        return MAV_RESULT_ACCEPTED
+        return mavlink2.MAV_RESULT_ACCEPTED
 
     def _request_message(self, msg_id) -> int:
         """MavlinkReceiver::handle_request_message_command: the message (queued before the ACK)
         and ACCEPTED, or DENIED when there is no such stream or nothing to send yet."""
         if msg_id == mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             self.out.append(self.autopilot_version())
-            return MAV_RESULT_ACCEPTED
+            return mavlink2.MAV_RESULT_ACCEPTED
         if msg_id in self._intervals and (self.last_imu is not None or msg_id not in (
                 mavlink2.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, mavlink2.MAVLINK_MSG_ID_HIGHRES_IMU)):
             self.out.append(self._telemetry_message(msg_id))
-            return MAV_RESULT_ACCEPTED
-        return MAV_RESULT_DENIED
+            return mavlink2.MAV_RESULT_ACCEPTED
+        return mavlink2.MAV_RESULT_DENIED
 
     def autopilot_version(self):
         """AUTOPILOT_VERSION as Mavlink::send_autopilot_capabilities() fills it (SITL: no board ids)."""
@@ -669,14 +657,6 @@ class Px4Sitl:
         for _ in range(int(n_periods)):
             self._control_step()
             self._telemetry()
-
-    def step_to(self, t_target: float, max_periods: int = 1000) -> int:
-        """Advance whole periods until the simulated time reaches ``t_target``; returns how many."""
-        n = 0
-        while self.t + 0.5 * self.dt <= t_target and n < max_periods:
-            self.step(1)
-            n += 1
-        return n
 
     def _control_step(self) -> None:
         dt = self.dt

@@ -81,10 +81,6 @@ class Mission:
         self.waypoints = list(self.waypoints)
         validate_mission(self)
 
-    @property
-    def times_given(self) -> list:
-        return [w.t for w in self.waypoints]
-
     def with_default_alpha(self, alpha_rad: float) -> "Mission":
         """A copy whose mission-level default fold angle is ``alpha_rad`` (``--alpha``).
 

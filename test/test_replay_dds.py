@@ -47,21 +47,34 @@ def test_dds_replay_detects_a_changed_gain(tmp_path):
     assert r.first.topic == WRENCH and r.first.field.startswith("torque_frd")
 
 
-def test_the_replays_trajectory_specs_are_the_nodes(tmp_path):
-    """The trajectory generator has no spec module yet: the replay's copy of its parameters
-    (names, defaults, ranges) must be what the node declares."""
+#: node -> (module, class) of every node the replay models
+NODE_CLASSES = {
+    "position_controller": ("morpho_control.position_controller_node", "PositionControllerNode"),
+    "attitude_controller": ("morpho_control.attitude_controller_node", "AttitudeControllerNode"),
+    "state_estimator": ("morpho_control.state_estimator_node", "StateEstimatorNode"),
+    "trajectory_generator": ("morpho_trajectory.trajectory_generator_node", "TrajectoryGeneratorNode"),
+}
+
+
+@pytest.mark.parametrize("node", list(NODE_CLASSES))
+def test_each_node_declares_exactly_its_spec(node):
+    """What the node declares (names, defaults, ranges) is its rclpy-free spec, which the
+    replay and the closed loop read: a parameter declared outside the spec fails here."""
     import json
     import subprocess
     import sys
 
-    from morpho_bringup.replay import trajectory_specs
+    from morpho_bringup.replay import node_specs
+    from morpho_model.vehicle import load_vehicle
 
-    specs = trajectory_specs()
+    specs = node_specs(node, load_vehicle())
+    module, cls = NODE_CLASSES[node]
     script = (
         "import json, sys, rclpy\n"
-        "from morpho_trajectory.trajectory_generator_node import TrajectoryGeneratorNode\n"
-        "rclpy.init(args=['--ros-args', '-p', 'mission_file:=' + sys.argv[1]])\n"
-        "n = TrajectoryGeneratorNode()\n"
+        f"from {module} import {cls} as N\n"
+        "rclpy.init(args=['--ros-args', '-p', 'mission_file:=' + sys.argv[1]] if sys.argv[2] == 'trajectory_generator'"
+        " else None)\n"
+        "n = N()\n"
         "out = {}\n"
         "for name, p in n._parameters.items():\n"
         "    d = n.describe_parameter(name)\n"
@@ -69,16 +82,18 @@ def test_the_replays_trajectory_specs_are_the_nodes(tmp_path):
         "    out[name] = [p.value, [r[0].from_value, r[0].to_value] if r else None]\n"
         "print(json.dumps(out))\n"
         "n.destroy_node(); rclpy.shutdown()\n")
-    proc = subprocess.run([sys.executable, "-c", script, str(DATA / "missions" / "hover_a0.yaml")],
+    proc = subprocess.run([sys.executable, "-c", script, str(DATA / "missions" / "hover_a0.yaml"), node],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr[-2000:]
     declared = json.loads(proc.stdout.strip().splitlines()[-1])
     for builtin in ("use_sim_time", "start_type_description_service"):
         declared.pop(builtin, None)
+    # rclpy's own: a subscription created with QoS overrides allowed (the estimator's mocap topic)
+    declared = {k: v for k, v in declared.items() if not k.startswith("qos_overrides.")}
     assert set(declared) == {s.name for s in specs}
     for s in specs:
         value, rng = declared[s.name]
         if s.name != "mission_file":
-            assert value == s.default, s.name
+            assert value == pytest.approx(s.default) if isinstance(s.default, float) else value == s.default, s.name
         if rng is not None:
             assert rng == pytest.approx([s.lo, s.hi]), s.name

@@ -19,8 +19,8 @@ Two drivers share one comparison (:func:`compare_output`, per-topic and per-fiel
   watchdog timers. This module does not import rclpy at load time; only :func:`replay_dds` does.
 
 **Parameters** (:func:`node_parameters`): defaults, ranges and choices come from the node's
-own parameter specs (:mod:`morpho_control.params`; the trajectory generator, which has no
-spec module yet, from :data:`TRAJECTORY_SPECS` here) and are resolved and validated by
+own parameter specs (:mod:`morpho_control.params`, :mod:`morpho_trajectory.generator`) and
+are resolved and validated by
 :func:`morpho_msgs_py.param_spec.resolve`: defaults < parameter file < overrides.
 
 **Matching outputs to inputs.** The position and attitude controllers answer every sample of
@@ -74,7 +74,7 @@ import yaml
 from scipy.spatial.transform import Rotation
 
 from morpho_model.config import ConfigError
-from morpho_msgs_py.param_spec import ParamSpec, resolve
+from morpho_msgs_py.param_spec import ParameterError, ParamSpec, resolve
 
 NODES = ("position_controller", "attitude_controller", "state_estimator", "trajectory_generator")
 MODULES = {
@@ -430,32 +430,6 @@ def read_topics(bag: str | Path, topics) -> dict[str, list[Recorded]]:
 # node parameters: the node's own specs, its parameter file and overrides, resolved as it does
 # --------------------------------------------------------------------------------------------
 
-#: The trajectory generator's parameters as its node declares them (it has no spec module
-#: yet; this is the only copy outside the node).
-TRAJECTORY_SPECS: tuple[ParamSpec, ...] = (
-    ParamSpec("vehicle_file", "", "vehicle YAML ('' = the shipped MorphoCopter 4-2)"),
-    ParamSpec("mission_file", "", "mission YAML to fly (or set world_file)"),
-    ParamSpec("world_file", "", "world YAML: plan through it (without mission_file)"),
-    ParamSpec("margin_m", 0.06, "planner safety margin around the real footprint [m]", 0.0, 1.0),
-    ParamSpec("alpha_rad", -1.0, "mission-level fold angle override (-1 = use the file's)", -1.0,
-              math.pi / 2 + 1e-4),
-    ParamSpec("rate_hz", 50.0, "setpoint rate [Hz]", 10.0, 1000.0),
-    ParamSpec("auto_start", True, "start once PX4 reports armed + OFFBOARD"),
-    ParamSpec("takeoff_speed_mps", 0.5, "average speed of the take-off segment [m/s]", 0.05, 5.0),
-    ParamSpec("takeoff_min_time_s", 3.0, "shortest take-off segment [s]", 0.5, 60.0),
-    ParamSpec("max_clock_step_s", 0.1, "a clock advance between two ticks beyond this counts as one "
-              "period [s]", 0.002, 5.0),
-)
-
-
-def trajectory_specs() -> tuple[ParamSpec, ...]:
-    """TRAJECTORY_SPECS and the supervisor's (whose outage, return and fold-fault states the
-    replay does not model: the golden flights have none)."""
-    from morpho_trajectory.supervisor import SUPERVISOR_SPECS
-
-    return TRAJECTORY_SPECS + SUPERVISOR_SPECS
-
-
 def node_specs(node: str, vehicle) -> tuple[ParamSpec, ...]:
     """Every parameter ``node`` declares (the specs the node itself declares)."""
     from morpho_control.params import ESTIMATOR_SPECS, VEHICLE_FILE, attitude_specs, position_specs
@@ -467,7 +441,9 @@ def node_specs(node: str, vehicle) -> tuple[ParamSpec, ...]:
     if node == "state_estimator":
         return ESTIMATOR_SPECS
     if node == "trajectory_generator":
-        return trajectory_specs()
+        from morpho_trajectory.generator import generator_specs
+
+        return generator_specs()
     raise ConfigError("<command line>", "--node", node, f"must be one of {list(NODES)}")
 
 
@@ -1273,34 +1249,29 @@ class TrajectoryStart:
 class TrajectoryModel:
     """``trajectory_generator``: the mission with the take-off from the start position, sampled
     once (:class:`~morpho_trajectory.table.SetpointTable`, grid 1 / ``rate_hz``) and read back
-    at each tick's trajectory time (:class:`~morpho_trajectory.takeoff.MissionClock`)."""
+    at each tick's trajectory time (:class:`~morpho_trajectory.takeoff.MissionClock`): the
+    node's own pieces (:mod:`morpho_trajectory.generator`)."""
 
     node = "trajectory_generator"
 
     def __init__(self, vehicle, mission, params: dict):
-        from morpho_trajectory.mission import resolved_yaw_alpha
+        from morpho_trajectory.generator import GeneratorParams, first_alpha
 
         self.vehicle, self.params = vehicle, params
-        self.period_s = 1.0 / params["rate_hz"]
-        if params["max_clock_step_s"] < self.period_s:
-            raise ConfigError("<parameters>", "max_clock_step_s", params["max_clock_step_s"],
-                              f"must be at least one period (1 / rate_hz = {self.period_s:.4f} s)")
-        if params["alpha_rad"] >= 0.0:
-            mission = mission.with_default_alpha(params["alpha_rad"])
+        try:
+            self.gp = GeneratorParams.from_values(params)
+        except ParameterError as exc:
+            raise ConfigError("<parameters>", exc.name, exc.value, str(exc)) from None
+        self.period_s = self.gp.period_s
+        if self.gp.alpha_rad >= 0.0:
+            mission = mission.with_default_alpha(self.gp.alpha_rad)
         self.mission = mission
-        _, alphas = resolved_yaw_alpha(mission, vehicle.fold.alpha_min_rad)
-        self.alpha0 = float(alphas[0])
-
-    def _with_takeoff(self, pos_ned):
-        from morpho_trajectory.takeoff import with_takeoff
-
-        return with_takeoff(self.mission, np.asarray(pos_ned, float), self.params["takeoff_speed_mps"],
-                            self.params["takeoff_min_time_s"], self.vehicle.fold.alpha_min_rad)
+        self.alpha0 = first_alpha(mission, vehicle)
 
     def trajectory(self, pos_ned):
-        from morpho_trajectory.trajectory import solve_mission
+        from morpho_trajectory.generator import takeoff_trajectory
 
-        return solve_mission(self._with_takeoff(pos_ned), self.vehicle)
+        return takeoff_trajectory(self.mission, self.vehicle, pos_ned, self.gp)[1]
 
     def table(self, traj):
         """The node's table of ``traj`` (sampled every 1 / rate_hz)."""
@@ -1310,15 +1281,15 @@ class TrajectoryModel:
 
     def takeoff_duration(self, pos_ned) -> float:
         """Length of the take-off segment from ``pos_ned`` (the mission proper starts then)."""
-        return float(self._with_takeoff(pos_ned).waypoints[1].t)
+        from morpho_trajectory.generator import takeoff_trajectory
+
+        return float(takeoff_trajectory(self.mission, self.vehicle, pos_ned, self.gp)[0].waypoints[1].t)
 
     def clock(self, start: TrajectoryStart, first_tick: float, contains_start: bool):
         """The node's MissionClock, as it was just before ``first_tick``: started at the start,
         or (a bag that begins later) one regular period before the bag's first tick, with the
         trajectory time lost before it (``start.paused_s``) already given up."""
-        from morpho_trajectory.takeoff import MissionClock
-
-        c = MissionClock(self.period_s, self.params["max_clock_step_s"])
+        c = self.gp.clock()
         if contains_start:
             c.start(start.t_s)
         else:

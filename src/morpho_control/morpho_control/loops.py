@@ -346,3 +346,88 @@ class AttitudeLoop:
             w = self.B0 @ out.rotor_thrusts_n
             return WrenchCommand(float(w[0]), w[1:], self.in_failsafe, landed)
         return WrenchCommand(out.thrust_n, np.asarray(out.torque_frd, float), self.in_failsafe, landed)
+
+
+class EstimatorLoop:
+    """The state estimator node's sample rules: what it publishes for each input.
+
+    Inputs are already in NED / FRD (the node converts the mocap convention at the edge).
+    A pose the filter accepts is published at its own stamp unless it is older than
+    ``stale_s`` when it arrives (``now``): a late sample (latency spike, unsynchronised
+    mocap clock) must not keep odometry flowing, the watchdog reports the estimator stale
+    instead. Between poses the watchdog publishes predictions, only while ``predicting``.
+    The fold state sets the marker's alpha/2 when the rigid body is on the lower arm;
+    the optional upper-arm body measures the fold (:class:`~morpho_control.estimator.ArmFoldMeter`)
+    with the same staleness rule.
+    """
+
+    def __init__(self, params, marker_on_lower_arm: bool = True, fold_meter=None):
+        from .estimator import MocapEstimator, StatusLog
+
+        self.est = MocapEstimator(params)
+        self.marker_on_lower_arm = bool(marker_on_lower_arm)
+        self.fold_meter = fold_meter
+        self.status_log = StatusLog()
+
+    @property
+    def stale_s(self) -> float:
+        return self.est.params.stale_s
+
+    def on_fold_state(self, alpha_rad: float) -> None:
+        if self.marker_on_lower_arm:
+            self.est.set_alpha(alpha_rad)
+
+    def on_non_finite(self) -> None:
+        self.est.counts["non_finite"] += 1
+
+    def on_pose(self, now: float, t: float, pos_ned, quat_ned_frd):
+        """(estimate to publish or None, why not: '' when published)."""
+        ok, why = self.est.on_pose(t, pos_ned, quat_ned_frd)
+        if not ok:
+            return None, f"mocap pose rejected: {why}"
+        if self.fold_meter is not None:
+            self.fold_meter.on_lower_arm(t, quat_ned_frd)
+        age = now - t
+        if age > self.stale_s:
+            return None, f"mocap pose {age:.3f} s old (> stale_s): not published"
+        return self.est.estimate(t), ""
+
+    def on_upper_non_finite(self) -> None:
+        self.fold_meter.counts["fold_non_finite"] += 1
+
+    def on_upper_pose(self, now: float, t: float, quat_ned_frd):
+        """(fold measurement to publish or None, why not: '' when published)."""
+        m, why = self.fold_meter.on_upper_arm(t, quat_ned_frd)
+        if m is None:
+            return None, f"upper-arm pose rejected: {why}"
+        age = now - t
+        if age > self.stale_s:            # as the main body: an old sample measures nothing now
+            self.fold_meter.counts["fold_stale"] += 1
+            return None, f"upper-arm pose {age:.3f} s old (> stale_s): fold not published"
+        return m, ""
+
+    def on_watchdog(self, now: float):
+        """(prediction to publish or None, status-change log line (level, text) or None)."""
+        from .estimator import STATUS_PREDICTING
+
+        e = self.est.estimate(now)
+        line = self.status_log.update(e.t, e.status, e.age_s)
+        return (e if e.status == STATUS_PREDICTING else None), line
+
+    def status(self, now: float) -> tuple[str, str, dict]:
+        """(level, text, values) of /morpho/estimator/status."""
+        from .estimator import FOLD_STATUS_LEVEL, STATUS_LEVEL
+
+        e = self.est.estimate(now)
+        level, text, values = STATUS_LEVEL[e.status], e.status, dict(age_s=f"{e.age_s:.3f}", **self.est.counts)
+        meter = self.fold_meter
+        if meter is None:
+            values["fold_mocap"] = "off"
+            return level, text, values
+        fold = meter.status(now)
+        last = meter.last
+        values.update(fold_mocap=fold, fold_alpha_measured_rad="" if last is None else f"{last.alpha_rad:.4f}",
+                      fold_age_s="" if last is None else f"{now - last.t:.3f}", **meter.counts)
+        if FOLD_STATUS_LEVEL[fold] != "ok" and level == "ok":
+            level, text = FOLD_STATUS_LEVEL[fold], f"{text}; fold mocap {fold}"
+        return level, text, values

@@ -39,24 +39,19 @@ try:
 except ImportError:     # no tf2_msgs wheel on PyPI: no live /tf there (bags get theirs from the recorder)
     TFMessage = None
 
-from .estimator import (FOLD_STATUS_LEVEL, STATUS_LEVEL, STATUS_PREDICTING, ArmFoldMeter, MocapEstimator,
-                        StatusLog)
+from .estimator import ArmFoldMeter
+from .loops import EstimatorLoop
 from .params import ESTIMATOR_SPECS, estimator_params
-
-#: the upper-arm body (the fold measured by mocap). These belong in params.ESTIMATOR_SPECS; they
-#: are added here only where that tuple does not have them yet (one declaration either way).
-SPECS = ESTIMATOR_SPECS
 
 
 class StateEstimatorNode(Node):
     def __init__(self, **node_options):
         super().__init__("state_estimator", **node_options)
-        v = declare_specs(self, SPECS)
+        v = declare_specs(self, ESTIMATOR_SPECS)
         self.convention = v["mocap_convention"]
         mocap_topic = v["mocap_topic"]
-        self.marker_on_lower_arm = v["marker_on_lower_arm"]
         try:
-            self.est = MocapEstimator(estimator_params(v))
+            self.loop = EstimatorLoop(estimator_params(v), v["marker_on_lower_arm"])
         except ValueError as exc:
             raise ParameterError(self.get_name(), "stale_s/predict_s", None, str(exc)) from None
         watchdog_hz = v["watchdog_rate_hz"]
@@ -80,18 +75,16 @@ class StateEstimatorNode(Node):
             self.mocap_sub = self.create_subscription(PoseStamped, mocap_topic, self.on_pose, MOCAP_SUBSCRIPTION,
                                      qos_overriding_options=overridable())
         self.create_subscription(JointState, "/morpho/fold/state", self.on_fold, qos_for("/morpho/fold/state"))
-        self.fold_meter = None
         upper_topic = v["mocap_upper_arm_topic"]
         if upper_topic:
             self._start_fold_meter(v, upper_topic, mocap_topic)
         self.create_timer(1.0 / watchdog_hz, self.on_watchdog)
         self.create_timer(0.5, self.on_status)
-        self.status_log = StatusLog()
         self.get_logger().info(f"mocap {mocap_topic} ({v['mocap_message']}, {self.convention}, QoS "
                                f"{self.mocap_sub.qos_profile.reliability.name.lower()}) -> /morpho/odometry")
 
     def _start_fold_meter(self, v: dict, upper_topic: str, mocap_topic: str) -> None:
-        if not self.marker_on_lower_arm:
+        if not self.loop.marker_on_lower_arm:
             raise ParameterError(self.get_name(), "mocap_upper_arm_topic", upper_topic,
                                  "needs the main rigid body on the lower arm (marker_on_lower_arm: true): alpha "
                                  "is the relative yaw of the two arm bodies")
@@ -104,7 +97,7 @@ class StateEstimatorNode(Node):
         from morpho_model.vehicle import load_vehicle
 
         fold = load_vehicle().fold       # the shipped vehicle's range: only a plausibility gate
-        self.fold_meter = ArmFoldMeter((fold.alpha_min_rad, fold.alpha_max_rad), stale_s=self.est.params.stale_s)
+        self.loop.fold_meter = ArmFoldMeter((fold.alpha_min_rad, fold.alpha_max_rad), stale_s=self.loop.stale_s)
         self.fold_pub = self.create_publisher(JointState, "/morpho/fold/measured", qos_for("/morpho/fold/measured"))
         if rigid_bodies:
             from mocap4r2_msgs.msg import RigidBodies
@@ -124,14 +117,13 @@ class StateEstimatorNode(Node):
         except convert.NonFiniteMessage as exc:
             self.get_logger().warn(f"fold state rejected: {exc}", throttle_duration_sec=1.0)
             return
-        if self.marker_on_lower_arm:
-            self.est.set_alpha(alpha)
+        self.loop.on_fold_state(alpha)
 
     def on_rigid_bodies(self, msg) -> None:
         try:
             sample = convert.rigid_body_pose_from_msg(msg, self.rigid_body)
         except convert.NonFiniteMessage as exc:
-            self.est.counts["non_finite"] += 1
+            self.loop.on_non_finite()
             self.get_logger().warn(f"mocap pose rejected: {exc}", throttle_duration_sec=1.0)
             return
         if sample is None:      # not tracked in this frame: the watchdog bridges or goes stale
@@ -145,34 +137,25 @@ class StateEstimatorNode(Node):
         try:
             t, pos, q = convert.pose_from_msg(msg)
         except convert.NonFiniteMessage as exc:
-            self.est.counts["non_finite"] += 1
+            self.loop.on_non_finite()
             self.get_logger().warn(f"mocap pose rejected: {exc}", throttle_duration_sec=1.0)
             return
         self.on_sample(t, pos, q)
 
     def on_sample(self, t: float, pos, q) -> None:
-        q_ned = frames.quat_to_ned_frd(q, self.convention)
-        ok, why = self.est.on_pose(t, frames.position_to_ned(pos, self.convention), q_ned)
-        if self.fold_meter is not None and ok:
-            self.fold_meter.on_lower_arm(t, q_ned)
-        if not ok:
-            self.get_logger().warn(f"mocap pose rejected: {why}", throttle_duration_sec=1.0)
+        e, why = self.loop.on_pose(self.now_s(), t, frames.position_to_ned(pos, self.convention),
+                                   frames.quat_to_ned_frd(q, self.convention))
+        if e is None:
+            self.get_logger().warn(why, throttle_duration_sec=1.0)
             return
-        age = self.now_s() - t
-        if age > self.est.params.stale_s:
-            # a sample this old (latency spike, or a mocap clock not synchronised with ours)
-            # must not keep odometry flowing: the watchdog reports the estimator stale
-            self.get_logger().warn(f"mocap pose {age:.3f} s old (> stale_s): not published",
-                                   throttle_duration_sec=1.0)
-            return
-        self.publish(self.est.estimate(t))
+        self.publish(e)
 
     # --- the upper arm: the fold measured ------------------------------------------------------
     def on_upper_pose(self, msg: PoseStamped) -> None:
         try:
             t, _, q = convert.pose_from_msg(msg)
         except convert.NonFiniteMessage as exc:
-            self.fold_meter.counts["fold_non_finite"] += 1
+            self.loop.on_upper_non_finite()
             self.get_logger().warn(f"upper-arm pose rejected: {exc}", throttle_duration_sec=1.0)
             return
         self.on_upper_sample(t, q)
@@ -181,22 +164,16 @@ class StateEstimatorNode(Node):
         try:
             sample = convert.rigid_body_pose_from_msg(msg, self.upper_rigid_body)
         except convert.NonFiniteMessage as exc:
-            self.fold_meter.counts["fold_non_finite"] += 1
+            self.loop.on_upper_non_finite()
             self.get_logger().warn(f"upper-arm pose rejected: {exc}", throttle_duration_sec=1.0)
             return
         if sample is not None:          # not tracked in this frame: the status goes stale
             self.on_upper_sample(sample[0], sample[2])
 
     def on_upper_sample(self, t: float, q) -> None:
-        m, why = self.fold_meter.on_upper_arm(t, frames.quat_to_ned_frd(q, self.convention))
+        m, why = self.loop.on_upper_pose(self.now_s(), t, frames.quat_to_ned_frd(q, self.convention))
         if m is None:
-            self.get_logger().warn(f"upper-arm pose rejected: {why}", throttle_duration_sec=1.0)
-            return
-        age = self.now_s() - t
-        if age > self.est.params.stale_s:       # as the main body: an old sample measures nothing now
-            self.fold_meter.counts["fold_stale"] += 1
-            self.get_logger().warn(f"upper-arm pose {age:.3f} s old (> stale_s): fold not published",
-                                   throttle_duration_sec=1.0)
+            self.get_logger().warn(why, throttle_duration_sec=1.0)
             return
         self.fold_pub.publish(convert.fold_to_msg(m.t, m.alpha_rad, m.alpha_rate_rad_s, source="mocap"))
 
@@ -210,8 +187,7 @@ class StateEstimatorNode(Node):
     def on_watchdog(self) -> None:
         if not clock_ready(self):   # use_sim_time before the first /clock
             return
-        e = self.est.estimate(self.now_s())
-        line = self.status_log.update(e.t, e.status, e.age_s)
+        e, line = self.loop.on_watchdog(self.now_s())
         if line is not None:
             level, text = line
             # two call sites: rclpy refuses one call site logging at two severities
@@ -219,26 +195,13 @@ class StateEstimatorNode(Node):
                 self.get_logger().info(text)
             else:
                 self.get_logger().warn(text)
-        if e.status == STATUS_PREDICTING:
+        if e is not None:
             self.publish(e)
 
     def on_status(self) -> None:
-        if not clock_ready(self):   # use_sim_time before the first /clock
-            return
-        now = self.now_s()
-        e = self.est.estimate(now)
-        level, text, values = STATUS_LEVEL[e.status], e.status, dict(age_s=f"{e.age_s:.3f}", **self.est.counts)
-        meter = self.fold_meter
-        if meter is not None:
-            fold = meter.status(now)
-            last = meter.last
-            values.update(fold_mocap=fold, fold_alpha_measured_rad="" if last is None else f"{last.alpha_rad:.4f}",
-                          fold_age_s="" if last is None else f"{now - last.t:.3f}", **meter.counts)
-            if FOLD_STATUS_LEVEL[fold] != "ok" and level == "ok":
-                level, text = FOLD_STATUS_LEVEL[fold], f"{text}; fold mocap {fold}"
-        else:
-            values["fold_mocap"] = "off"
-        self.status_pub.publish(now, level, text, values)
+        if clock_ready(self):   # use_sim_time before the first /clock
+            now = self.now_s()
+            self.status_pub.publish(now, *self.loop.status(now))
 
 
 def main(args=None) -> int:

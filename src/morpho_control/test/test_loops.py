@@ -90,3 +90,56 @@ def test_allocation_publishes_the_wrench_px4_must_be_asked_for():
     # what PX4's alpha = 0 mixer would turn this wrench into: the thrusts the allocation chose
     thrusts = np.linalg.solve(effectiveness_matrix(0.0, V), np.array([cmd.thrust_n, *cmd.torque_frd]))
     assert thrusts == pytest.approx(out.rotor_thrusts_n, rel=1e-6)
+
+
+# --- the state estimator's sample rules ------------------------------------------------------
+
+def _estimator_loop(fold_meter=False, marker_on_lower_arm=True):
+    from morpho_control.estimator import ArmFoldMeter, EstimatorParams
+    from morpho_control.loops import EstimatorLoop
+
+    return EstimatorLoop(EstimatorParams(), marker_on_lower_arm, ArmFoldMeter() if fold_meter else None)
+
+
+Q0 = np.array([0.0, 0.0, 0.0, 1.0])
+
+
+def test_estimator_loop_publishes_accepted_poses_unless_they_arrive_stale():
+    loop = _estimator_loop()
+    p = np.array([1.0, 2.0, -1.0])
+    e, why = loop.on_pose(0.005, 0.0, p, Q0)
+    assert why == "" and e.t == 0.0 and e.pos_ned == pytest.approx(p)
+    # accepted by the filter, but 0.3 s old when it arrives (stale_s 0.25): not published
+    e, why = loop.on_pose(0.31, 0.01, p, Q0)
+    assert e is None and "0.300 s old" in why
+    e, why = loop.on_pose(0.32, 0.3, p, np.array([np.nan, 0, 0, 1.0]))
+    assert e is None and why.startswith("mocap pose rejected")
+
+
+def test_estimator_loop_watchdog_predicts_only_between_predict_and_stale():
+    loop = _estimator_loop()
+    loop.on_pose(0.0, 0.0, np.zeros(3), Q0)
+    assert loop.on_watchdog(0.01)[0] is None                 # fresh: the pose itself was published
+    e, _ = loop.on_watchdog(0.1)                              # 0.02 < age < 0.25: a prediction
+    assert e is not None and e.status == "predicting"
+    e, line = loop.on_watchdog(0.3)                           # stale: nothing, and it is logged
+    assert e is None and line is not None and "stale" in line[1]
+    assert loop.status(0.3)[:2] == ("error", "stale")                # odometry stopped: ERROR
+
+
+def test_estimator_loop_marker_rule_and_fold_meter_status():
+    loop = _estimator_loop(fold_meter=True)
+    loop.on_fold_state(0.8)
+    assert loop.est.alpha_rad == pytest.approx(0.8)
+    off = _estimator_loop(marker_on_lower_arm=False)
+    off.on_fold_state(0.8)
+    assert off.est.alpha_rad == 0.0                           # body on the midline: no alpha/2
+    assert off.status(0.0)[2]["fold_mocap"] == "off"
+    loop.on_pose(0.0, 0.0, np.zeros(3), Q0)
+    m, why = loop.on_upper_pose(0.001, 0.0, Q0)
+    assert why == "" and m.alpha_rad == pytest.approx(0.0, abs=1e-9)
+    m, why = loop.on_upper_pose(0.5, 0.01, Q0)                # arrived 0.49 s late
+    assert m is None and loop.fold_meter.counts["fold_stale"] == 1
+    loop.on_pose(0.4, 0.4, np.zeros(3), Q0)
+    level, text, values = loop.status(0.4)                    # odometry fine, fold measurement stale
+    assert (level, values["fold_mocap"]) == ("warn", "stale") and "fold mocap stale" in text

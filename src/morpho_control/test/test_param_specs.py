@@ -1,43 +1,14 @@
-"""Each control node declares exactly the parameters of its spec (morpho_control.params):
-one definition, used by the node, the closed loop and the replay harness."""
+"""The control nodes' parameter specs (morpho_control.params): one definition, used by the node,
+the closed loop and the replay harness. That each node declares exactly its spec (names,
+defaults, ranges) is test/test_replay_dds.py::test_each_node_declares_exactly_its_spec."""
 import pytest
 
-from morpho_control.params import (ESTIMATOR_SPECS, VEHICLE_FILE, attitude_specs, build_attitude_loop,
-                                   build_position_loop, position_specs)
+from morpho_control.params import attitude_specs, build_attitude_loop, build_position_loop, position_specs
 from morpho_model.vehicle import load_vehicle
 from morpho_msgs_py.param_spec import ParameterError, defaults, resolve
 
 pytestmark = pytest.mark.ros
 V = load_vehicle()
-BUILTIN = {"use_sim_time", "start_type_description_service"}
-
-
-def declared(node_class):
-    import rclpy
-
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    try:
-        node = node_class(context=ctx)
-        # rclpy declares qos_overrides.* for subscriptions that enable QoS overrides
-        names = {n for n in node._parameters if not n.startswith("qos_overrides.")} - BUILTIN
-        node.destroy_node()
-        return names
-    finally:
-        rclpy.shutdown(context=ctx)
-
-
-@pytest.mark.parametrize("module, cls, specs", [
-    ("morpho_control.position_controller_node", "PositionControllerNode", position_specs(V)),
-    ("morpho_control.attitude_controller_node", "AttitudeControllerNode", attitude_specs(V)),
-    ("morpho_control.state_estimator_node", "StateEstimatorNode", ESTIMATOR_SPECS),
-])
-def test_the_node_declares_exactly_its_spec(module, cls, specs):
-    import importlib
-
-    node_class = getattr(importlib.import_module(module), cls)
-    expected = {s.name for s in specs} | ({VEHICLE_FILE.name} if "controller" in module else set())
-    assert declared(node_class) == expected
 
 
 def test_the_estimator_takes_qos_overrides_on_its_mocap_subscription():

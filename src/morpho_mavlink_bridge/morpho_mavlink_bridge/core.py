@@ -57,7 +57,7 @@ from . import protocol as P
 from .fold_schedule import FoldSchedule, ScheduleConfig
 from .mav import encoder, mavlink2
 from .param_sync import ParamSync, SyncConfig, same
-from .px4_info import MODE_CHOICES, SETPOINT_MODES, AutopilotInfo, info_from_msg, resolve_mode, usable_modes
+from .px4_info import MODE_CHOICES, AutopilotInfo, info_from_msg, resolve_mode, usable_modes
 from .scaling import ActuatorScaling, RateLimiter, RatePGains, attitude_target, odometry_fc, rates_target
 
 #: modes whose setpoint is /morpho/attitude/setpoint (the others: /morpho/wrench/setpoint)

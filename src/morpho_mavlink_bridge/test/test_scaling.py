@@ -6,7 +6,6 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from morpho_model.frames import quat_xyzw_to_R
-from morpho_model import linkage as lk
 from morpho_model.geometry import effectiveness_matrix
 from morpho_model.vehicle import load_vehicle
 from morpho_mavlink_bridge.scaling import (ActuatorScaling, RateLimiter, RatePGains,

@@ -253,7 +253,7 @@ def load_world(path):
         _load = None
     if _load is not None:
         return _load(path)
-    from morpho_model.config import ConfigError, Fields, load_yaml_mapping
+    from morpho_model.config import Fields, load_yaml_mapping
 
     data = load_yaml_mapping(path)
     if "world" in data:

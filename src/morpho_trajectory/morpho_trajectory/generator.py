@@ -224,19 +224,22 @@ class TrajectoryGenerator:
             if not check.ok:
                 return StartResult(False, "refused: the trajectory from the current position is unsafe: "
                                    + check.describe(0.0), True)
-        clearance = None
-        if world is not None:
-            from .clearance import clearance_many
-
-            def clearance(pos, yaw, alpha):
-                n = len(pos)
-                return float(np.min(clearance_many(world, pos, np.full(n, yaw), np.full(n, alpha), self.vehicle)))
+        clearance = None if world is None else self._clearance_in(world)
         table = SetpointTable(trajectory, self.params.period_s)
         self.duration_s = float(trajectory.duration_s)
         self.sup = MissionSupervisor(table, trajectory.duration_s, self.params.clock(), now, float(pos_ned[2]),
                                      self.sup_params, clearance)
         self.sup.on_odometry(*self.odom)
         return StartResult(True, f"started: {self.duration_s:.1f} s including take-off")
+
+    def _clearance_in(self, world):
+        """clearance(pos_ned (n, 3), yaw, alpha) -> the footprint's least distance to ``world``'s walls."""
+        from .clearance import clearance_many
+
+        def clearance(pos, yaw, alpha):
+            n = len(pos)
+            return float(np.min(clearance_many(world, pos, np.full(n, yaw), np.full(n, alpha), self.vehicle)))
+        return clearance
 
     # -- each tick -----------------------------------------------------------------------------
     def tick(self, now: float) -> Tick:

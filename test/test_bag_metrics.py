@@ -69,3 +69,27 @@ def test_sample_times_are_the_header_stamps():
         expected = np.array([s.sec + s.nanosec * 1e-9 for s in stamps])
         np.testing.assert_allclose(f.sample_times(topic), expected, rtol=0, atol=1e-9)
         assert len(np.unique(f.sample_times(topic))) > 0.9 * len(expected) > 100
+
+
+def test_flight_data_leaves_out_and_counts_non_finite_samples(tmp_path):
+    """A fold state with NaN (a broken driver) is rejected as the nodes reject it, not read as
+    a number: the series holds the finite samples, the topic counts the rejected one."""
+    from rosbags.rosbag2 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    from morpho_bringup.flight_data import load_flight
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    JointState, Header, Time = (ts.types[t] for t in ("sensor_msgs/msg/JointState", "std_msgs/msg/Header",
+                                                      "builtin_interfaces/msg/Time"))
+    with Writer(tmp_path / "nan", version=8) as w:
+        c = w.add_connection("/morpho/fold/state", "sensor_msgs/msg/JointState", typestore=ts)
+        for k, alpha in enumerate((0.1, float("nan"), 0.3)):
+            msg = JointState(header=Header(stamp=Time(sec=k, nanosec=0), frame_id="command_model"),
+                             name=["fold_joint"], position=np.array([alpha]), velocity=np.array([0.0]),
+                             effort=np.array([], dtype=float))
+            w.write(c, (k + 1) * 1_000_000_000, ts.serialize_cdr(msg, "sensor_msgs/msg/JointState"))
+    f = load_flight(tmp_path / "nan")
+    assert f.fold_state.values["alpha_rad"].tolist() == [0.1, 0.3] and f.fold_state.t.tolist() == [0.0, 2.0]
+    info = f.topics["/morpho/fold/state"]
+    assert info["count"] == 3 and info["rejected"] == 1 and info["stamp_t"].tolist() == [0.0, 1.0, 2.0]

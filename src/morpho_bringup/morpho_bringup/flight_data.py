@@ -1,4 +1,5 @@
-"""Read a flight bag (rosbag2, MCAP or sqlite3) into numpy arrays. Pure: rosbags, no rclpy.
+"""Read a flight bag (rosbag2, MCAP or sqlite3) into numpy arrays. Pure: rosbags (through
+:mod:`morpho_bringup.bags`) and :mod:`morpho_msgs_py.convert`, no rclpy.
 
 Works on any bag with the stack's standard topics, simulated or recorded with
 ``ros2 bag record`` on a real Jazzy system. Times are the messages' header stamps where
@@ -6,20 +7,15 @@ the message has one (the bag's receive time otherwise), in seconds.
 """
 from __future__ import annotations
 
-import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from rosbags.highlevel import AnyReader
-from rosbags.typesys import Stores, get_typestore
-from scipy.spatial.transform import Rotation
 
+from morpho_msgs_py import convert
 from morpho_msgs_py.diagnostics import level_name
 
-
-def _stamp(msg) -> float:
-    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+from .bags import cdr_header_stamp, open_bag
 
 
 @dataclass
@@ -59,80 +55,63 @@ _STAMPED = frozenset(f"{t}" for t in (
     "geometry_msgs/msg/PoseStamped", "nav_msgs/msg/Odometry", "sensor_msgs/msg/Imu", "sensor_msgs/msg/JointState",
     "trajectory_msgs/msg/MultiDOFJointTrajectory", "geometry_msgs/msg/WrenchStamped",
     "diagnostic_msgs/msg/DiagnosticArray", "sensor_msgs/msg/BatteryState"))
-_STAMP = struct.Struct("<iI")
+_ODOM, _TRAJ_SP, _FOLD_STATE, _FOLD_SP = ("/morpho/odometry", "/morpho/trajectory/setpoint", "/morpho/fold/state",
+                                          "/morpho/fold/setpoint")
 
 
 def load_flight(path: str | Path) -> FlightData:
-    """Deserialize the standard topics of a bag; raises FileNotFoundError/ValueError clearly."""
+    """Deserialize the standard topics of a bag; raises FileNotFoundError/ValueError clearly.
+    Messages with NaN/inf in a used field are left out (:mod:`morpho_msgs_py.convert` rejects
+    them, as the nodes do) and counted per topic (``topics[t]["rejected"]``)."""
     path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"bag {path} does not exist")
-    typestore = get_typestore(Stores.ROS2_JAZZY)
     topics: dict = {}
     odo = {"t": [], "pos": [], "vel": [], "quat": []}
     traj = {"t": [], "pos": [], "vel": [], "acc": [], "yaw": []}
-    fs = {"t": [], "alpha": []}
-    fsp = {"t": [], "alpha": []}
+    folds = {_FOLD_STATE: {"t": [], "alpha": []}, _FOLD_SP: {"t": [], "alpha": []}}
     status = []
-    try:
-        reader = AnyReader([path], default_typestore=typestore)
-        reader.open()
-    except Exception as exc:  # rosbags raises its own error types for broken bags
-        raise ValueError(f"{path}: not a readable rosbag2 ({exc})") from None
-    try:
+    t_min, t_max = None, None
+    with open_bag(path) as reader:
         for c in reader.connections:
-            topics.setdefault(c.topic, {"type": c.msgtype, "count": 0, "bag_t": [], "stamp_t": []})
-        t_min, t_max = None, None
+            topics.setdefault(c.topic, {"type": c.msgtype, "count": 0, "bag_t": [], "stamp_t": [], "rejected": 0})
         for conn, bag_t_ns, raw in reader.messages():
             info = topics[conn.topic]
             info["count"] += 1
             bag_t = bag_t_ns * 1e-9
             info["bag_t"].append(bag_t)
-            if conn.msgtype in _STAMPED and len(raw) >= 12 and raw[1] == 1:
-                # std_msgs/Header first: stamp (int32 sec, uint32 nanosec) right after the
-                # 4-byte CDR little-endian encapsulation header, no deserialisation needed
-                sec, nsec = _STAMP.unpack_from(raw, 4)
-                info["stamp_t"].append(sec + nsec * 1e-9)
+            if conn.msgtype in _STAMPED and (st := cdr_header_stamp(raw)) is not None:
+                info["stamp_t"].append(st)
             t_min = bag_t if t_min is None else min(t_min, bag_t)
             t_max = bag_t if t_max is None else max(t_max, bag_t)
-            if conn.topic not in ("/morpho/odometry", "/morpho/trajectory/setpoint", "/morpho/fold/state",
-                                  "/morpho/fold/setpoint") and not conn.msgtype.endswith("DiagnosticArray"):
+            if conn.topic not in (_ODOM, _TRAJ_SP, _FOLD_STATE, _FOLD_SP) and not conn.msgtype.endswith("DiagnosticArray"):
                 continue
             msg = reader.deserialize(raw, conn.msgtype)
-            if conn.topic == "/morpho/odometry":
-                p, q, v = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist.linear
-                quat = np.array([q.x, q.y, q.z, q.w])
-                R = Rotation.from_quat(quat).as_matrix()
-                odo["t"].append(_stamp(msg))
-                odo["pos"].append([p.x, p.y, p.z])
-                odo["vel"].append(R @ np.array([v.x, v.y, v.z]))
-                odo["quat"].append(quat)
-            elif conn.topic == "/morpho/trajectory/setpoint" and msg.points and msg.points[0].transforms:
-                pt = msg.points[0]
-                tr = pt.transforms[0]
-                q = tr.rotation
-                traj["t"].append(_stamp(msg))
-                traj["pos"].append([tr.translation.x, tr.translation.y, tr.translation.z])
-                traj["vel"].append([pt.velocities[0].linear.x, pt.velocities[0].linear.y,
-                                    pt.velocities[0].linear.z] if pt.velocities else [0, 0, 0])
-                traj["acc"].append([pt.accelerations[0].linear.x, pt.accelerations[0].linear.y,
-                                    pt.accelerations[0].linear.z] if pt.accelerations else [0, 0, 0])
-                traj["yaw"].append(Rotation.from_quat([q.x, q.y, q.z, q.w]).as_euler("ZYX")[0])
-            elif conn.topic in ("/morpho/fold/state", "/morpho/fold/setpoint"):
-                d = fs if conn.topic == "/morpho/fold/state" else fsp
-                if "fold_joint" in msg.name:
-                    i = list(msg.name).index("fold_joint")
-                    if i < len(msg.position):
-                        d["t"].append(_stamp(msg))
-                        d["alpha"].append(msg.position[i])
-            else:
-                for st in msg.status:
-                    values = {kv.key: kv.value for kv in st.values}
-                    values["_name"], values["_message"] = st.name, st.message
-                    values["_level"] = level_name(st.level)
-                    status.append((_stamp(msg), conn.topic, values))
-    finally:
-        reader.close()
+            try:
+                if conn.topic == _ODOM:
+                    o = convert.odometry_from_msg(msg)
+                    odo["t"].append(o.t)
+                    odo["pos"].append(o.pos_ned)
+                    odo["vel"].append(o.vel_ned)
+                    odo["quat"].append(o.quat_xyzw)
+                elif conn.topic == _TRAJ_SP:
+                    sp = convert.trajectory_setpoint_from_msg(msg)
+                    traj["t"].append(sp.t)
+                    traj["pos"].append(sp.pos_ned)
+                    traj["vel"].append(sp.vel_ned)
+                    traj["acc"].append(sp.acc_ned)
+                    traj["yaw"].append(sp.yaw_rad)
+                elif conn.topic in folds:
+                    t, alpha, _ = convert.fold_from_msg(msg)
+                    folds[conn.topic]["t"].append(t)
+                    folds[conn.topic]["alpha"].append(alpha)
+                else:
+                    t = convert.stamp_to_sec(msg.header.stamp)
+                    for st in msg.status:
+                        values = {kv.key: kv.value for kv in st.values}
+                        values["_name"], values["_message"] = st.name, st.message
+                        values["_level"] = level_name(st.level)
+                        status.append((t, conn.topic, values))
+            except convert.NonFiniteMessage:
+                info["rejected"] += 1
     for info in topics.values():
         info["bag_t"] = np.asarray(info["bag_t"])
         info["stamp_t"] = np.asarray(info["stamp_t"])
@@ -146,7 +125,7 @@ def load_flight(path: str | Path) -> FlightData:
     m = len(traj["t"])
     trajectory = Series(arr(traj, "t", (-1,)), {"pos_ned": arr(traj, "pos", (m, 3)), "vel_ned": arr(traj, "vel", (m, 3)),
                                                  "acc_ned": arr(traj, "acc", (m, 3)), "yaw_rad": arr(traj, "yaw", (-1,))})
-    fold_state = Series(arr(fs, "t", (-1,)), {"alpha_rad": arr(fs, "alpha", (-1,))})
-    fold_setpoint = Series(arr(fsp, "t", (-1,)), {"alpha_rad": arr(fsp, "alpha", (-1,))})
+    fold_state, fold_setpoint = (Series(arr(folds[k], "t", (-1,)), {"alpha_rad": arr(folds[k], "alpha", (-1,))})
+                                 for k in (_FOLD_STATE, _FOLD_SP))
     duration = 0.0 if t_min is None else t_max - t_min
     return FlightData(path, topics, odometry, trajectory, fold_state, fold_setpoint, status, duration)

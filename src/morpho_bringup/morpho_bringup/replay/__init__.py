@@ -85,7 +85,7 @@ from .compare import (  # noqa: F401
     Tolerance,
     compare_output,
 )
-from .bags import (  # noqa: F401
+from ..bags import (  # noqa: F401
     Recorded,
     read_topics,
 )

@@ -13,7 +13,7 @@ from morpho_model.config import ConfigError
 
 from .topics import FOLD_SP, FOLD_STATE, ODOM, TRAJ_SP, TRAJ_STATUS
 from .compare import compare_output, ReplayReport, _score
-from .bags import Recorded
+from ..bags import Recorded
 from .models import (ControllerModel, EstimatorModel, TrajectoryModel, TrajectoryStart, _decode_fold_sp,
                      _decode_traj_sp)
 

@@ -8,7 +8,7 @@ from morpho_model.config import ConfigError
 
 from .topics import NODE_TOPICS, NODES, TRAJ_STATUS
 from .compare import DEFAULT_TOLERANCES, ReplayReport
-from .bags import read_topics
+from ..bags import read_topics
 from .params import node_setup
 from .models import controller_model, EstimatorModel, TrajectoryModel, TrajectoryStart
 from .align import replay_controller, replay_estimator, replay_trajectory

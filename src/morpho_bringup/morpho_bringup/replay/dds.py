@@ -14,7 +14,7 @@ from morpho_model.config import ConfigError
 
 from .topics import ATT_SP, FOLD_SP, FOLD_STATE, IMU, MOCAP, MODULES, ODOM, PX4_STATUS, TRAJ_SP, WRENCH
 from .compare import compare_output, DEFAULT_TOLERANCES, ReplayReport
-from .bags import read_topics
+from ..bags import read_topics
 from .params import node_setup
 from .models import controller_model
 from .align import replay_controller

@@ -48,8 +48,8 @@ def test_adaptive_scaling_set_to_one_is_caught(monkeypatch):
 def test_position_derivative_sign_flip_is_caught(monkeypatch):
     real = position_mod.desired_force
 
-    def flipped(mass_kg, g, a_d, e_p, e_v, e_i, gains):
-        return real(mass_kg, g, a_d, e_p, -np.asarray(e_v), e_i, gains)
+    def flipped(mass_kg, g, a_d, e_p, e_v, e_int, gains):
+        return real(mass_kg, g, a_d, e_p, -np.asarray(e_v), e_int, gains)
 
     monkeypatch.setattr(position_mod, "desired_force", flipped)
     res = run_closed_loop(V, CL._hover_ref(0.0), 6.0, seed=0)

@@ -151,12 +151,12 @@ def test_position_controller_output_finite_and_within_limits(steps):
     tilt = ctrl.max_tilt_rad
     for dt, p, v, p_d, v_d, a_d, yaw in steps:
         out = ctrl.update(dt, p, v, p_d, v_d, a_d, yaw)
-        assert _finite(out.f_des_ned, out.R_des, out.thrust_n, out.e_i, out.tilt_rad)
+        assert _finite(out.f_des_ned, out.R_des, out.thrust_n, out.e_int, out.tilt_rad)
         up = -out.f_des_ned[2]
         assert ctrl.thrust_min_n - 1e-9 <= up and out.thrust_n <= ctrl.thrust_max_n + 1e-6
         assert out.tilt_rad <= tilt + 1e-6
         assert np.allclose(out.R_des.T @ out.R_des, np.eye(3), atol=1e-9) and np.linalg.det(out.R_des) > 0
-        assert np.all(np.abs(out.e_i) <= ctrl.gains.integral_limit_m_s + 1e-12)
+        assert np.all(np.abs(out.e_int) <= ctrl.gains.integral_limit_m_s + 1e-12)
         # the thrust axis of R_des is the force direction: body -z along f_des
         assert np.allclose(-out.R_des[:, 2] * out.thrust_n, out.f_des_ned, atol=1e-6)
 

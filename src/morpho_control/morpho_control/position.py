@@ -63,7 +63,7 @@ class PositionOutput:
     thrust_n: float           # |f_des|
     e_p: np.ndarray           # position error p_des - p (m)
     e_v: np.ndarray           # velocity error (m/s)
-    e_i: np.ndarray           # integral of e_p (m s), after anti-windup
+    e_int: np.ndarray         # integral of e_p (m s), after anti-windup
     tilt_rad: float           # angle between desired body -z and world up
     saturated_xy: bool        # tilt or thrust limit cut the horizontal force
     saturated_z: bool         # vertical force hit its limit
@@ -86,11 +86,11 @@ def _positive_dt(dt) -> float:
     return value
 
 
-def desired_force(mass_kg: float, gravity_mps2: float, acc_des_ned, e_p, e_v, e_i,
+def desired_force(mass_kg: float, gravity_mps2: float, acc_des_ned, e_p, e_v, e_int,
                   gains: PositionGains) -> np.ndarray:
-    """f_des = m (a_des + [0, 0, -g] + kp e_p + kv e_v + ki e_i) -- paper eq. (11), NED."""
+    """f_des = m (a_des + [0, 0, -g] + kp e_p + kv e_v + ki e_int) -- paper eq. (11), NED."""
     return mass_kg * (np.asarray(acc_des_ned) - gravity_mps2 * _EZ + gains.kp * e_p
-                      + gains.kv * e_v + gains.ki * e_i)
+                      + gains.kv * e_v + gains.ki * e_int)
 
 
 def desired_rotation(f_des_ned, yaw_des_rad: float) -> np.ndarray:
@@ -157,11 +157,11 @@ class PositionController:
             x = getattr(self, name)
             if not (math.isfinite(x) and x > 0.0):
                 raise ValueError(f"{name} must be a positive number, got {x!r}")
-        self.e_i = np.zeros(3)
+        self.e_int = np.zeros(3)
 
     def reset(self) -> None:
         """Forget the integral (e.g. before take-off or after a mode switch)."""
-        self.e_i = np.zeros(3)
+        self.e_int = np.zeros(3)
 
     def _limit(self, f: np.ndarray) -> tuple[np.ndarray, bool, bool]:
         """Apply the vertical thrust limits, then tilt and total-thrust limits to the horizontal part."""
@@ -219,7 +219,7 @@ class PositionController:
         e_p, cut_xy, cut_z = self._speed_limited(p_d - p, v_d)
         e_v = v_d - v
         # Tentative force with the integral as it stands decides the saturation direction.
-        f_raw = self._accel_limited(desired_force(self.mass_kg, self.g, a_d, e_p, e_v, self.e_i, self.gains))
+        f_raw = self._accel_limited(desired_force(self.mass_kg, self.g, a_d, e_p, e_v, self.e_int, self.gains))
         f, sat_xy, sat_z = self._limit(f_raw)
 
         # Conditional integration (anti-windup): do not integrate an axis whose output is
@@ -237,11 +237,11 @@ class PositionController:
             if (up_at_max and e_p[2] < 0.0) or (not up_at_max and e_p[2] > 0.0):
                 step[2] = 0.0
         lim = self.gains.integral_limit_m_s
-        self.e_i = np.clip(self.e_i + step, -lim, lim)
+        self.e_int = np.clip(self.e_int + step, -lim, lim)
 
-        f = self._limit(self._accel_limited(desired_force(self.mass_kg, self.g, a_d, e_p, e_v, self.e_i,
+        f = self._limit(self._accel_limited(desired_force(self.mass_kg, self.g, a_d, e_p, e_v, self.e_int,
                                                           self.gains)))[0]
         R_des = desired_rotation(f, yaw)
         thrust = float(np.linalg.norm(f))
         tilt = math.acos(max(-1.0, min(1.0, -f[2] / thrust)))
-        return PositionOutput(f, R_des, thrust, e_p, e_v, self.e_i.copy(), tilt, sat_xy, sat_z)
+        return PositionOutput(f, R_des, thrust, e_p, e_v, self.e_int.copy(), tilt, sat_xy, sat_z)

@@ -40,13 +40,13 @@ def test_position_loop_resets_the_integral_while_disarmed():
         loop.on_odometry(k * 0.01, [0.0, 0.0, 0.0], np.zeros(3), LEVEL)
         loop.on_setpoint(k * 0.01, PositionTargets(np.array([0.0, 0.0, -1.2]), np.zeros(3), np.zeros(3), 0.0))
         loop.tick(k * 0.01 + 0.001)
-    assert np.allclose(loop.ctrl.e_i[:2], 0.0) and abs(loop.ctrl.e_i[2]) <= 0.012 + 1e-9
+    assert np.allclose(loop.ctrl.e_int[:2], 0.0) and abs(loop.ctrl.e_int[2]) <= 0.012 + 1e-9
     loop.on_armed(True)
     for k in range(100, 200):
         loop.on_odometry(k * 0.01, [0.0, 0.0, 0.0], np.zeros(3), LEVEL)
         loop.on_setpoint(k * 0.01, PositionTargets(np.array([0.0, 0.0, -1.2]), np.zeros(3), np.zeros(3), 0.0))
         loop.tick(k * 0.01 + 0.001)
-    assert abs(loop.ctrl.e_i[2]) > 2 * 0.012   # integrates once armed (until the thrust saturates)
+    assert abs(loop.ctrl.e_int[2]) > 2 * 0.012   # integrates once armed (until the thrust saturates)
 
 
 def make_att(mode="adaptive"):

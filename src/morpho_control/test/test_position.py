@@ -78,18 +78,18 @@ def test_anti_windup_clamp_and_conditional_integration():
     pc = PositionController(V)
     for _ in range(1000):          # 10 s of 0.2 m (not saturating): 2 m s, beyond the clamp
         out = step(pc, pos=np.array([-0.2, 0.0, 0.0]))
-    assert out.e_i[0] == pytest.approx(pc.gains.integral_limit_m_s) and not out.saturated_xy
-    assert out.e_i[1:] == pytest.approx([0.0, 0.0])
+    assert out.e_int[0] == pytest.approx(pc.gains.integral_limit_m_s) and not out.saturated_xy
+    assert out.e_int[1:] == pytest.approx([0.0, 0.0])
     pc = PositionController(V)
     for _ in range(300):                                # saturated: x is not integrated
         out = step(pc, pos=np.array([-50.0, 0.0, 0.0]))
-    assert out.e_i[0] == 0.0
+    assert out.e_int[0] == 0.0
     pc.reset()
-    assert np.all(pc.e_i == 0)
+    assert np.all(pc.e_int == 0)
     # a small error integrates
     pc = PositionController(V)
     out = step(pc, pos=np.array([-0.1, 0, 0]))
-    assert out.e_i[0] == pytest.approx(0.001)
+    assert out.e_int[0] == pytest.approx(0.001)
 
 
 finite = st.floats(-1e4, 1e4, allow_nan=False)
@@ -102,7 +102,7 @@ def test_nan_free_on_random_finite_inputs(p, v, pd, vd, a, yaw, dt):
     pc = PositionController(V)
     for _ in range(3):
         out = pc.update(dt, p, v, pd, vd, a, yaw)
-    for x in (out.f_des_ned, out.R_des, out.thrust_n, out.e_i):
+    for x in (out.f_des_ned, out.R_des, out.thrust_n, out.e_int):
         assert np.all(np.isfinite(x))
     assert out.thrust_n <= pc.thrust_max_n + 1e-6
     assert out.tilt_rad <= V.limits.max_tilt_rad + 1e-6

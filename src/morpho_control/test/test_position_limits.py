@@ -17,7 +17,7 @@ def ctrl(**kw):
 def test_near_the_setpoint_the_limits_change_nothing():
     c = ctrl()
     out = c.update(0.01, [0.0, 0.0, -1.0], [0.3, 0.0, 0.0], [0.1, 0.05, -1.02], [0.5, 0.0, 0.0], [0.2, 0.0, 0.0], 0.0)
-    expect = desired_force(V.mass_kg, V.gravity_mps2, [0.2, 0.0, 0.0], out.e_p, out.e_v, out.e_i, c.gains)
+    expect = desired_force(V.mass_kg, V.gravity_mps2, [0.2, 0.0, 0.0], out.e_p, out.e_v, out.e_int, c.gains)
     np.testing.assert_allclose(out.f_des_ned, expect, rtol=1e-12)
     np.testing.assert_allclose(out.e_p, [0.1, 0.05, -0.02])
 
@@ -55,4 +55,4 @@ def test_an_approach_at_the_speed_limit_does_not_wind_up_the_integral():
     c = ctrl(max_speed_xy_mps=1.0)
     for _ in range(500):
         out = c.update(0.01, [0.0, 0.0, -1.0], [1.0, 0.0, 0.0], [10.0, 0.0, -1.0], [0.0] * 3, [0.0] * 3, 0.0)
-    assert out.e_i[0] == 0.0
+    assert out.e_int[0] == 0.0

@@ -314,7 +314,7 @@ def check_trim(res, att, pos, alpha, com_offsets_m=COM_OFFSETS_M) -> list[str]:
     disturbances is zero (< 1.5 mm in the last second: the slowest mode, position ki/kp,
     is ~7 s, run for 5 of them); the attitude integral holds exactly the trim torque
     (ki e_int = -tau'_trim of :func:`trim_wrench`, within 3 %) and the position integral
-    the rotors' horizontal force (ki e_i = -a_h within 5 %). Paper: within 0.1 m."""
+    the rotors' horizontal force (ki e_int = -a_h within 5 %). Paper: within 0.1 m."""
     if res.crashed:
         return [f"crashed: {res.crash_reason}"]
     problems = []
@@ -330,7 +330,7 @@ def check_trim(res, att, pos, alpha, com_offsets_m=COM_OFFSETS_M) -> list[str]:
     for i, axis in enumerate(("roll", "pitch")):
         if abs(tau_trim[i]) > 0.02 and abs(held[i] + tau_trim[i]) > 0.03 * abs(tau_trim[i]):
             problems.append(f"{axis} integral holds {held[i]:+.4f} N m, trim needs {-tau_trim[i]:+.4f} N m")
-    acc_i = pos.gains.ki[:2] * pos.e_i[:2]
+    acc_i = pos.gains.ki[:2] * pos.e_int[:2]
     if np.abs(acc_i + a_h).max() > 0.05 * np.abs(a_h).max():
         problems.append(f"position integral holds {acc_i} m/s^2, the rotors' tilt needs {-a_h}")
     return problems
@@ -424,7 +424,7 @@ def check_motor_loss_trim(res, att, pos, alpha, motor) -> list[str]:
     g = pos.gains
     need_z = (T - V.weight_n) / V.mass_kg            # upward, NED z negative
     authority_z = g.ki[2] * g.integral_limit_m_s
-    held_z = -g.ki[2] * pos.e_i[2]
+    held_z = -g.ki[2] * pos.e_int[2]
     last = res.t >= res.t[-1] - 1.0
     e_up = -float(np.mean(res.pos_ned[last, 2] - res.pos_des_ned[last, 2]))   # > 0: too high
     if need_z <= authority_z:

@@ -5,7 +5,7 @@ the attitude the position controller will command for a perfectly tracked trajec
 paper's construction with zero feedback terms (equation numbers by counting the
 ``\begin{equation}`` environments of the paper):
 
-    f     = a + [0, 0, -g]^T                      eq. (11) per unit mass (e_p = e_v = e_i = 0)
+    f     = a + [0, 0, -g]^T                      eq. (11) per unit mass (e_p = e_v = e_int = 0)
     z_b   = -f / |f|                              eq. (12)
     x_c   = [cos psi, sin psi, 0]^T               eq. (13)
     y_b   = z_b x x_c / |z_b x x_c|               eq. (14)

@@ -143,10 +143,10 @@ class PositionModel(ControllerModel):
         return {"R_des": sp.R_des, "f_des_over_m_ned": sp.f_des_over_m_ned}
 
     def get_integral(self, core):
-        return core.ctrl.e_i.copy()
+        return core.ctrl.e_int.copy()
 
     def set_integral(self, core, value):
-        core.ctrl.e_i = np.asarray(value, float).copy()
+        core.ctrl.e_int = np.asarray(value, float).copy()
 
     def integral_limit(self):
         return self.vehicle.gains.integral_limit_position_m_s

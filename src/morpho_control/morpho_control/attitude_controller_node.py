@@ -32,7 +32,7 @@ from morpho_model.vehicle import load_vehicle
 from morpho_msgs_py import convert
 from morpho_msgs_py.diagnostics import status_values
 from morpho_msgs_py.node_params import clock_ready, ParameterError, declare, declare_specs, run_node
-from morpho_msgs_py.qos import qos_for
+from morpho_msgs_py.qos import publisher, subscription
 from morpho_msgs_py.status_pub import StatusPublisher
 
 from .params import VEHICLE_FILE, attitude_gains, attitude_specs, build_attitude_loop
@@ -52,11 +52,11 @@ class AttitudeControllerNode(Node):
         self.imu_timeout = self.values["imu_timeout_s"]
         self.loop = build_attitude_loop(self.vehicle, self.values)
         self.ctrl = self.loop.ctrl
-        self.pub = self.create_publisher(WrenchStamped, "/morpho/wrench/setpoint", qos_for("/morpho/wrench/setpoint"))
-        self.create_subscription(MultiDOFJointTrajectory, "/morpho/attitude/setpoint", self.on_sp, qos_for("/morpho/attitude/setpoint"))
-        self.create_subscription(Imu, "/morpho/imu", self.on_imu, qos_for("/morpho/imu"))
-        self.create_subscription(JointState, "/morpho/fold/state", self.on_fold, qos_for("/morpho/fold/state"))
-        self.create_subscription(DiagnosticArray, "/morpho/px4/status", self.on_status, qos_for("/morpho/px4/status"))
+        self.pub = publisher(self, WrenchStamped, "/morpho/wrench/setpoint")
+        subscription(self, MultiDOFJointTrajectory, "/morpho/attitude/setpoint", self.on_sp)
+        subscription(self, Imu, "/morpho/imu", self.on_imu)
+        subscription(self, JointState, "/morpho/fold/state", self.on_fold)
+        subscription(self, DiagnosticArray, "/morpho/px4/status", self.on_status)
         self.imu_stale_reported = False
         self.create_timer(0.1, self.on_watchdog)
         self.status_pub = StatusPublisher(self)

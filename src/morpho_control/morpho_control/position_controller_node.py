@@ -25,7 +25,7 @@ from morpho_model.vehicle import load_vehicle
 from morpho_msgs_py import convert
 from morpho_msgs_py.diagnostics import status_values
 from morpho_msgs_py.node_params import clock_ready, ParameterError, declare, declare_specs, run_node
-from morpho_msgs_py.qos import qos_for
+from morpho_msgs_py.qos import publisher, subscription
 from morpho_msgs_py.status_pub import StatusPublisher
 
 from .loops import PositionTargets
@@ -45,12 +45,10 @@ class PositionControllerNode(Node):
         self.loop = build_position_loop(self.vehicle, self.values)
         self.ctrl = self.loop.ctrl
         self.was_publishing = False
-        self.pub = self.create_publisher(MultiDOFJointTrajectory, "/morpho/attitude/setpoint",
-                                         qos_for("/morpho/attitude/setpoint"))
-        self.create_subscription(Odometry, "/morpho/odometry", self.on_odom, qos_for("/morpho/odometry"))
-        self.create_subscription(MultiDOFJointTrajectory, "/morpho/trajectory/setpoint", self.on_sp,
-                                 qos_for("/morpho/trajectory/setpoint"))
-        self.create_subscription(DiagnosticArray, "/morpho/px4/status", self.on_status, qos_for("/morpho/px4/status"))
+        self.pub = publisher(self, MultiDOFJointTrajectory, "/morpho/attitude/setpoint")
+        subscription(self, Odometry, "/morpho/odometry", self.on_odom)
+        subscription(self, MultiDOFJointTrajectory, "/morpho/trajectory/setpoint", self.on_sp)
+        subscription(self, DiagnosticArray, "/morpho/px4/status", self.on_status)
         self.create_timer(0.1, self.on_watchdog)
         self.status_pub = StatusPublisher(self)
         self.create_timer(0.5, self.on_diagnostics)

@@ -31,7 +31,7 @@ from sensor_msgs.msg import JointState
 
 from morpho_msgs_py import convert, frames, viz
 from morpho_msgs_py.node_params import ParameterError, clock_ready, declare_specs, run_node
-from morpho_msgs_py.qos import MOCAP_SUBSCRIPTION, TF, overridable, qos_for
+from morpho_msgs_py.qos import MOCAP_SUBSCRIPTION, TF, overridable, publisher, subscription
 from morpho_msgs_py.status_pub import StatusPublisher
 
 try:
@@ -56,7 +56,7 @@ class StateEstimatorNode(Node):
             raise ParameterError(self.get_name(), "stale_s/predict_s", None, str(exc)) from None
         watchdog_hz = v["watchdog_rate_hz"]
 
-        self.pub = self.create_publisher(Odometry, "/morpho/odometry", qos_for("/morpho/odometry"))
+        self.pub = publisher(self, Odometry, "/morpho/odometry")
         self.tf_pub = None
         if v["publish_tf"] and TFMessage is not None:
             self.tf_pub = self.create_publisher(TFMessage, "/tf", TF)
@@ -74,7 +74,7 @@ class StateEstimatorNode(Node):
         else:
             self.mocap_sub = self.create_subscription(PoseStamped, mocap_topic, self.on_pose, MOCAP_SUBSCRIPTION,
                                      qos_overriding_options=overridable())
-        self.create_subscription(JointState, "/morpho/fold/state", self.on_fold, qos_for("/morpho/fold/state"))
+        subscription(self, JointState, "/morpho/fold/state", self.on_fold)
         upper_topic = v["mocap_upper_arm_topic"]
         if upper_topic:
             self._start_fold_meter(v, upper_topic, mocap_topic)
@@ -98,7 +98,7 @@ class StateEstimatorNode(Node):
 
         fold = load_vehicle().fold       # the shipped vehicle's range: only a plausibility gate
         self.loop.fold_meter = ArmFoldMeter((fold.alpha_min_rad, fold.alpha_max_rad), stale_s=self.loop.stale_s)
-        self.fold_pub = self.create_publisher(JointState, "/morpho/fold/measured", qos_for("/morpho/fold/measured"))
+        self.fold_pub = publisher(self, JointState, "/morpho/fold/measured")
         if rigid_bodies:
             from mocap4r2_msgs.msg import RigidBodies
             self.upper_sub = self.create_subscription(RigidBodies, upper_topic, self.on_upper_rigid_bodies,

@@ -40,7 +40,7 @@ from morpho_model.config import ConfigError
 from morpho_model.vehicle import load_vehicle
 from morpho_msgs_py import convert
 from morpho_msgs_py.node_params import ParameterError, declare, run_node
-from morpho_msgs_py.qos import qos_for
+from morpho_msgs_py.qos import publisher, subscription
 from morpho_msgs_py.status_pub import StatusPublisher
 
 from . import protocol as P
@@ -276,22 +276,19 @@ class Px4BridgeNode(Node):
         except (OSError, ValueError) as exc:
             raise ParameterError(self.get_name(), "fcu_url", self.fcu_url, f"cannot open: {exc}") from None
 
-        self.imu_pub = self.create_publisher(Imu, "/morpho/imu", qos_for("/morpho/imu"))
-        self.battery_pub = self.create_publisher(BatteryState, "/morpho/battery", qos_for("/morpho/battery"))
+        self.imu_pub = publisher(self, Imu, "/morpho/imu")
+        self.battery_pub = publisher(self, BatteryState, "/morpho/battery")
         self.status_pub = StatusPublisher(self, "/morpho/px4/status")
-        self.fold_pub = self.create_publisher(JointState, "/morpho/fold/state", qos_for("/morpho/fold/state"))
+        self.fold_pub = publisher(self, JointState, "/morpho/fold/state")
         # 'auto' takes both until AUTOPILOT_VERSION has chosen (the core ignores the other)
         self._setpoint_subs = {}
         if cfg.setpoint_mode in ("actuator_control", "auto"):
-            self._setpoint_subs["wrench"] = self.create_subscription(
-                WrenchStamped, "/morpho/wrench/setpoint", self.on_wrench, qos_for("/morpho/wrench/setpoint"))
+            self._setpoint_subs["wrench"] = subscription(self, WrenchStamped, "/morpho/wrench/setpoint", self.on_wrench)
         if cfg.setpoint_mode in ATTITUDE_INPUT_MODES + ("auto",):
-            self._setpoint_subs["attitude"] = self.create_subscription(
-                MultiDOFJointTrajectory, "/morpho/attitude/setpoint", self.on_attitude,
-                qos_for("/morpho/attitude/setpoint"))
-        self.create_subscription(JointState, "/morpho/fold/setpoint", self.on_fold, qos_for("/morpho/fold/setpoint"))
+            self._setpoint_subs["attitude"] = subscription(self, MultiDOFJointTrajectory, "/morpho/attitude/setpoint", self.on_attitude)
+        subscription(self, JointState, "/morpho/fold/setpoint", self.on_fold)
         if cfg.odometry_rate_hz > 0.0:
-            self.create_subscription(Odometry, "/morpho/odometry", self.on_odometry, qos_for("/morpho/odometry"))
+            subscription(self, Odometry, "/morpho/odometry", self.on_odometry)
 
         # One watchdog timer runs every periodic task when due: every rclpy timer wake-up
         # costs a wait-set rebuild, so fewer timers cost less CPU.

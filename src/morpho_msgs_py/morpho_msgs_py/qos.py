@@ -72,3 +72,13 @@ TF_STATIC = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=Rel
 #: matches any publisher.
 NEWEST = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
                     durability=DurabilityPolicy.VOLATILE)
+
+
+def publisher(node, msg_type, name: str):
+    """``node.create_publisher`` on contract topic ``name`` with its QoS (the name said once)."""
+    return node.create_publisher(msg_type, name, qos_for(name))
+
+
+def subscription(node, msg_type, name: str, callback):
+    """``node.create_subscription`` on contract topic ``name`` with its QoS."""
+    return node.create_subscription(msg_type, name, callback, qos_for(name))

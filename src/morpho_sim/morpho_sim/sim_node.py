@@ -60,7 +60,7 @@ from morpho_model.config import ConfigError
 from morpho_model.vehicle import load_vehicle
 from morpho_msgs_py import convert, frames
 from morpho_msgs_py.node_params import ParameterError, declare, run_node
-from morpho_msgs_py.qos import qos_for
+from morpho_msgs_py.qos import publisher, qos_for
 from morpho_msgs_py.status_pub import StatusPublisher
 
 from .faults import FaultInjector, FaultSchedule, load_fault_file, parse_fault_spec
@@ -214,7 +214,7 @@ class SimNode(Node):
                                        impair=impair)
         except OSError as exc:
             raise ParameterError(self.get_name(), "listen_port", listen_port, f"cannot bind UDP: {exc}") from None
-        self.clock_pub = (self.create_publisher(Clock, "/clock", qos_for("/clock"))
+        self.clock_pub = (publisher(self, Clock, "/clock")
                           if self.clock_mode == "sim" else None)
         self.pose_pub = self.create_publisher(PoseStamped, mocap_topic, qos_for("/mocap/pose"))
         self.upper_pub = (self.create_publisher(PoseStamped, upper_topic, qos_for("/mocap/pose"))

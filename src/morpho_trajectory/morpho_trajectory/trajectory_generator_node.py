@@ -38,7 +38,7 @@ from morpho_model.vehicle import load_vehicle
 from morpho_msgs_py import convert
 from morpho_msgs_py.diagnostics import status_values
 from morpho_msgs_py.node_params import clock_ready, ParameterError, declare_specs, run_node
-from morpho_msgs_py.qos import qos_for
+from morpho_msgs_py.qos import publisher, subscription
 from morpho_msgs_py.status_pub import StatusPublisher
 
 from .generator import NODE, GeneratorParams, TrajectoryGenerator, generator_specs, load_plan
@@ -55,15 +55,13 @@ class TrajectoryGeneratorNode(Node):
             raise ParameterError(self.get_name(), "vehicle_file", values["vehicle_file"], str(exc)) from None
         plan = load_plan(values, vehicle)
         self.gen = TrajectoryGenerator(vehicle, plan, params, values)
-        self.sp_pub = self.create_publisher(MultiDOFJointTrajectory, "/morpho/trajectory/setpoint",
-                                            qos_for("/morpho/trajectory/setpoint"))
-        self.fold_pub = self.create_publisher(JointState, "/morpho/fold/setpoint", qos_for("/morpho/fold/setpoint"))
+        self.sp_pub = publisher(self, MultiDOFJointTrajectory, "/morpho/trajectory/setpoint")
+        self.fold_pub = publisher(self, JointState, "/morpho/fold/setpoint")
         self.status_pub = StatusPublisher(self, "/morpho/trajectory/status")
-        self.create_subscription(Odometry, "/morpho/odometry", self.on_odom, qos_for("/morpho/odometry"))
-        self.create_subscription(DiagnosticArray, "/morpho/px4/status", self.on_px4, qos_for("/morpho/px4/status"))
-        self.create_subscription(JointState, "/morpho/fold/state", self.on_fold_state, qos_for("/morpho/fold/state"))
-        self.create_subscription(JointState, "/morpho/fold/measured", self.on_fold_measured,
-                                 qos_for("/morpho/fold/measured"))
+        subscription(self, Odometry, "/morpho/odometry", self.on_odom)
+        subscription(self, DiagnosticArray, "/morpho/px4/status", self.on_px4)
+        subscription(self, JointState, "/morpho/fold/state", self.on_fold_state)
+        subscription(self, JointState, "/morpho/fold/measured", self.on_fold_measured)
         self.create_service(Trigger, "/morpho/trajectory/start", self.on_start_srv)
         self.create_timer(params.period_s, self.on_timer)
         self.create_timer(0.5, self.publish_status)

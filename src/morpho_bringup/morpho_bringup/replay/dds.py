@@ -85,7 +85,7 @@ def replay_dds(bag: str | Path, node: str, *, params_file=None, overrides: dict 
     from rosgraph_msgs.msg import Clock
 
     from morpho_msgs_py.convert import sec_to_stamp
-    from morpho_msgs_py.qos import qos_for
+    from morpho_msgs_py.qos import publisher, qos_for
 
     from ..dds_profile import apply_to_this_process
     from ..recorder import message_class
@@ -134,7 +134,7 @@ def replay_dds(bag: str | Path, node: str, *, params_file=None, overrides: dict 
         pubs = {t: rnode.create_publisher(message_class(messages[t][0].msgtype if messages[t] else
                                                         _TOPIC_TYPES[t]), t, qos_for(t))
                 for t in model.input_topics}
-        clock_pub = rnode.create_publisher(Clock, "/clock", qos_for("/clock"))
+        clock_pub = publisher(rnode, Clock, "/clock")
         sub_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.VOLATILE)
         out_cls = message_class(_TOPIC_TYPES[model.output_topic])

@@ -27,8 +27,10 @@ def subscriptions(node: str) -> set[str]:
     topics = set()
     for rel in NODES[node]:
         text = (SRC / rel).read_text()
-        # a subscription of its own, or a tap on the recorder's raw subscription (the runner)
-        for m in re.finditer(r"(?:create_subscription\(\s*\w+\s*,|recorder\.tap\()\s*([^,]+),", text):
+        # a subscription of its own (rclpy's, or morpho_msgs_py.qos.subscription on a contract
+        # topic), or a tap on the recorder's raw subscription (the runner)
+        for m in re.finditer(r"(?:create_subscription\(\s*\w+\s*,|\bsubscription\(\s*[\w.]+\s*,\s*\w+\s*,"
+                             r"|recorder\.tap\()\s*([^,]+),", text):
             arg = m.group(1).strip()
             if arg[0] in "\"'":
                 topics.add(arg.strip("\"'"))

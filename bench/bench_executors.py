@@ -96,11 +96,18 @@ def _make_executor(short: str):
 
 def _spin(executor, future, timeout_s: float) -> str:
     """Spin in this (main) thread until ``future`` is done, SIGINT/SIGTERM or the deadline."""
+    import rclpy
     from rclpy.executors import ExternalShutdownException
 
     try:
         executor.spin_until_future_complete(future, timeout_sec=timeout_s)
     except (KeyboardInterrupt, ExternalShutdownException):
+        return "signal"
+    except Exception:
+        # the SIGINT handler shut the context down while the executor was setting up its
+        # wait (rclpy raises RCLError "context is not valid" then): a stop, not a failure
+        if rclpy.ok():
+            raise
         return "signal"
     return "done" if future.done() else "deadline"
 

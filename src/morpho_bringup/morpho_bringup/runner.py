@@ -66,7 +66,7 @@ def _free_udp_port() -> int:
         return s.getsockname()[1]
 
 
-def _param_arg(value) -> str:
+def param_arg(value) -> str:
     """A value for ``-p name:=value`` (parsed as YAML by rcl): strings are quoted."""
     if isinstance(value, bool):
         return "true" if value else "false"
@@ -82,7 +82,7 @@ def _ros_args(spec: NodeSpec, use_sim_time: bool) -> list[str]:
     overrides = dict(spec.overrides)
     overrides.setdefault("use_sim_time", use_sim_time)
     for k, v in overrides.items():
-        args += ["-p", f"{k}:={_param_arg(v)}"]
+        args += ["-p", f"{k}:={param_arg(v)}"]
     return args
 
 

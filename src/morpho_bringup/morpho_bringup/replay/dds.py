@@ -19,20 +19,12 @@ from .params import node_setup
 from .models import controller_model
 from .align import replay_controller
 from .context import BagContext
+from ..runner import param_arg
 
 
 # --------------------------------------------------------------------------------------------
 # DDS: the real node as a process, fed the recorded inputs one triggering sample at a time
 # --------------------------------------------------------------------------------------------
-
-def _param_arg(v) -> str:
-    """A value for ``-p name:=value`` (rcl parses it as YAML): strings are quoted."""
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, str):
-        return "'" + v.replace("'", "''") + "'"
-    return str(v)
-
 
 #: Consecutive triggering samples without the expected output after which a DDS replay
 #: gives up (bounds its time).
@@ -110,7 +102,7 @@ def replay_dds(bag: str | Path, node: str, *, params_file=None, overrides: dict 
 
         overrides = {**reliable_subscription(model.input_topics[0]), **overrides}
     for k, v in {**overrides, "use_sim_time": True}.items():
-        args += ["-p", f"{k}:={_param_arg(v)}"]
+        args += ["-p", f"{k}:={param_arg(v)}"]
     apply_to_this_process()   # this harness (if it has no DDS participant yet) and the node below
     env = dict(os.environ)
     # a private DDS domain: no other test's (or a leftover) node on these topics

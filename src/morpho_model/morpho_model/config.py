@@ -87,21 +87,10 @@ class Fields:
 
     def integer(self, key: str, default: Any = ..., *, lo: int | None = None,
                 hi: int | None = None) -> int:
-        value = self.raw(key, default)
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(self.file, self._name(key), value, "must be an integer")
-        if (lo is not None and value < lo) or (hi is not None and value > hi):
-            raise ConfigError(self.file, self._name(key), value, f"must be in [{lo}, {hi}]")
-        return value
+        return check_integer(self.raw(key, default), self.file, self._name(key), lo=lo, hi=hi)
 
     def string(self, key: str, default: Any = ..., *, choices: Iterable[str] | None = None) -> str:
-        value = self.raw(key, default)
-        if not isinstance(value, str):
-            raise ConfigError(self.file, self._name(key), value, "must be a string")
-        if choices is not None and value not in tuple(choices):
-            raise ConfigError(self.file, self._name(key), value,
-                              f"must be one of {sorted(choices)}")
-        return value
+        return check_string(self.raw(key, default), self.file, self._name(key), choices=choices)
 
     def vector(self, key: str, n: int, default: Any = ..., *, lo: float | None = None,
                hi: float | None = None) -> tuple[float, ...]:
@@ -133,6 +122,30 @@ def check_number(value: Any, file: str | Path | None, field: str, *, lo: float |
     if hi is not None and (value > hi or (hi_open and value == hi)):
         raise ConfigError(file, field, value, f"must be {'<' if hi_open else '<='} {hi}")
     return value
+
+
+def check_integer(value: Any, file: str | Path | None, field: str, *, lo: float | None = None,
+                  hi: float | None = None) -> int:
+    """Return ``value`` as an int within [lo, hi] (a bool is not an integer), or raise ConfigError."""
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ConfigError(file, field, value, "must be an integer")
+    if (lo is not None and value < lo) or (hi is not None and value > hi):
+        raise ConfigError(file, field, value, f"must be in [{_bound(lo, '-inf')}, {_bound(hi, 'inf')}]")
+    return int(value)
+
+
+def check_string(value: Any, file: str | Path | None, field: str, *,
+                 choices: Iterable[str] | None = None) -> str:
+    """Return ``value`` if it is a string (one of ``choices`` when given), or raise ConfigError."""
+    if not isinstance(value, str):
+        raise ConfigError(file, field, value, "must be a string")
+    if choices is not None and value not in tuple(choices):
+        raise ConfigError(file, field, value, f"must be one of {sorted(choices)}")
+    return value
+
+
+def _bound(x: float | None, unbounded: str) -> str:
+    return unbounded if x is None else f"{x:g}"
 
 
 def check_vector(value: Any, n: int, file: str | Path | None, field: str, *,

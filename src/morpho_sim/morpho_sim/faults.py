@@ -59,7 +59,7 @@ from pathlib import Path
 
 import numpy as np
 
-from morpho_model.config import ConfigError, Fields, check_number, load_yaml_mapping
+from morpho_model.config import ConfigError, Fields, check_integer, check_number, check_string, load_yaml_mapping
 
 __all__ = ["FAULT_KINDS", "FaultKind", "ParamSpec", "Fault", "FaultSchedule", "FaultState",
            "FaultInjector", "NOMINAL", "parse_fault_spec", "parse_kill_spec", "fault_from_mapping",
@@ -72,7 +72,10 @@ _NODE_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 @dataclass(frozen=True)
 class ParamSpec:
-    """One parameter of a fault kind: 'number' (lo..hi), 'int' (lo..hi) or 'choice'/'name'."""
+    """One parameter of a fault kind: 'number' (lo..hi), 'int' (lo..hi) or 'choice'/'name'.
+
+    The rules are :mod:`morpho_model.config`'s, as for every file and spec; a fault spec only
+    says which rule applies."""
 
     type: str
     help: str
@@ -86,15 +89,8 @@ class ParamSpec:
         if self.type == "number":
             return check_number(value, source, field_name, lo=self.lo, hi=self.hi, lo_open=self.lo_open)
         if self.type == "int":
-            if isinstance(value, bool) or not isinstance(value, int):
-                raise ConfigError(source, field_name, value, "must be an integer")
-            if (self.lo is not None and value < self.lo) or (self.hi is not None and value > self.hi):
-                raise ConfigError(source, field_name, value, f"must be in [{self.lo:g}, {self.hi:g}]")
-            return int(value)
-        if not isinstance(value, str):
-            raise ConfigError(source, field_name, value, "must be a string")
-        if self.type == "choice" and value not in self.choices:
-            raise ConfigError(source, field_name, value, f"must be one of {list(self.choices)}")
+            return check_integer(value, source, field_name, lo=self.lo, hi=self.hi)
+        value = check_string(value, source, field_name, choices=self.choices if self.type == "choice" else None)
         if self.type == "name" and not _NODE_RE.match(value):
             raise ConfigError(source, field_name, value, "must be a node name (letters, digits, _)")
         return value

@@ -29,12 +29,11 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from morpho_model.config import ConfigError
 from morpho_model.vehicle import load_vehicle
-from morpho_msgs_py import convert
-from morpho_msgs_py.diagnostics import status_values
 from morpho_msgs_py.node_params import clock_ready, ParameterError, declare, declare_specs, run_node
 from morpho_msgs_py.qos import publisher, subscription
 from morpho_msgs_py.status_pub import StatusPublisher
 
+from . import adapters
 from .params import VEHICLE_FILE, attitude_gains, attitude_specs, build_attitude_loop
 
 
@@ -74,20 +73,18 @@ class AttitudeControllerNode(Node):
 
     def on_sp(self, msg) -> None:
         try:
-            sp = convert.attitude_setpoint_from_msg(msg)
-        except convert.NonFiniteMessage as exc:
+            self.loop.on_setpoint(*adapters.attitude_setpoint_args(msg))
+        except adapters.NonFiniteMessage as exc:
             self.get_logger().warn(f"attitude setpoint rejected: {exc}", throttle_duration_sec=1.0)
-            return
-        self.loop.on_setpoint(sp.t, sp.R_des, sp.f_des_over_m_ned, sp.vel_ned)
 
     def on_imu(self, msg) -> None:
         try:
-            stamp, q, w, a = convert.imu_from_msg(msg)
-        except convert.NonFiniteMessage as exc:
+            args = adapters.imu_args(msg)
+        except adapters.NonFiniteMessage as exc:
             self.get_logger().warn(f"IMU rejected: {exc}", throttle_duration_sec=1.0)
             return
         try:
-            cmd = self.loop.on_imu(stamp, q, w, a)
+            cmd = self.loop.on_imu(*args)
         except ValueError as exc:
             self.get_logger().error(f"attitude controller rejected its input: {exc}", throttle_duration_sec=1.0)
             return
@@ -96,21 +93,21 @@ class AttitudeControllerNode(Node):
                 self.get_logger().warn(event)
             self.loop.events.clear()
         if cmd is not None:
-            self.pub.publish(convert.wrench_to_msg(stamp, cmd.thrust_n, cmd.torque_frd))
+            self.pub.publish(adapters.wrench_msg(args[0], cmd))
         if self.imu_stale_reported:
             self.imu_stale_reported = False
             self.get_logger().info("IMU back")
 
     def on_fold(self, msg) -> None:
         try:
-            self.loop.on_fold(convert.fold_from_msg(msg)[1])
-        except convert.NonFiniteMessage as exc:
+            self.loop.on_fold(*adapters.fold_args(msg))
+        except adapters.NonFiniteMessage as exc:
             self.get_logger().warn(f"fold state rejected: {exc}", throttle_duration_sec=1.0)
 
     def on_status(self, msg) -> None:
-        armed = status_values(msg).get("armed")
+        armed = adapters.armed_args(msg)
         if armed is not None:
-            self.loop.on_armed(armed == "true")
+            self.loop.on_armed(*armed)
 
     def on_watchdog(self) -> None:
         """Report an IMU gone stale (there is no output without one)."""
@@ -120,7 +117,6 @@ class AttitudeControllerNode(Node):
         if age > self.imu_timeout:
             self.imu_stale_reported = True
             self.get_logger().error(f"IMU stale ({age:.2f} s): no wrench output")
-
 
     def on_diagnostics(self) -> None:
         if clock_ready(self):

@@ -22,13 +22,11 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from morpho_model.config import ConfigError
 from morpho_model.vehicle import load_vehicle
-from morpho_msgs_py import convert
-from morpho_msgs_py.diagnostics import status_values
 from morpho_msgs_py.node_params import clock_ready, ParameterError, declare, declare_specs, run_node
 from morpho_msgs_py.qos import publisher, subscription
 from morpho_msgs_py.status_pub import StatusPublisher
 
-from .loops import PositionTargets
+from . import adapters
 from .params import VEHICLE_FILE, build_position_loop, position_gains, position_specs
 
 
@@ -63,12 +61,12 @@ class PositionControllerNode(Node):
 
     def on_odom(self, msg: Odometry) -> None:
         try:
-            o = convert.odometry_from_msg(msg)
-        except convert.NonFiniteMessage as exc:
+            args = adapters.odometry_args(msg)
+        except adapters.NonFiniteMessage as exc:
             self.get_logger().warn(f"odometry rejected: {exc}", throttle_duration_sec=1.0)
             return
         try:
-            cmd = self.loop.on_odometry(o.t, o.pos_ned, o.vel_ned, o.quat_xyzw)
+            cmd = self.loop.on_odometry(*args)
         except ValueError as exc:
             self.get_logger().error(f"position controller rejected its input: {exc}", throttle_duration_sec=1.0)
             return
@@ -77,24 +75,21 @@ class PositionControllerNode(Node):
                 self.get_logger().info(event)
             self.loop.events.clear()
         if cmd is not None:
-            self.pub.publish(convert.attitude_setpoint_to_msg(
-                convert.AttitudeSetpoint(o.t, cmd.R_des, cmd.f_des_over_m_ned, cmd.vel_ned)))
+            self.pub.publish(adapters.attitude_setpoint_msg(args[0], cmd))
             if not self.was_publishing:
                 self.was_publishing = True
                 self.get_logger().info("attitude setpoints flowing")
 
     def on_sp(self, msg: MultiDOFJointTrajectory) -> None:
         try:
-            sp = convert.trajectory_setpoint_from_msg(msg)
-        except convert.NonFiniteMessage as exc:
+            self.loop.on_setpoint(*adapters.trajectory_setpoint_args(msg))
+        except adapters.NonFiniteMessage as exc:
             self.get_logger().warn(f"trajectory setpoint rejected: {exc}", throttle_duration_sec=1.0)
-            return
-        self.loop.on_setpoint(sp.t, PositionTargets(sp.pos_ned, sp.vel_ned, sp.acc_ned, sp.yaw_rad))
 
     def on_status(self, msg: DiagnosticArray) -> None:
-        armed = status_values(msg).get("armed")
+        armed = adapters.armed_args(msg)
         if armed is not None:
-            self.loop.on_armed(armed == "true")
+            self.loop.on_armed(*armed)
 
     def on_watchdog(self) -> None:
         """Report odometry gone stale (no output then: the attitude controller's safe output)."""
@@ -103,7 +98,6 @@ class PositionControllerNode(Node):
         if not self.loop.odometry_fresh(self.now_s()):
             self.get_logger().error("odometry stale: attitude setpoints stopped")
             self.was_publishing = False
-
 
     def on_diagnostics(self) -> None:
         if clock_ready(self):

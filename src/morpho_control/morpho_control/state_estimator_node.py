@@ -39,6 +39,7 @@ try:
 except ImportError:     # no tf2_msgs wheel on PyPI: no live /tf there (bags get theirs from the recorder)
     TFMessage = None
 
+from . import adapters
 from .estimator import ArmFoldMeter
 from .loops import EstimatorLoop
 from .params import ESTIMATOR_SPECS, estimator_params
@@ -113,11 +114,9 @@ class StateEstimatorNode(Node):
 
     def on_fold(self, msg: JointState) -> None:
         try:
-            _, alpha, _ = convert.fold_from_msg(msg)
+            self.loop.on_fold_state(*adapters.fold_args(msg))
         except convert.NonFiniteMessage as exc:
             self.get_logger().warn(f"fold state rejected: {exc}", throttle_duration_sec=1.0)
-            return
-        self.loop.on_fold_state(alpha)
 
     def on_rigid_bodies(self, msg) -> None:
         try:
@@ -143,8 +142,7 @@ class StateEstimatorNode(Node):
         self.on_sample(t, pos, q)
 
     def on_sample(self, t: float, pos, q) -> None:
-        e, why = self.loop.on_pose(self.now_s(), t, frames.position_to_ned(pos, self.convention),
-                                   frames.quat_to_ned_frd(q, self.convention))
+        e, why = self.loop.on_pose(self.now_s(), *adapters.mocap_pose_ned(t, pos, q, self.convention))
         if e is None:
             self.get_logger().warn(why, throttle_duration_sec=1.0)
             return
@@ -178,8 +176,7 @@ class StateEstimatorNode(Node):
         self.fold_pub.publish(convert.fold_to_msg(m.t, m.alpha_rad, m.alpha_rate_rad_s, source="mocap"))
 
     def publish(self, e) -> None:
-        self.pub.publish(convert.odometry_to_msg(convert.OdometryData(
-            e.t, e.pos_ned, e.quat_xyzw, e.vel_ned, e.omega_frd, e.pos_var_m2, e.vel_var)))
+        self.pub.publish(adapters.odometry_msg(e))
         if self.tf_pub is not None:
             self.tf_pub.publish(TFMessage(transforms=[
                 viz.transform_stamped(e.t, viz.body_transform(e.pos_ned, e.quat_xyzw))]))

@@ -21,14 +21,18 @@ from .topics import ATT_SP, FOLD_STATE, IMU, ODOM, PX4_STATUS, TRAJ_SP, WRENCH
 
 class ControllerModel(abc.ABC):
     """A node that answers each sample of ``trigger_topic`` with one output stamped with the
-    sample's stamp, from the newest message of each ``side_topics`` topic it holds."""
+    sample's stamp, from the newest message of each side topic it holds.
+
+    ``inputs`` wires each input topic, the trigger first, to the node's own message adapter
+    (:mod:`morpho_control.adapters`) and the loop method the node's callback hands it to."""
 
     node: str
     output_topic: str
-    trigger_topic: str
-    side_topics: tuple
+    inputs: dict                  # topic -> (adapter name, loop method name); the trigger first
+    builder: str                  # the node's loop builder in morpho_control.params
     required_inputs: tuple        # no output is expected before the first message of each
     integral_field: str           # output field that is affine in the integral state
+    integral_limit_field: str     # the anti-windup limit in vehicle.gains
     #: side messages stamped in [t - window_s, t + lead_s] around the trigger's stamp t are
     #: the candidates of the alignment search (besides the one held and the default)
     window_s: float = 0.04
@@ -38,50 +42,70 @@ class ControllerModel(abc.ABC):
         self.vehicle, self.params = vehicle, params
 
     @property
-    def input_topics(self) -> tuple:
-        return (self.trigger_topic,) + tuple(self.side_topics)
+    def trigger_topic(self) -> str:
+        return next(iter(self.inputs))
 
-    @abc.abstractmethod
+    @property
+    def side_topics(self) -> tuple:
+        return tuple(self.inputs)[1:]
+
+    @property
+    def input_topics(self) -> tuple:
+        return tuple(self.inputs)
+
     def make(self):
         """The node's loop, built by the node's own builder from the parameters."""
+        from morpho_control import params
 
-    @abc.abstractmethod
+        return getattr(params, self.builder)(self.vehicle, self.params)
+
     def decode_input(self, topic: str, msg):
-        """The decoded message as the node's callback passes it on (None: rejected)."""
+        """The loop method's arguments, as the node's callback passes them (None: rejected or empty)."""
+        from morpho_control import adapters
 
-    @abc.abstractmethod
+        try:
+            return getattr(adapters, self.inputs[topic][0])(msg)
+        except adapters.NonFiniteMessage:
+            return None
+
     def feed(self, core, topic: str, item) -> None:
         """Hand a side input to the loop as the node's callback does."""
+        if item is not None:
+            getattr(core, self.inputs[topic][1])(*item)
 
-    @abc.abstractmethod
     def step(self, core, item) -> dict | None:
         """The loop's answer to one triggering sample (None: the node publishes nothing)."""
+        try:
+            cmd = getattr(core, self.inputs[self.trigger_topic][1])(*item)
+        except ValueError:
+            cmd = None            # the node logs and publishes nothing
+        core.events.clear()
+        return None if cmd is None else self.answer(cmd)
 
+    @staticmethod
     @abc.abstractmethod
-    def decode_output(self, msg) -> dict:
+    def answer(cmd) -> dict:
+        """The compared fields of the loop's answer."""
+
+    @staticmethod
+    @abc.abstractmethod
+    def decode_output(msg) -> dict:
         """The compared fields of a recorded output."""
 
-    @abc.abstractmethod
     def get_integral(self, core) -> np.ndarray:
         """The loop's integral state."""
+        return core.ctrl.e_int.copy()
 
-    @abc.abstractmethod
     def set_integral(self, core, value) -> None:
         """Overwrite the loop's integral state."""
+        core.ctrl.e_int = np.asarray(value, float).copy()
 
-    @abc.abstractmethod
     def integral_limit(self) -> float:
         """The anti-windup limit of the integral state."""
+        return getattr(self.vehicle.gains, self.integral_limit_field)
 
     def clone(self, core):
         return copy.deepcopy(core, {id(self.vehicle): self.vehicle})
-
-
-def _armed_of(msg):
-    from morpho_msgs_py.diagnostics import status_values
-
-    armed = status_values(msg).get("armed")
-    return None if armed is None else armed == "true"
 
 
 class PositionModel(ControllerModel):
@@ -89,67 +113,27 @@ class PositionModel(ControllerModel):
 
     node = "position_controller"
     output_topic = ATT_SP
-    trigger_topic = ODOM
-    side_topics = (TRAJ_SP, PX4_STATUS)
+    inputs = {ODOM: ("odometry_args", "on_odometry"), TRAJ_SP: ("trajectory_setpoint_args", "on_setpoint"),
+              PX4_STATUS: ("armed_args", "on_armed")}
+    builder = "build_position_loop"
     required_inputs = (ODOM,)          # without setpoints the loop holds position
     integral_field = "f_des_over_m_ned"
+    integral_limit_field = "integral_limit_position_m_s"
     # a trajectory setpoint is stamped with the generator's clock when it is published; the
     # odometry it meets is stamped with the mocap sample's time, older by the mocap latency
     # (and the estimator's delay): a held setpoint can carry a later stamp than the odometry
     lead_s = 0.03
 
-    def make(self):
-        from morpho_control.params import build_position_loop
-
-        return build_position_loop(self.vehicle, self.params)
-
-    def decode_input(self, topic, msg):
-        from morpho_control.loops import PositionTargets
-        from morpho_msgs_py import convert
-
-        try:
-            if topic == ODOM:
-                o = convert.odometry_from_msg(msg)
-                return (o.t, o.pos_ned, o.vel_ned, o.quat_xyzw)
-            if topic == TRAJ_SP:
-                s = convert.trajectory_setpoint_from_msg(msg)
-                return (s.t, PositionTargets(s.pos_ned, s.vel_ned, s.acc_ned, s.yaw_rad))
-        except convert.NonFiniteMessage:
-            return None
-        return _armed_of(msg)
-
-    def feed(self, core, topic, item):
-        if item is None:
-            return
-        if topic == TRAJ_SP:
-            core.on_setpoint(*item)
-        else:
-            core.on_armed(item)
-
-    def step(self, core, item):
-        try:
-            cmd = core.on_odometry(*item)
-        except ValueError:
-            cmd = None            # the node logs and publishes nothing
-        core.events.clear()
-        if cmd is None:
-            return None
+    @staticmethod
+    def answer(cmd):
         return {"R_des": cmd.R_des, "f_des_over_m_ned": cmd.f_des_over_m_ned}
 
-    def decode_output(self, msg):
+    @staticmethod
+    def decode_output(msg):
         from morpho_msgs_py import convert
 
         sp = convert.attitude_setpoint_from_msg(msg)
         return {"R_des": sp.R_des, "f_des_over_m_ned": sp.f_des_over_m_ned}
-
-    def get_integral(self, core):
-        return core.ctrl.e_int.copy()
-
-    def set_integral(self, core, value):
-        core.ctrl.e_int = np.asarray(value, float).copy()
-
-    def integral_limit(self):
-        return self.vehicle.gains.integral_limit_position_m_s
 
 
 class AttitudeModel(ControllerModel):
@@ -157,65 +141,23 @@ class AttitudeModel(ControllerModel):
 
     node = "attitude_controller"
     output_topic = WRENCH
-    trigger_topic = IMU
-    side_topics = (ATT_SP, FOLD_STATE, PX4_STATUS)
+    inputs = {IMU: ("imu_args", "on_imu"), ATT_SP: ("attitude_setpoint_args", "on_setpoint"),
+              FOLD_STATE: ("fold_args", "on_fold"), PX4_STATUS: ("armed_args", "on_armed")}
+    builder = "build_attitude_loop"
     required_inputs = (IMU, ATT_SP)    # the fold angle starts at 0
     integral_field = "torque_frd"
+    integral_limit_field = "integral_limit_attitude_rad_s"
 
-    def make(self):
-        from morpho_control.params import build_attitude_loop
-
-        return build_attitude_loop(self.vehicle, self.params)
-
-    def decode_input(self, topic, msg):
-        from morpho_msgs_py import convert
-
-        try:
-            if topic == IMU:
-                return convert.imu_from_msg(msg)          # (stamp, q, w, a)
-            if topic == ATT_SP:
-                sp = convert.attitude_setpoint_from_msg(msg)
-                return (sp.t, sp.R_des, sp.f_des_over_m_ned)
-            if topic == FOLD_STATE:
-                return convert.fold_from_msg(msg)[1]
-        except convert.NonFiniteMessage:
-            return None
-        return _armed_of(msg)
-
-    def feed(self, core, topic, item):
-        if item is None:
-            return
-        if topic == ATT_SP:
-            core.on_setpoint(*item)
-        elif topic == FOLD_STATE:
-            core.on_fold(item)
-        else:
-            core.on_armed(item)
-
-    def step(self, core, item):
-        try:
-            cmd = core.on_imu(*item)
-        except ValueError:
-            cmd = None
-        core.events.clear()
-        if cmd is None:
-            return None
+    @staticmethod
+    def answer(cmd):
         return {"thrust_n": float(cmd.thrust_n), "torque_frd": np.asarray(cmd.torque_frd, float)}
 
-    def decode_output(self, msg):
+    @staticmethod
+    def decode_output(msg):
         from morpho_msgs_py import convert
 
         _, thrust, torque = convert.wrench_from_msg(msg)
         return {"thrust_n": thrust, "torque_frd": torque}
-
-    def get_integral(self, core):
-        return core.ctrl.e_int.copy()
-
-    def set_integral(self, core, value):
-        core.ctrl.e_int = np.asarray(value, float).copy()
-
-    def integral_limit(self):
-        return self.vehicle.gains.integral_limit_attitude_rad_s
 
 
 def controller_model(node: str, vehicle, params: dict) -> ControllerModel:
@@ -248,21 +190,19 @@ class EstimatorModel:
         return EstimatorLoop(self.est_params, self.params["marker_on_lower_arm"])
 
     def decode_pose(self, msg):
-        from morpho_msgs_py import convert, frames
+        from morpho_control import adapters
 
         try:
-            t, pos, q = convert.pose_from_msg(msg)
-        except convert.NonFiniteMessage:
+            return adapters.mocap_pose_args(msg, self.params["mocap_convention"])
+        except adapters.NonFiniteMessage:
             return None
-        conv = self.params["mocap_convention"]
-        return t, frames.position_to_ned(pos, conv), frames.quat_to_ned_frd(q, conv)
 
     def decode_fold(self, msg):
-        from morpho_msgs_py import convert
+        from morpho_control import adapters
 
         try:
-            return convert.fold_from_msg(msg)[1]
-        except convert.NonFiniteMessage:
+            return adapters.fold_args(msg)[0]
+        except adapters.NonFiniteMessage:
             return None
 
     @staticmethod

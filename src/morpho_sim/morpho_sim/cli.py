@@ -22,6 +22,7 @@ EPILOG = """scenarios (paper section IV):
   morph         fold 0 -> pi/2 -> 0 hovering and moving       its own fold schedule
   gap           the narrow-gap course (planned mission)       its own fold schedule
   campaign      N randomized flights with model mismatch      morpho sim campaign --help
+  table         the measured-figures table of docs/simulation.md   morpho sim table --help
 
 Without --alpha a fixed-alpha scenario runs at each of its default alphas.
 examples:
@@ -101,12 +102,35 @@ def _fmt(m: dict) -> str:
     return head + s + ("  CRASHED: " + str(m["crash_reason"]) if m["crashed"] else "")
 
 
+def _table(argv: list[str]) -> int:
+    p = argparse.ArgumentParser(
+        prog="morpho sim table",
+        description="Fly every scenario at its default alphas (full length, adaptive law, noise on) "
+                    "and print the Markdown table of docs/simulation.md: the worst alpha per column. "
+                    "Progress goes to stderr. test_doc_figures.py checks the doc against it.")
+    p.add_argument("--seed", type=int, default=0, help="random seed; default 0 (the doc's)")
+    try:
+        args = p.parse_args(argv)
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    from .scenarios import ScenarioError, figures_table
+
+    try:
+        print(figures_table(args.seed, progress=lambda s: print(f"morpho sim table: {s}", file=sys.stderr, flush=True)))
+    except ScenarioError as exc:
+        print(f"morpho sim table: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "campaign":          # its own parser: N randomized flights
         from .campaign import main as campaign_main
 
         return campaign_main(argv[1:])
+    if argv and argv[0] == "table":             # the measured-figures table of docs/simulation.md
+        return _table(argv[1:])
     parser = build_parser()
     try:
         args = parser.parse_args(argv)

@@ -441,3 +441,43 @@ def hover_evaluation(alphas=(0.0, math.pi / 2), controllers=("adaptive", "fixed"
                 "rmse_mean": float(np.mean(rmse)), "rmse_std": float(np.std(rmse, ddof=1)) if len(rmse) > 1 else 0.0,
                 "crashed": any(r.result.crashed for r in runs), "runs": runs}
     return out
+
+
+_ALPHA_NAMES = {0.0: "0", math.pi / 4: "pi/4", math.pi / 2: "pi/2"}
+
+#: the columns of :func:`figures_table`: (header, metric, how the alphas combine, unit)
+_TABLE_COLUMNS = (("rmse_xy", "rmse_xy_m", max, "mm"), ("rmse_z", "rmse_z_m", max, "mm"),
+                  ("max err", "max_err_m", max, "mm"), ("within 0.1 m", "frac_within_0_1m", min, ""),
+                  ("within 0.2 m", "frac_within_0_2m", min, ""), ("saturation", "motor_saturation_frac", max, ""),
+                  ("min clearance", "min_clearance_m", min, "mm"))
+
+
+def _cell(value, unit: str) -> str:
+    if value is None:
+        return "-"
+    return f"{1e3 * value:.3g} mm" if unit == "mm" else f"{value:.2f}"
+
+
+def figures_table(seed: int = 0, progress=None) -> str:
+    """The measured-figures table of docs/simulation.md: each scenario at its default alphas
+    (seed ``seed``, full length, adaptive law, noise on), the worst alpha per column (largest
+    error, smallest fraction within). ``progress(text)`` is told of each run."""
+    rows = ["| scenario | alphas | " + " | ".join(c[0] for c in _TABLE_COLUMNS) + " |",
+            "|---" * (len(_TABLE_COLUMNS) + 2) + "|"]
+    for name, sc in SCENARIOS.items():
+        runs = []
+        for a in (sc.alphas or (None,)):
+            if progress is not None:
+                progress(f"{name}" + ("" if a is None else f" alpha {a:.4f}"))
+            runs.append(run_scenario(name, a, "adaptive", seed))
+        ms = [r.metrics() for r in runs]
+        if any(m["crashed"] for m in ms):
+            raise ScenarioError(f"{name}: crashed ({ms[0]['crash_reason']}); no figures")
+        alphas = (", ".join(_ALPHA_NAMES.get(a, f"{a:g}") for a in sc.alphas) if sc.alphas else
+                  f"schedule {ms[0]['alpha_min_flown_rad']:.2f}-{ms[0]['alpha_max_flown_rad']:.2f} rad")
+        cells = []
+        for _, key, worst, unit in _TABLE_COLUMNS:
+            vals = [m[key] for m in ms if m.get(key) is not None]
+            cells.append(_cell(worst(vals) if vals else None, unit))
+        rows.append(f"| {name} ({ms[0]['duration_s']:.0f} s) | {alphas} | " + " | ".join(cells) + " |")
+    return "\n".join(rows)

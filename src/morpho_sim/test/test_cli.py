@@ -78,3 +78,10 @@ def test_help_and_the_morpho_entry_point():
     assert json.loads(p.stdout)["runs"][0]["crashed"] is False
     p = subprocess.run([str(MORPHO), "sim", "nosuch"], capture_output=True, text=True, timeout=60)
     assert p.returncode == 2 and "invalid choice" in p.stderr
+
+
+def test_table_subcommand_help_and_bad_seed(capsys):
+    assert main(["table", "--help"]) == 0
+    assert "docs/simulation.md" in capsys.readouterr().out
+    assert main(["table", "--seed", "x"]) == 2
+    assert "--seed: invalid int value: 'x'" in capsys.readouterr().err

@@ -100,10 +100,11 @@ class Process:
     """One node as a process, or (``members``) several nodes in one container process."""
 
     def __init__(self, spec: NodeSpec, run_dir: Path, env: dict, use_sim_time: bool,
-                 prefix: list[str] | None = None, members: list[NodeSpec] | None = None):
+                 prefix: list[str] | None = None, members: list[NodeSpec] | None = None,
+                 log_path: Path | None = None):
         self.spec = spec
         self.members = members or [spec]
-        self.log_path = run_dir / "logs" / f"{spec.name}.log"
+        self.log_path = Path(log_path) if log_path is not None else run_dir / "logs" / f"{spec.name}.log"
         # No __node remap: it would rename every node of the process (the bridge has two).
         # ``prefix``: e.g. ``ip netns exec NAME``, which execs the node (same pid).
         if members:
@@ -365,7 +366,7 @@ def _split_peers(args) -> dict:
         raise bad("a namespace split rehearses the deployment in simulation (not with --bench: "
                   "on real hosts set ROS_STATIC_PEERS on each side yourself)")
     if not netns.valid_name(name) or not netns.exists(name):
-        raise bad(f"no such network namespace (ip netns list; 'morpho netns up' creates one)")
+        raise bad("no such network namespace (ip netns list; 'morpho netns up' creates one)")
     try:
         netns.check_usable()
         onboard, ground = netns.ipv4_addresses(name), netns.ipv4_addresses(None)

@@ -3,8 +3,8 @@ from __future__ import annotations
 
 import math
 import os
-import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -19,7 +19,7 @@ from .params import node_setup
 from .models import controller_model
 from .align import replay_controller
 from .context import BagContext
-from ..runner import param_arg
+from ..runner import NodeSpec, Process
 
 
 # --------------------------------------------------------------------------------------------
@@ -88,21 +88,12 @@ def replay_dds(bag: str | Path, node: str, *, params_file=None, overrides: dict 
     report.outputs[model.output_topic] = {"recorded": recorded, "compared": compared,
                                           "skipped": recorded - compared, "missing": 0}
     typestore = get_typestore(Stores.ROS2_JAZZY)
-    args = [sys.executable, "-m", MODULES[node], "--ros-args"]
     pfile = params_file
     if pfile is None:
         from morpho_model.paths import config_dir
 
         cand = config_dir() / "params" / f"{node}.yaml"
         pfile = cand if cand.exists() else None
-    if pfile is not None:
-        args += ["--params-file", str(pfile)]
-    if node == "state_estimator":      # the recorded poses, all of them (its default is best effort)
-        from morpho_msgs_py.qos import reliable_subscription
-
-        overrides = {**reliable_subscription(model.input_topics[0]), **overrides}
-    for k, v in {**overrides, "use_sim_time": True}.items():
-        args += ["-p", f"{k}:={param_arg(v)}"]
     apply_to_this_process()   # this harness (if it has no DDS participant yet) and the node below
     env = dict(os.environ)
     # a private DDS domain: no other test's (or a leftover) node on these topics
@@ -113,8 +104,12 @@ def replay_dds(bag: str | Path, node: str, *, params_file=None, overrides: dict 
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
     env["PYTHONUNBUFFERED"] = "1"
-    log = open(log_path, "wb") if log_path else subprocess.DEVNULL
-    proc = subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True)
+    # the runner's process: the same command line, log (first line: the command) and stop
+    spec = NodeSpec(node, MODULES[node], str(pfile) if pfile is not None else None,
+                    {**overrides, "use_sim_time": True})
+    log_dir = tempfile.TemporaryDirectory(prefix="morpho_replay_") if log_path is None else None
+    proc = Process(spec, Path("."), env, use_sim_time=True,
+                   log_path=Path(log_path) if log_path is not None else Path(log_dir.name) / f"{node}.log")
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain)
     rnode = rclpy.create_node("morpho_replay_harness", context=context)
@@ -138,8 +133,9 @@ def replay_dds(bag: str | Path, node: str, *, params_file=None, overrides: dict 
                 executor.spin_once(timeout_sec=min(0.002, max(0.0, end - time.monotonic())))
 
         def alive(during):
-            if proc.poll() is not None:
-                raise RuntimeError(f"{node} exited with code {proc.returncode} during {during}")
+            if not proc.alive():
+                raise RuntimeError(f"{node} exited with code {proc.proc.returncode} during {during}: "
+                                   f"{proc.error_line()}")
 
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
@@ -196,15 +192,9 @@ def replay_dds(bag: str | Path, node: str, *, params_file=None, overrides: dict 
         executor.shutdown()
         rnode.destroy_node()
         rclpy.shutdown(context=context)
-        if proc.poll() is None:
-            proc.terminate()
-            try:
-                proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(timeout=10)
-        if log_path:
-            log.close()
+        proc.stop()
+        if log_dir is not None:
+            log_dir.cleanup()
     answers: dict[int, list] = {}     # stamp (ns) -> the node's outputs of that stamp, in order
     for raw in got:
         msg = typestore.deserialize_cdr(raw, _TOPIC_TYPES[model.output_topic])
@@ -231,7 +221,7 @@ def replay_dds(bag: str | Path, node: str, *, params_file=None, overrides: dict 
                             f"{ack_timeout_s:g} s (first at t = {unacked[0]:.3f} s): the node may have "
                             "answered those samples without them; is a Fast DDS profile with a 3 s "
                             f"heartbeat in use ({os.environ.get('FASTRTPS_DEFAULT_PROFILES_FILE', 'none')})?")
-    report.notes.append(f"node process: {' '.join(args[2:])}")
+    report.notes.append(f"node process: {' '.join(proc.args[2:])}")
     return report
 
 

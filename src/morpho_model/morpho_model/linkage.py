@@ -1,4 +1,4 @@
-r"""Four-bar linkage of the MorphoCopter actuated rotary joint (paper: "Actuated Rotary Joint").
+"""Four-bar linkage of the MorphoCopter actuated rotary joint (paper: "Actuated Rotary Joint").
 
 Pure numpy/scipy; never imports rclpy. Lengths are in metres, angles in radians.
 
@@ -16,75 +16,9 @@ absolute angle of ``P->B``, both counter-clockwise from ``O->P``. The coupler an
 
     a e^{i theta} + b e^{i phi} = d + c e^{i psi}.                                       (L)
 
-Derivation
-----------
-1. *Toggle (dead-centre) positions.* Differentiating (L), multiplying by ``e^{-i phi}`` and
-   taking the imaginary part gives
-
-       d psi / d theta = a sin(theta - phi) / (c sin(psi - phi)).                        (R)
-
-   The rocker is at rest exactly when horn and coupler are collinear, ``theta - phi = pi``
-   (folded, ``|OB| = b - a``) or ``theta - phi = 0`` (extended, ``|OB| = b + a``). These are
-   the rocker's two extreme positions.
-
-2. *Existence = crank-rocker.* Both toggle triangles ``(c, b-a, d)`` and ``(c, b+a, d)`` are
-   non-degenerate iff ``a+b < c+d``, ``a+c < b+d`` and ``a+d < b+c``. Adding pairs of these
-   shows ``a < b, c, d``; so they are exactly the strict Grashof condition with the horn as the
-   shortest link next to the ground, i.e. a crank-rocker. The same inequalities give
-   ``b - a > |d - c|`` and ``b + a < c + d``; since ``|OB|`` stays in ``[b-a, b+a]``, ``B`` can
-   never reach the ground line (that needs ``|OB| = |d-c|`` or ``d+c``). So ``B`` stays in one
-   half-plane and the rocker swings only between its toggle angles, whatever the crank does.
-   This is the paper's requirement that the arm be *physically* limited even if the servo
-   malfunctions.
-
-3. *Toggle triangles (paper eqs. 1-2).* In triangle ``O P B`` let ``epsilon = angle POB``
-   (opposite ``c``) and ``gamma = angle OPB`` (opposite ``|OB|``). By the law of cosines
-
-       cos gamma_1   = (c^2 + d^2 - (b-a)^2) / (2 c d)
-       cos epsilon_1 = ((b-a)^2 + d^2 - c^2) / (2 (b-a) d)        folded, red, alpha = 0
-       cos gamma_2   = (c^2 + d^2 - (b+a)^2) / (2 c d)
-       cos epsilon_2 = ((b+a)^2 + d^2 - c^2) / (2 (b+a) d)        extended, blue, alpha = pi/2
-
-   Eq. 1 of the paper is the law of sines of the first triangle (``epsilon = epsilon_1``,
-   ``gamma = gamma_1``). Eq. 2 is the law of sines of the second with ``epsilon_2 = epsilon+20 deg``
-   and ``gamma_2 = gamma + 90 deg``; its last ratio must read
-   ``d / sin(180 deg - (epsilon+20 deg) - (gamma+90 deg))`` - the printed equation lacks the sine.
-
-4. *Output swing.* ``psi = pi - gamma``, so the arm swing between the toggles is
-   ``gamma_2 - gamma_1`` (always > 0). This is the paper's "90 deg".
-
-5. *Input range.* At the folded toggle the horn points away from ``B``:
-   ``theta_1 = epsilon_1 + pi``; at the extended toggle it points at ``B``:
-   ``theta_2 = epsilon_2``. The two crank arcs between the toggles are
-   ``pi - |epsilon_2 - epsilon_1|`` and ``pi + |epsilon_2 - epsilon_1|`` (``pi +/- Delta``; Delta is
-   the classical time-ratio angle). **Interpretation:** the paper's 160 deg input range is the
-   *shorter* crank arc between the two toggle positions, the servo working between them, and its
-   "20 deg" is ``Delta = epsilon_2 - epsilon_1 = 180 deg - 160 deg``, with the sign of the
-   paper's figure (``epsilon`` grows from the red to the blue triangle). ``Delta = -20 deg``
-   also gives a 160 deg short arc; :func:`synthesize` offers that mirror solution with
-   ``toggle_shift_sign=-1``.
-
-6. *Calibration.* ``alpha = 0`` is the folded (red, ``b - a``) toggle, ``alpha = alpha_max`` the
-   extended (blue, ``b + a``) one. ``servo = servo_sign * (theta - servo0_rad)`` and
-   ``alpha = alpha_sign * (psi - alpha0_rocker_rad)``. The signs are chosen so that the servo
-   runs over ``[0, input_range]`` along the short arc and ``alpha`` over ``[0, alpha_max]``;
-   ``alpha`` then rises monotonically with the servo angle (by step 1 the only stationary
-   points are the two ends).
-
-7. *Transmission angle* ``mu`` = interior angle at ``B`` between coupler and rocker:
-   ``cos mu = (b^2 + c^2 - |AP|^2) / (2 b c)`` with ``|AP|^2 = a^2 + d^2 - 2 a d cos theta``.
-   It is smallest at ``theta = 0`` and largest at ``theta = pi`` when those lie on the operating
-   arc; otherwise the extremes are at the arc ends.
-
-Numbers (checked by ``test/test_linkage.py``)
-----------------------------------------------
-* Published dimensions a = 24.33, b = 35.69, c = 35, d = 42.48 mm: output swing 88.377 deg
-  (not 90), short input arc 172.144 deg (not 160), ``Delta = epsilon_2 - epsilon_1 = -7.856 deg``
-  (paper: +20 deg). Still a crank-rocker, so the arm is physically limited, but to
-  [0, 88.38 deg] and it never reaches pi/2.
-* Corrected eqs. 1-2 with a = 24.33 mm, c = 35 mm, 160/90 deg: b = 35.686 mm (matches the
-  paper's 35.69) and d = 45.810 mm (the paper's 42.48 is not reproduced); epsilon = 15.52 deg,
-  gamma = 4.98 deg. The mirror (``Delta = -20 deg``) solution is b = 35.686, d = 40.402 mm.
+The derivation (toggle positions, crank-rocker existence, the corrected eqs. 1-2, the input
+range, the calibration, the transmission angle) and the published dimensions' figures are in
+docs/linkage.md.
 """
 from __future__ import annotations
 

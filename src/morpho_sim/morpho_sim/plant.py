@@ -5,75 +5,9 @@ integrated with classical RK4 at a fixed step (``rate_hz``, default 1000 Hz); ``
 with a longer dt runs several physics steps with the commands held. Deterministic for a
 seed (the plant itself has no randomness; its sensors and disturbances are seeded).
 
-Physics
--------
-* **Rigid body with a changing shape.** The two arms turn about the common joint axis
-  (body z) by -+alpha_dot/2 relative to the body frame (the midline stays between them).
-  The state carries the body-frame angular momentum about the C.O.M.,
-  h = J(alpha) omega + h_int e_z, with h_int = alpha_dot/2 (I_lz - I_uz) the arms'
-  relative spin (I_kz = I_kx + I_ky, planar arms); Euler's law for a deforming body is
-  dh/dt = tau - omega x h, and omega = J(alpha)^-1 (h - h_int e_z). This contains the
-  "changing inertia" terms J_dot omega and the reaction to the arms' relative motion
-  exactly, without differentiating J. Servo-horn gyroscopic terms are left out.
-  J(alpha) = morpho_model inertia_tensor_frd (with its
-  product of inertia), corrected by the parallel-axis theorem when the C.O.M. moves.
-* **Centre of mass.** With both arms balanced about the joint (the paper's model, default)
-  the C.O.M. stays on the joint axis. ``arm_com_offsets_m=(o_u, o_l)`` and
-  ``upper_arm_mass_fraction`` put each arm's C.O.M. o_k along its arm (towards rotor 0 /
-  rotor 2); the system C.O.M. then moves with alpha, rotor lever arms are taken from it
-  and the inertia is shifted to it. ``pos_ned`` is the C.O.M.; ``pivot_pos_ned`` the joint
-  (the mocap rigid body's origin).
-* **Rotors** at their alpha-dependent positions, thrust along the inward-tilted axes, with
-  reaction moments -s_i K_m T_i a_i (morpho_model.geometry.wrench_from_thrusts); first-order
-  motor lag (``rotors.time_constant_s``) integrated exactly inside the RK4 stages; commands
-  clipped to [thrust_min_n, thrust_max_n].
-* **Rotor gyroscopic terms** (optional, ``rotor_gyro=True``; default off so that the
-  default plant is the one the existing tests and golden bags were made with): each rotor's
-  angular momentum h_i = s_i J_r Omega_i a_i (spin s_i from the vehicle file, rotor speed
-  Omega_i = sqrt(T_i / k_f), k_f = thrust_max / ``rotor_speed_max_rad_s``^2) changes with the
-  body's rotation and with the fold turning the axes a_i(alpha); its reaction on the body is
-  tau = -(omega x h_i + s_i J_r Omega_i (da_i/dalpha) alpha_dot) (the rotors' spin-up torque
-  is left out). J_r (``rotor_inertia_kgm2``) and the top speed are estimates, see
-  :class:`Plant`.
-* **Model mismatch** (the controllers keep the vehicle file's numbers): ``mass_scale``,
-  ``inertia_scale`` (both arms' inertias), per-rotor ``motor_constant_scale`` (rotor i gives
-  k_i times the thrust per command, its range scales too) and per-rotor
-  ``motor_time_constants_s``; ``battery`` (:class:`morpho_sim.battery.Battery`) lowers the
-  thrust per command by (V / V_ref)^2 as the pack sags.
-* **Overlapped propellers** (optional, ``overlap_lift_loss``): when folded the lower-arm
-  propellers sit in the upper ones' downwash. The lower rotor's thrust and reaction moment
-  are multiplied by 1 - loss * (overlap area / disc area) of the two discs
-  (``geometry.prop_diameter_m``, hub distance 2 l sin A). Default 0 (the paper's model).
-  ``wake_thrust_rms`` > 0 adds the wake's *unsteadiness*: each lower rotor's thrust is
-  multiplied by 1 + rms * overlap(alpha) * n_i(t), n_i a unit-variance first-order
-  (exponentially correlated, ``wake_correlation_s``) random process seeded from ``seed``
-  -- a rotor working in another's turbulent slipstream sees a fluctuating inflow. Zero
-  at alpha = 0 (no overlap), largest stacked. Default 0.
-* **Fold**: :class:`morpho_model.fold_servo.FoldServo` -- command alpha -> servo angle (linkage
-  inverse) -> rate-limited servo -> alpha (linkage forward), mechanically limited.
-  ``step(rotor_cmd_n, alpha_cmd_rad, dt)`` takes the *fold angle* command (what the
-  trajectory and the ROS fold setpoint carry); ``servo_cmd_rad=`` takes a servo angle
-  instead (what MAV_CMD_DO_SET_ACTUATOR carries after scaling).
-* **Disturbances**: drag on the air-relative velocity (wind from every disturbance that
-  has one), direct forces and torques (pushes); evaluated once per step.
-* **Injected faults** (``faults``: a :class:`morpho_sim.faults.FaultInjector`, looked up
-  once per physics step): a motor loss multiplies a rotor's thrust command (and so its
-  thrust and reaction moment) by 1 - loss; a stuck fold servo does not move (its
-  command is kept: it moves on when freed); a slow servo turns at rate_scale x its
-  speed; a wind gust is one more wind for the drag.
-* **Ground** at z = 0 (NED): a unilateral contact (no penetration, no sliding, no
-  spinning). Touching down faster than ``crash_speed_mps`` or tilted more than
-  ``crash_tilt_rad`` is a crash; so is any contact of a rotor's envelope disc
-  (``geometry.footprint_diameter_m``) with a box of the world. A crashed plant stops.
-  The contact stops the vehicle within one step; the accelerometer feels that impulse:
-  :meth:`specific_force_frd` reports it averaged over the time since the previous read
-  (as an IMU that integrates delta-velocity over its sample interval does), so a landing
-  shows as the shock it is, whatever the IMU rate.
-
-The wrench and inertia depend on alpha only; they are tabulated over the fold range at
-construction (1025 points over [alpha_min, alpha_max], linear interpolation: relative
-error ~1e-6, checked by the tests against the model) so that the physics step stays cheap;
-tables are cached per vehicle and options.
+The physics (rigid body with a changing shape, C.O.M., rotors, gyroscopic terms, model
+mismatch, overlapped propellers, fold, disturbances, faults, ground and walls, the alpha
+tables) is described in docs/simulation.md, "Plant".
 """
 from __future__ import annotations
 

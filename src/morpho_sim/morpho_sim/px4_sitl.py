@@ -5,74 +5,9 @@ MAVLink message objects out (:meth:`Px4Sitl.drain`), time advanced by :meth:`Px4
 in fixed controller periods (lockstep: the simulation has its own clock and never reads
 the wall clock). The node puts this on UDP like PX4 SITL's offboard link.
 
-What it emulates (from PX4-Autopilot's Commander, mavlink_receiver and mc_* modules;
-DESIGN.md section 5):
-
-* **Versions** -- ``px4_version`` '1.13' (default) is PX4 with the legacy mixer
-  (``SYS_CTRL_ALLOC`` = 0); '1.14' and '1.15' are PX4's rate controller and control
-  allocator as v1.14/v1.15 have them (:mod:`morpho_sim.px4_allocation`, from CA_*
-  parameters); they differ only in the version they report. '1.16' is the 1.15 model with
-  CA_* changes applied while armed (v1.16's ControlAllocator dropped that guard).
-* **Setpoints** -- ``SET_ACTUATOR_CONTROL_TARGET`` group 0 (``px4_version`` '1.13' only:
-  removed in v1.14), ``SET_ATTITUDE_TARGET`` with type_mask attitude (bit 7 clear) or body
-  rates (bit 7 set, roll and pitch rate bits clear), thrust 0..1 unless bit 6. Non-finite
-  or mis-addressed setpoints are ignored. Any accepted setpoint is the offboard signal.
-  1.14+: thrust ignored (bit 6) means thrust 0 and yaw rate ignored (bit 2) holds the yaw
-  rate, as PX4's zero-initialised setpoints do; in attitude mode body_yaw_rate is the yaw
-  feed-forward.
-* **Mixing** -- 1.13: :class:`morpho_model.px4_mixer.Px4Mixer`: PX4's quad-X mixer with the fixed
-  alpha = 0 geometry. 1.14+: :class:`morpho_sim.px4_allocation.ControlAllocator`: PX4's
-  effectiveness from CA_ROTOR*, pseudo-inverse, normalisation and sequential
-  desaturation; CA_* changes take effect only while disarmed (pending until disarm; unless
-  ``ca_apply_armed``). Motor output u in [0, 1] -> thrust T_min + u (T_max - T_min). The
-  plant then produces the true wrench at the current alpha.
-* **Rate/attitude loops** (``attitude``/``attitude_rates``, and the hold/land fallbacks) --
-  PX4's structure: quaternion attitude P control with reduced-attitude (tilt first, yaw
-  weighted by K_yaw/K_roll; 1.14+: MC_YAW_WEIGHT) and rate limits, then a PID rate
-  controller with D on the measured rate, integrator limits and frozen integration while
-  the mixer saturates (1.14+: PX4's rate_control.cpp with P, I, D times K, FF, i_factor and
-  the allocator's per-axis saturation flags), output as normalised torque. Both run on the
-  flight controller's IMU, i.e. in the FC frame (yawed alpha/2 from the body): PX4 does not
-  know the fold.
-* **Parameters** -- :mod:`morpho_sim.px4_params`: PX4's names, types and defaults; 1.14+ start
-  from config/px4/morphocopter_4_2.params; PARAM_REQUEST_LIST/READ and PARAM_SET as PX4
-  answers them; every module takes a change at most once a second (``param_interval_s``);
-  ``com_of_loss_t_s``/``land_speed_mps`` are mirrored into COM_OF_LOSS_T/MPC_LAND_SPEED.
-* **AUTOPILOT_VERSION** -- MAV_CMD_REQUEST_MESSAGE(148) and REQUEST_AUTOPILOT_CAPABILITIES:
-  the message, then ACCEPTED; PX4's version packing and capability bits per version.
-  REQUEST_MESSAGE for a message without a stream here: DENIED.
-* **Commands** -- COMMAND_ACK with PX4's results: DO_SET_MODE (param1 & 1, param2 = main,
-  param3 = sub) ACCEPTED or TEMPORARILY_REJECTED (OFFBOARD without a setpoint newer than
-  COM_OF_LOSS_T; manual modes: no RC in SITL); COMPONENT_ARM_DISARM ACCEPTED or
-  TEMPORARILY_REJECTED (disarm in the air unless forced with 21196); NAV_LAND; DO_SET_ACTUATOR
-  ACCEPTED (drives the fold servo from ``fold_actuator_set``, NaN = leave);
-  DO_SET_SERVO ACCEPTED on '1.13', UNSUPPORTED from '1.14'; SET_MESSAGE_INTERVAL;
-  REQUEST_MESSAGE; anything else UNSUPPORTED. Commands for another system/component are not
-  answered (PX4 answers FAILED).
-* **Failsafes** -- OFFBOARD with no setpoint for ``com_of_loss_t_s`` switches to
-  ``offboard_loss_action`` (AUTO.LAND: descend at MPC_LAND_SPEED, then disarm COM_DISARM_LAND
-  after touchdown; or AUTO.LOITER: hold the position). Armed on the ground without taking
-  off for COM_DISARM_PRFLT disarms. (PX4 v1.14+ first holds for COM_FAIL_ACT_T; not modelled.)
-* **Telemetry** -- HEARTBEAT 1 Hz (custom_mode main << 16 | sub << 24), ATTITUDE_QUATERNION and
-  HIGHRES_IMU (default 250 Hz, FC frame), BATTERY_STATUS 1 Hz, rates changeable with
-  SET_MESSAGE_INTERVAL; STATUSTEXT on mode changes and failsafes.
-* **Servo outputs** -- SERVO_OUTPUT_RAW (port 0, default 1 Hz as PX4's normal stream set) and
-  ACTUATOR_OUTPUT_STATUS (off until requested) carry what PX4 drives the fold servo's output
-  ``fold_servo_output`` with, in PWM us as PX4's ``actuator_outputs``: DO_SET_ACTUATOR's value
-  through the output's PWM min/max (``fold_output_pwm_min_us``/``max_us``, PX4's
-  PWM_MAIN_MINn/MAXn defaults 1000/2000), DO_SET_SERVO's PWM as given; before any command, the
-  PWM of the servo's start position. The other outputs read 0 (not modelled). This is PX4's
-  side only: a ``fold_stuck`` fault stops the plant's servo, not the output, as a jammed or
-  unpowered servo would. ``servo_output_telemetry`` False = a PX4 without these streams
-  (SET_MESSAGE_INTERVAL FAILED, nothing sent).
-
-Hold and land use the true position (PX4 would use EKF2 fed by the mocap ODOMETRY).
-
-Simulation events (not PX4's, no STATUSTEXT; in :attr:`Px4Sitl.events` for the node's
-log): every touchdown after take-off with its speed, a crash with its cause, and the
-start and end of every injected fault (``faults``: a :class:`morpho_sim.faults.FaultInjector`
-given to the plant; ``fault_clock`` 'armed' starts its clock at the first arming,
-'sim' at time 0).
+What it emulates of PX4 (versions, setpoints, mixing, rate/attitude loops, parameters,
+commands, failsafes, telemetry, servo outputs) and what it does not: docs/px4_bridge.md,
+"The simulated PX4". Simulation events (not PX4's) are in :attr:`Px4Sitl.events`.
 """
 from __future__ import annotations
 

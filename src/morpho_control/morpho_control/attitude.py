@@ -1,53 +1,28 @@
 """Alpha-aware attitude controller (paper section III-B, eqs. 17-25). Pure numpy.
 
-Equation numbers follow the order of the ``equation`` environments in the paper's .tex
-(see :mod:`morpho_model.frames`): (18) FC attitude -> body attitude, (19) e_R,
-(20) its integral, (21) e_W = -omega, (22) FC rates -> body rates, (23) tau', (24) T,
-(25) the adaptive gain scaling. (The issue numbers (19), (24), (25) as 19/20, 25, 26.)
+Equation numbers follow the order of the ``equation`` environments in the paper's .tex:
+(18) FC attitude -> body attitude, (19) e_R, (20) its integral, (21) e_W = -omega,
+(22) FC rates -> body rates, (23) tau', (24) T, (25) the adaptive gain scaling.
 
 Three laws, selected by name (``CONTROLLERS``):
 
 ``adaptive`` (the paper's, default)
-    tau_des = diag(k_roll(alpha), k_pitch(alpha), 1) tau' -- eq. (25) with the model's
-    :func:`morpho_model.geometry.adaptation_factors` (pitch factor 'consistent' by default:
-    eq. (7) as printed has a reaction-moment sign no physical vehicle has; see its docstring).
+    tau_des = diag(k_roll(alpha), k_pitch(alpha), 1) tau' -- eq. (25) with
+    :func:`morpho_model.geometry.adaptation_factors` (pitch factor 'consistent').
 ``fixed``
     tau_des = tau': the same PID without scaling -- what a normal quad would fly.
 ``allocation`` (beyond the paper)
-    tau' is read as J(0) times the desired angular acceleration (the gains are tuned at
-    alpha = 0); the torque is reshaped with the true inertia at alpha plus the gyroscopic
-    term, tau = J(alpha) J(0)^-1 tau' + omega x J(alpha) omega, and the four rotor thrusts
-    are allocated with the true effectiveness B(alpha) (rotor_thrusts_n is filled; the
-    vehicle then needs direct actuator control rather than PX4's fixed mixer). Saturation:
-    exact solve when it fits, otherwise a bounded weighted least squares
-    (``scipy.optimize.lsq_linear``) with roll/pitch weighted above thrust above yaw.
+    tau = J(alpha) J(0)^-1 tau' + omega x J(alpha) omega, allocated to the four rotors with
+    the true effectiveness B(alpha) (``rotor_thrusts_n``; needs direct actuator control);
+    when it does not fit, a bounded weighted least squares (roll/pitch > thrust > yaw).
 
-Corrections of the printed equations (see docs/simulation.md):
+Where the printed eqs. (18), (19), (23), (24) are wrong and what is implemented instead:
+docs/simulation.md ("Equation numbers and what we changed"). The integral holds its trim at
+the mixer's input (enters eq. (23) as ki e_int / k and integrates k e_R, so a fold does not
+change its output; ``fixed``: k = 1): docs/paper-notes.md item 19.
 
-* eq. (18): the FC attitude is turned into the body attitude by right-multiplication,
-  R = R_IMU Rz(alpha/2)^T (:func:`morpho_model.frames.R_body_from_imu`).
-* eq. (19): the printed ``(R_des R^T - R^T R_des)^vee`` is not a rotation error. We use
-  Lee's geometric error e_R = 1/2 vee(R_des^T R - R^T R_des), which is +theta*axis for
-  R = R_des exp(theta*axis^); eq. (23) is then written tau' = -kp e_R + kd e_W - ki int e_R
-  (the paper's "+kp e_R" only stabilises with the opposite sign of e_R; the two are the
-  same law).
-* eq. (24): T = f_des . z_b is negative in FRD (thrust acts along -z_b); we use
-  T = f_des . (-z_b), clamped at 0.
-
-The integral holds its trim at the mixer's input (beyond the paper, see docs/paper-notes.md
-item 19). A rotor that gives less thrust than commanded (a motor-constant spread) needs the
-same roll/pitch/yaw command at the mixer at every alpha (the mixer's torque and the rotor's
-error scale alike with the fold); eq. (23)'s plain integral, scaled by k(alpha) in eq. (25),
-changes that command at every fold by k, and the integral must re-trim while the vehicle is
-already in the gap. So e_int enters eq. (23) as ki e_int / k and integrates k e_R: its output
-at the mixer, ki e_int, does not change with alpha, and its time constant at each alpha is
-the paper's. ``fixed`` keeps the plain integral (k = 1), the baseline a normal quad flies.
-
-Anti-windup (:func:`integrate_attitude_error`): the integral is clamped per axis to
-+/- ``integral_limit_rad_s``, integrates large errors and errors while the axis turns fast
-less (down to ``INTEGRAL_MIN_FACTOR`` beyond ``INTEGRAL_ERROR_FULL_RAD`` and
-``INTEGRAL_RATE_FULL_RAD_S``) and is frozen while the commanded thrust is below 30 %
-of the weight (on the ground / free fall).
+Anti-windup (:func:`integrate_attitude_error`): clamped per axis to +/- ``integral_limit_rad_s``,
+slower for large errors and fast turns, frozen below 30 % of the weight (ground, free fall).
 Inputs must be finite (ValueError otherwise); outputs are then always finite.
 """
 from __future__ import annotations

@@ -1,53 +1,15 @@
 """Fault injection: a validated schedule of faults and what each does at a given time. Pure.
 
 A :class:`FaultSchedule` is a tuple of :class:`Fault` (kind, start, duration, parameters),
-parsed from command-line specs, fault files or scenario files; every problem is a
-:class:`morpho_model.config.ConfigError` naming the source, the field and the value.
-A :class:`FaultInjector` binds a schedule to a clock (fault time = t - epoch) and is what
-the simulator's parts consult:
+parsed from command-line specs (``KIND@START[:DURATION][,KEY=VALUE]...``), fault files
+(``config/faults/*.yaml``: ``faults:`` a list of mappings or spec strings) or scenario files;
+every problem is a :class:`morpho_model.config.ConfigError` naming the source, the field and
+the value. A :class:`FaultInjector` binds a schedule to a clock (fault time = t - epoch); the
+simulator's parts (sensors.Mocap, plant.Plant, the sim node's UDP link, the runner) consult it.
 
-=================  =================================================  ======================
-kind               effect                                             applied by
-=================  =================================================  ======================
-mocap_dropout      no mocap samples                                   sensors.Mocap
-mocap_freeze       the tracker repeats its last pose (bit-identical,  sensors.Mocap
-                   stamps advancing)
-mocap_latency      ``latency_s`` added to the mocap latency           sensors.Mocap
-                   (in-order delivery: later samples queue behind)
-motor_loss         rotor ``motor`` (0 FR upper, 1 RL upper, 2 FL      plant.Plant
-                   lower, 3 RR lower) gives (1 - ``loss``) of its
-                   commanded thrust (1 = motor out)
-fold_stuck         the fold servo does not move                       plant.Plant
-fold_slow          the fold servo turns at ``rate_scale`` x its speed plant.Plant
-wind_gust          air velocity ``speed_mps`` toward ``heading_deg``  plant.Plant (drag)
-                   (from north, toward east), 1-cosine or step shape
-mavlink_loss       each MAVLink datagram lost with ``prob``            sim node's UDP link
-                   (``direction`` up = to the vehicle, down, both)
-mavlink_cut        every MAVLink datagram lost                        sim node's UDP link
-node_kill          the runner SIGKILLs ``node`` at the start time      morpho run
-=================  =================================================  ======================
-
-Where they work: every kind in ``morpho run`` (the node graph); the MAVLink kinds need
-the MAVLink link and node_kill needs the runner, so ``morpho sim`` (no MAVLink, no nodes)
-refuses them with a clear error (:meth:`FaultSchedule.check_supported`).
-
-Command-line spec: ``KIND@START[:DURATION][,KEY=VALUE]...`` in seconds of fault time,
-e.g. ``mocap_dropout@5:1.5``, ``motor_loss@6,motor=0,loss=0.3``,
-``wind_gust@4:2,speed_mps=5,heading_deg=90``, ``mavlink_loss@3:10,prob=0.3``; DURATION
-omitted (or ``inf``) = until the end, except for wind_gust (its shape needs a duration);
-``node_kill@T,node=NAME`` (``morpho run --kill NAME@T``) has no duration.
-
-Fault file (``config/faults/*.yaml``)::
-
-    description: "..."                       # optional
-    faults:
-      - {kind: mocap_dropout, start_s: 5.0, duration_s: 1.5}
-      - {kind: motor_loss, start_s: 6.0, motor: 0, loss: 0.3}
-      - "wind_gust@4:2,speed_mps=5"           # a spec string is fine too
-
-Fault time: ``morpho sim`` counts from the start of the trajectory (the vehicle starts in
-the air); the graph's simulator and the runner count from arming (``fault_clock: armed``,
-the take-off segment comes first) or from the simulator's start (``fault_clock: sim``).
+The kinds, their parameters and effects, where each works and when fault time starts:
+docs/failure-modes.md ("Injecting faults"); ``FAULT_KINDS`` is the one definition, and
+:func:`fault_help` prints it for ``--help``.
 """
 from __future__ import annotations
 

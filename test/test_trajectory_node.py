@@ -33,6 +33,7 @@ MISSION = REPO / "test" / "missions" / "hover_fold.yaml"
 def test_a_clock_jump_pauses_the_trajectory_instead_of_skipping_it(processes, ros_probe):
     node = processes.start([sys.executable, "-m", "morpho_trajectory.trajectory_generator_node", "--ros-args",
                             "-p", f"mission_file:={MISSION}", "-p", "auto_start:=false",
+                            "-p", f"setpoint_consumer:={ros_probe.node.get_name()}",
                             "-p", "use_sim_time:=true"], "trajectory_generator")
     n = ros_probe.node
     clock_pub = n.create_publisher(Clock, "/clock", qos_for("/clock"))
@@ -86,3 +87,29 @@ def test_a_clock_jump_pauses_the_trajectory_instead_of_skipping_it(processes, ro
     node.terminate()
     node.wait(timeout=10)
     assert "trajectory paused, not skipped" in processes.log_text(node)
+
+
+def test_the_start_waits_for_the_setpoint_consumer(processes, ros_probe):
+    """A start before the position controller subscribes would send the take-off to a reader
+    DDS has not matched: the service refuses it, naming the missing node."""
+    node = processes.start([sys.executable, "-m", "morpho_trajectory.trajectory_generator_node", "--ros-args",
+                            "-p", f"mission_file:={MISSION}", "-p", "auto_start:=false",
+                            "-p", "setpoint_consumer:=nobody_listens", "-p", "use_sim_time:=true"],
+                           "trajectory_generator")
+    n = ros_probe.node
+    clock_pub = n.create_publisher(Clock, "/clock", qos_for("/clock"))
+    odom_pub = n.create_publisher(Odometry, "/morpho/odometry", qos_for("/morpho/odometry"))
+    n.create_subscription(MultiDOFJointTrajectory, "/morpho/trajectory/setpoint", lambda m: None,
+                          qos_for("/morpho/trajectory/setpoint"))
+    start = n.create_client(Trigger, "/morpho/trajectory/start")
+    assert ros_probe.spin_until(lambda: start.service_is_ready() and odom_pub.get_subscription_count() > 0,
+                                30.0), processes.log_text(node)
+    for k in range(20):                                # a clock and odometry: only the consumer is missing
+        clock_pub.publish(Clock(clock=convert.sec_to_stamp(100.0 + 0.01 * k)))
+        odom_pub.publish(convert.odometry_to_msg(convert.OdometryData(
+            100.0 + 0.01 * k, np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3), np.zeros(3), 1e-6, 1e-4)))
+        ros_probe.spin_for(0.02)
+    future = start.call_async(Trigger.Request())
+    assert ros_probe.spin_until(future.done, 10.0), processes.log_text(node)
+    r = future.result()
+    assert not r.success and "nobody_listens has not subscribed to /morpho/trajectory/setpoint" in r.message

@@ -41,6 +41,9 @@ TRAJECTORY_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("rate_hz", 50.0, "setpoint rate [Hz] (the position loop holds each setpoint to second "
               "order until the next)", 10.0, 1000.0),
     ParamSpec("auto_start", True, "start once PX4 reports armed + OFFBOARD"),
+    ParamSpec("setpoint_consumer", "position_controller", "the start waits until a node of this name "
+              "subscribes to /morpho/trajectory/setpoint, so that no take-off setpoint goes to a reader "
+              "DDS has not matched yet ('' = do not wait)"),
     ParamSpec("takeoff_speed_mps", 0.5, "average speed of the take-off segment [m/s]", 0.05, 5.0),
     ParamSpec("takeoff_min_time_s", 3.0, "shortest take-off segment [s]", 0.5, 60.0),
     ParamSpec("max_clock_step_s", 0.1, "a clock advance between two ticks beyond this counts as one "
@@ -64,6 +67,7 @@ class GeneratorParams:
     max_clock_step_s: float
     alpha_rad: float
     margin_m: float
+    setpoint_consumer: str = ""
 
     @classmethod
     def from_values(cls, values: dict) -> "GeneratorParams":
@@ -202,7 +206,11 @@ class TrajectoryGenerator:
                 and px4.get("offboard") == "true")
 
     # -- the start -----------------------------------------------------------------------------
-    def start(self, now: float) -> StartResult:
+    def start(self, now: float, consumer_listening: bool = True) -> StartResult:
+        """Start the flight at ``now`` from the odometry position. ``consumer_listening``: the
+        node's graph shows ``setpoint_consumer`` subscribed to the setpoints (a setpoint sent
+        before DDS matched its reader is lost, and the trajectory would run ahead of a vehicle
+        still on the ground)."""
         from morpho_model.config import ConfigError
 
         from .feasibility import check_feasibility
@@ -212,6 +220,9 @@ class TrajectoryGenerator:
             return StartResult(False, f"already {self.state}")
         if self.odom is None:
             return StartResult(False, "no odometry yet: cannot plan the take-off")
+        if not consumer_listening:
+            return StartResult(False, f"{self.params.setpoint_consumer} has not subscribed to "
+                                      "/morpho/trajectory/setpoint yet (parameter setpoint_consumer)")
         pos_ned = self.odom[1]
         try:
             _, trajectory = takeoff_trajectory(self.plan.mission, self.vehicle, pos_ned, self.params)

@@ -5,7 +5,8 @@ messages in, setpoints out). On start-up it loads ``mission_file`` or plans
 one from ``world_file`` (a bad file stops the node with exit code 2, naming the field).
 Before the start it streams only the fold setpoint of the mission's first waypoint (fold
 on the ground). It starts on the ``/morpho/trajectory/start`` service (std_srvs/Trigger)
-or, with ``auto_start``, once the PX4 status reports armed and OFFBOARD. At the start it
+or, with ``auto_start``, once the PX4 status reports armed and OFFBOARD; either way only once
+``setpoint_consumer`` (the position controller) subscribes to the setpoints. At the start it
 prepends a take-off segment from the current odometry position to the first waypoint,
 streams ``/morpho/trajectory/setpoint`` and ``/morpho/fold/setpoint`` at ``rate_hz``,
 holds the final point at the end and reports ``complete`` on ``/morpho/trajectory/status``.
@@ -109,12 +110,21 @@ class TrajectoryGeneratorNode(Node):
     def start(self) -> tuple[bool, str]:
         if self.gen.sup is None and not clock_ready(self):
             return False, "no /clock yet"
-        r = self.gen.start(self.now_s())
+        r = self.gen.start(self.now_s(), self.consumer_listening())
         if r.refused:
             self.get_logger().error(r.message)
         elif r.ok:
             self.get_logger().info(r.message)
         return r.ok, r.message
+
+    def consumer_listening(self) -> bool:
+        """``setpoint_consumer`` is in this process's graph as a subscriber of the setpoints
+        (discovered, so matched to this publisher), and the publisher has a match."""
+        name = self.gen.params.setpoint_consumer
+        if not name:
+            return True
+        infos = self.get_subscriptions_info_by_topic("/morpho/trajectory/setpoint")
+        return self.sp_pub.get_subscription_count() > 0 and any(i.node_name == name for i in infos)
 
     def on_timer(self) -> None:
         if not clock_ready(self):   # use_sim_time before the first /clock

@@ -83,6 +83,9 @@ def test_waiting_streams_the_first_fold_then_flies_the_take_off_from_the_odometr
     assert g.wants_auto_start({"armed": "true", "offboard": "true"})
     ground = np.array([0.3, -0.2, 0.0])
     g.on_odometry(1.0, ground)
+    r = g.start(1.0, consumer_listening=False)          # the position controller not matched yet
+    assert not r.ok and not r.refused and "position_controller has not subscribed" in r.message
+    assert g.state == WAITING
     r = g.start(1.0)
     assert r.ok and not r.refused and g.state == "running"
     assert not g.start(1.1).ok and not g.wants_auto_start({"armed": "true", "offboard": "true"})

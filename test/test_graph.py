@@ -41,6 +41,32 @@ def children_of(pid: int) -> list[tuple[int, str]]:
     return out
 
 
+def _wall_stamp(log_text: str, pattern: str) -> float:
+    """The ROS log's wall-clock stamp of the first line matching ``pattern``."""
+    import re
+
+    m = re.search(r"^\[\w+\] \[(\d+\.\d+)\] .*" + pattern, log_text, re.M)
+    assert m, f"no log line matching {pattern!r}"
+    return float(m.group(1))
+
+
+def assert_the_mission_was_ready_at_arming(out):
+    """The trajectory generator was up before the vehicle armed, and the position controller
+    took the first trajectory setpoint at once (not after DDS discovery caught up)."""
+    import re
+
+    from morpho_bringup.flight_data import load_flight
+
+    logs = out / "logs"
+    up = _wall_stamp((logs / "trajectory_generator.log").read_text(), "waiting for start")
+    armed = _wall_stamp((logs / "sim.log").read_text(), r"\] Armed")
+    assert up < armed, f"the trajectory generator came up {up - armed:.2f} s after the arming"
+    first_sp = float(load_flight(out / "bag").trajectory.t[0])
+    pc = (logs / "position_controller.log").read_text()
+    back = [float(t) for t in re.findall(r"\]: (\d+\.\d+): setpoints back", pc)]
+    assert back and back[0] - first_sp < 0.3, (first_sp, back, pc[-2000:])
+
+
 def test_hover_with_fold_and_unfold(tmp_path):
     out = tmp_path / "run"
     # mocap as OptiTrack Motive streams it (Y up), simulated and read back; a QoS override
@@ -68,6 +94,7 @@ def test_hover_with_fold_and_unfold(tmp_path):
                   "/morpho/attitude/setpoint", "/morpho/trajectory/setpoint", "/morpho/fold/state"):
         assert rec[topic]["written"] > 100, topic
     assert (out / "bag" / "metadata.yaml").is_file() and (out / "summary.txt").is_file()
+    assert_the_mission_was_ready_at_arming(out)
     # every node reported on /diagnostics, and was OK at the end of a clean mission
     d = m["diagnostics"]
     assert set(d) >= {"sim", "px4_bridge", "state_estimator", "attitude_controller", "position_controller",

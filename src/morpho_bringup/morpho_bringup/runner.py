@@ -179,9 +179,10 @@ def build_specs(args, run_dir: Path, cfg: Path, mission_path: Path, ports: dict)
         # this run, not to the bench's persistent one
         bridge.update(fcu_url=f"udpin:127.0.0.1:{ports['onboard']}", auto_arm=True, odometry_rate_hz=0.0,
                       param_backup_file=str((run_dir / "px4_param_backup.yaml").resolve()))
+    # The bridge starts last: in simulation it arms by itself once the link is up and the
+    # setpoints flow, and the mission (fault times count from arming) must be ready by then;
+    # on a loaded machine a node can take 10 s to come up.
     specs += [
-        NodeSpec("px4_bridge", "morpho_mavlink_bridge.px4_bridge_node", p("px4_bridge"), bridge,
-                 ready_topic="/morpho/px4/status", watch_topic="/morpho/imu", host="onboard"),
         NodeSpec("state_estimator", "morpho_control.state_estimator_node", p("state_estimator"),
                  # the simulator's mocap is reliable: take every pose (bench: sensor-data QoS)
                  {"mocap_topic": args.mocap_topic, "mocap_convention": args.mocap_convention,
@@ -197,6 +198,8 @@ def build_specs(args, run_dir: Path, cfg: Path, mission_path: Path, ports: dict)
                  dict(vehicle, mission_file=str(mission_path), auto_start=True,
                       world_file=str(args.world) if args.world else "", margin_m=0.0),
                  ready_topic="/morpho/trajectory/status", watch_topic="/morpho/fold/setpoint"),
+        NodeSpec("px4_bridge", "morpho_mavlink_bridge.px4_bridge_node", p("px4_bridge"), bridge,
+                 ready_topic="/morpho/px4/status", watch_topic="/morpho/imu", host="onboard"),
     ]
     if not args.no_viz:     # for RViz2 / Foxglove and the bag; never in the control path
         specs.append(NodeSpec("visualizer", "morpho_bringup.visualizer_node", p("visualizer"),

@@ -471,8 +471,10 @@ def figures_table(seed: int = 0, progress=None) -> str:
                 progress(f"{name}" + ("" if a is None else f" alpha {a:.4f}"))
             runs.append(run_scenario(name, a, "adaptive", seed))
         ms = [r.metrics() for r in runs]
-        if any(m["crashed"] for m in ms):
-            raise ScenarioError(f"{name}: crashed ({ms[0]['crash_reason']}); no figures")
+        crashed = [m for m in ms if m["crashed"]]
+        if crashed:
+            raise ScenarioError(f"{name}: crashed at alpha {crashed[0]['alpha_rad']} "
+                                f"({crashed[0]['crash_reason']}); no figures")
         alphas = (", ".join(_ALPHA_NAMES.get(a, f"{a:g}") for a in sc.alphas) if sc.alphas else
                   f"schedule {ms[0]['alpha_min_flown_rad']:.2f}-{ms[0]['alpha_max_flown_rad']:.2f} rad")
         cells = []

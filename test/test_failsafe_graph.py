@@ -14,6 +14,7 @@ Vehicle-level figures for every fault are in src/morpho_sim/test/test_faults_fli
 (ROS-free, deterministic); the MAVLink faults also in test_failsafe_mavlink.py.
 """
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -95,24 +96,36 @@ def test_mocap_dropout_through_the_nodes(tmp_path):
 
 
 def test_gap_course_mocap_dropout_freezes_the_mission_returns_and_resumes(tmp_path):
-    # The dropout of the issue: 2.5 s, 10 s after arming, as the vehicle approaches the 330 mm
-    # entrance. Before, the trajectory ran on during the dropout and the vehicle, back on its
-    # setpoint far ahead, passed the wall with 0.04 mm to spare. Now the trajectory freezes,
-    # the vehicle returns to the frozen point and the mission resumes along the same path.
+    # The dropout of the issue: 2.5 s, 8.5 s into the mission (x ~ 0.8 m), as the vehicle
+    # approaches the 330 mm entrance (x = 1.5 m) at 0.25 m/s. Before, the trajectory ran on
+    # during the dropout and the vehicle, back on its setpoint far ahead, passed the wall with
+    # 0.04 mm to spare. Now the trajectory freezes, the vehicle returns to the frozen point and
+    # the mission resumes along the same path. On the mission clock: timed from arming, the
+    # dropout hit the path wherever the start had got to (the trajectory froze at x = 1.09 m
+    # on a loaded machine, where the blind drift touched the wall).
     out = tmp_path / "run"
     r = subprocess.run(MORPHO + ["run", "--out", str(out), "--speed", GRAPH_SPEED, "--no-plots", "--quiet",
-                                 "--fault", "mocap_dropout@10:2.5", "--max-error", "1.5"],
+                                 "--fault", "mocap_dropout@8.5:2.5", "--fault-clock", "mission",
+                                 "--max-error", "1.5"],
                        cwd=REPO, capture_output=True, text=True, timeout=420, env=fresh_domain_env())
     text = r.stdout + r.stderr
     assert r.returncode == 0, text[-3000:]
     traj = log(out, "trajectory_generator")
     for step in ("running -> frozen", "frozen -> returning", "returning -> resuming", "resuming -> running"):
         assert step in traj, traj[-3000:]
-    (t0, _), = sim_events(out, "^fault mocap_dropout@10:2.5 started")
-    (t1, _), = sim_events(out, "^fault mocap_dropout@10:2.5 ended")
+    (t0, _), = sim_events(out, "^fault mocap_dropout@8.5:2.5 started")
+    (t1, _), = sim_events(out, "^fault mocap_dropout@8.5:2.5 ended")
     from morpho_bringup.flight_data import load_flight
 
-    s = load_flight(out / "bag").trajectory
+    flight = load_flight(out / "bag")
+    # on the mission clock: time 0 where a running trajectory status puts the mission's t_s = 0
+    (_, started), = sim_events(out, "^fault clock started at the mission start")
+    epoch = float(re.search(r"\(t=([0-9.]+);", started).group(1))
+    assert abs(t0 - (epoch + 8.5)) < 0.01, (t0, epoch)
+    zeros = [t - float(v["t_s"]) for t, topic, v in flight.status
+             if topic == "/morpho/trajectory/status" and v.get("state") == "running"]
+    assert min(abs(z - epoch) for z in zeros) < 0.002, (epoch, zeros[:5])
+    s = flight.trajectory
     # frozen once the odometry is stale (estimator stale_s 0.25 s + odometry_timeout_s 0.3 s + a tick)
     frozen = (s.t > t0 + 1.0) & (s.t < t1)
     p = s.values["pos_ned"][frozen]

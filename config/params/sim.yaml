@@ -53,4 +53,5 @@
     # writes <run>/faults.yaml and sets fault_file; fault times count from fault_clock.
     fault_file: ""                        # '' = no fault file
     faults: ""                            # specs separated by ';', e.g. "mocap_dropout@5:1.5"
-    fault_clock: "armed"                  # armed: seconds since the first arming | sim: simulated time
+    fault_clock: "armed"                  # armed: seconds since the first arming | mission: since the
+                                          # trajectory generator's start (/morpho/trajectory/status) | sim: simulated time

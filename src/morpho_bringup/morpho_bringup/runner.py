@@ -169,7 +169,7 @@ def build_specs(args, run_dir: Path, cfg: Path, mission_path: Path, ports: dict)
             stats_file=str((run_dir / "sim_stats.json").resolve())),
             ready_topic="/clock", watch_topic="/mocap/pose", sim_only=True, host="onboard"))
         if getattr(args, "faults_file", None):          # fault injection: <run>/faults.yaml
-            specs[-1].overrides["fault_file"] = str(args.faults_file)
+            specs[-1].overrides.update(fault_file=str(args.faults_file), fault_clock=args.fault_clock)
     bridge = dict(vehicle, setpoint_mode=args.setpoint_mode)
     if args.bench:
         bridge.update(fcu_url=args.fcu_url, auto_arm=False)
@@ -304,15 +304,19 @@ def build_parser() -> argparse.ArgumentParser:
                          "and attitude_controller in network namespace NAME (the onboard computer); the "
                          "runner and the other nodes stay in this one (the ground station). DDS crosses "
                          "over UDP with static peers; see 'morpho netns --help' and docs/split-deployment.md")
-    # fault injection (morpho_sim.faults, docs/failure-modes.md); times: seconds after arming
+    # fault injection (morpho_sim.faults, docs/failure-modes.md); times on --fault-clock
     ap.add_argument("--fault", action="append", default=[], metavar="SPEC",
                     help="inject a fault into the simulator (repeatable): KIND@START[:DURATION][,KEY=VALUE]..., "
                          "e.g. mocap_dropout@5:1.5, motor_loss@6,motor=0,loss=0.3, mavlink_cut@6:4 "
-                         "(seconds after arming; kinds: morpho sim --help)")
+                         "(seconds on --fault-clock; kinds: morpho sim --help)")
+    ap.add_argument("--fault-clock", choices=("armed", "mission"), default="armed",
+                    help="what fault and --kill times count from: the first arming (default), or the "
+                         "trajectory generator's start (mission: a fault hits the same point of the path "
+                         "however long the start took after arming, as in 'morpho sim')")
     ap.add_argument("--fault-file", action="append", default=[], type=Path, metavar="FILE",
                     help="inject the faults of a fault file (config/faults/*.yaml; repeatable)")
     ap.add_argument("--kill", action="append", default=[], metavar="NODE@T",
-                    help="SIGKILL node NODE at T s of simulated time after arming, to test the "
+                    help="SIGKILL node NODE at T s of simulated time on --fault-clock, to test the "
                          "supervision (repeatable)")
     return ap
 
@@ -685,7 +689,8 @@ class Runner:
                                  f"(trajectory: {traj.get('state', 'no status')})")
 
     def kill_due(self) -> None:
-        """--kill NODE@T: SIGKILL the node once T s of (simulated) time have passed since arming."""
+        """--kill NODE@T: SIGKILL the node once T s of (simulated) time have passed on the fault
+        clock (since arming, or since the mission's start with --fault-clock mission)."""
         kills = getattr(self, "_kills", None)
         if kills is None:
             schedule = getattr(self.args, "fault_schedule", None)
@@ -693,16 +698,23 @@ class Runner:
         if not kills or not self.flying:
             return
         now = self.node.get_clock().now().nanoseconds * 1e-9
-        if getattr(self, "_armed_clock_s", None) is None:
-            self._armed_clock_s = now
+        mission = getattr(self.args, "fault_clock", "armed") == "mission"
+        if getattr(self, "_fault_clock_s", None) is None:
+            traj = self.state["traj"]
+            if not mission:
+                self._fault_clock_s = now
+            elif traj.get("state", "waiting") != "waiting" and "t_s" in traj:
+                self._fault_clock_s = now - float(traj["t_s"])
+            else:
+                return
         for name, t_kill in list(kills):
-            if now - self._armed_clock_s < t_kill:
+            if now - self._fault_clock_s < t_kill:
                 continue
             kills.remove((name, t_kill))
             for p in self.procs:
                 if p.spec.name == name and p.alive():
                     self.log(f"fault injection: killing node '{name}' (SIGKILL) at "
-                             f"{now - self._armed_clock_s:.2f} s after arming")
+                             f"{now - self._fault_clock_s:.2f} s after {'the mission start' if mission else 'arming'}")
                     try:
                         os.killpg(p.proc.pid, signal.SIGKILL)
                     except ProcessLookupError:
@@ -917,9 +929,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.fault_schedule:                            # the injected faults, kept with the run
         from morpho_sim.faults import save_fault_file
 
+        clock = "the mission start" if args.fault_clock == "mission" else "arming"
         args.faults_file = save_fault_file(args.fault_schedule, runner.run_dir / "faults.yaml",
-                                           header="faults injected by morpho run")
-        runner.log("faults: " + "; ".join(args.fault_schedule.specs))
+                                           header=f"faults injected by morpho run (times after {clock}: "
+                                                  f"--fault-clock {args.fault_clock})")
+        runner.log(f"faults (times after {clock}): " + "; ".join(args.fault_schedule.specs))
     return runner.run()
 
 

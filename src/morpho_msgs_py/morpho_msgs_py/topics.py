@@ -67,7 +67,8 @@ TOPICS: dict[str, Topic] = {t.name: t for t in (
     Topic("/morpho/battery", "sensor_msgs/msg/BatteryState", "-", "1 Hz", "px4_bridge",
           "operator", "status"),
     Topic("/morpho/trajectory/status", "diagnostic_msgs/msg/DiagnosticArray", "-", "2 Hz",
-          "trajectory_generator", "operator (recorded in the bag; the runner reads /diagnostics)", "status"),
+          "trajectory_generator", "sim (fault_clock mission: faults timed from the mission start), "
+          "operator (recorded in the bag; the runner reads /diagnostics)", "status"),
     Topic("/morpho/estimator/status", "diagnostic_msgs/msg/DiagnosticArray", "-", "2 Hz",
           "state_estimator", "operator (recorded in the bag)", "status"),
     Topic("/morpho/sim/status", "diagnostic_msgs/msg/DiagnosticArray", "-", "2 Hz, and at once on a crash",

@@ -65,7 +65,7 @@ def flight_sw_version(px4_version: str) -> int:
     return (major << 24) | (minor << 16) | (patch << 8) | mavlink2.FIRMWARE_VERSION_TYPE_OFFICIAL
 
 LOSS_ACTIONS = ("land", "hold")
-FAULT_CLOCKS = ("armed", "sim")
+FAULT_CLOCKS = ("armed", "mission", "sim")
 
 # PX4 custom modes (main, sub)
 NAV_OFFBOARD = (mavutil.PX4_CUSTOM_MAIN_MODE_OFFBOARD, 0)
@@ -103,7 +103,8 @@ class SitlConfig(FoldWiringConfig):   # + the fold servo's wiring (fold_*)
     initial_alpha_rad: float = 0.0
     battery_cells: int = 4
     battery_capacity_mah: float = 3300.0
-    fault_clock: str = "armed"           # fault time 0: first arming ('armed') or t = 0 ('sim')
+    fault_clock: str = "armed"           # fault time 0: first arming ('armed'), t = 0 ('sim'), or
+                                         # 'mission': the shell calls start_fault_clock at the mission start
     ca_apply_armed: bool = False         # 1.14/1.15: apply CA_* changes while armed (a modified PX4)
     airframe_file: str = ""              # 1.14/1.15: .params to start from ('' = config/px4/morphocopter_4_2.params)
     param_interval_s: float = 1.0        # PX4 modules take parameter_update at most this often (0 = at once)
@@ -524,11 +525,8 @@ class Px4Sitl:
             self.rate_ctrl.reset()
             self.pos_ctrl.reset()
             self._event("Armed")
-            if self.faults is not None and not self.faults.started:
-                self.faults.start(self.t)
-                if self.faults.schedule:
-                    self.events.append((self.t, f"fault clock started at arming "
-                                                f"({len(self.faults.schedule)} fault(s) scheduled)"))
+            if self.cfg.fault_clock == "armed":
+                self.start_fault_clock(self.t, "at arming")
             return mavlink2.MAV_RESULT_ACCEPTED
         if action == 0:
             if not self.armed:
@@ -852,6 +850,15 @@ class Px4Sitl:
                                               mavlink2.MAV_BATTERY_TYPE_LIPO, 0x7FFF, cells,
                                               int(round(current * 100)), int(round(self.consumed_mah)), -1,
                                               int(round(100 * soc)), 0, 0, [0, 0, 0, 0], 0, 0)
+
+    def start_fault_clock(self, epoch_s: float, when: str) -> None:
+        """Fault time 0 at ``epoch_s`` (simulation time; ``when`` says what happened then, for
+        the event log). Only the first call counts."""
+        if self.faults is not None and not self.faults.started:
+            self.faults.start(epoch_s)
+            if self.faults.schedule:
+                self.events.append((self.t, f"fault clock started {when} (t={epoch_s:.3f}; "
+                                            f"{len(self.faults.schedule)} fault(s) scheduled)"))
 
     def drain(self) -> list:
         """Messages produced since the last call (ACKs, telemetry, STATUSTEXT), oldest first."""

@@ -37,8 +37,8 @@ Thin shell over :class:`morpho_sim.px4_sitl.Px4Sitl` (simulated PX4 flying the p
 Fault injection (:mod:`morpho_sim.faults`): ``fault_file`` (a fault file; ``morpho run``
 writes ``<run>/faults.yaml`` from its ``--fault``/``--fault-file`` options) and ``faults``
 (specs separated by ';') are injected into the mocap, the plant and the UDP link, on the
-fault clock (``fault_clock``: 'armed' = seconds since the first arming, 'sim' = simulated
-time). Fault starts and ends, touchdowns (with their speed) and a crash are logged.
+fault clock (``fault_clock``: 'armed' = seconds since the first arming, 'mission' = since the
+trajectory generator's start, read from /morpho/trajectory/status, 'sim' = simulated time). Fault starts and ends, touchdowns (with their speed) and a crash are logged.
 """
 from __future__ import annotations
 
@@ -51,6 +51,7 @@ from pathlib import Path
 
 import numpy as np
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -59,8 +60,9 @@ from morpho_model.frames import rot_z
 from morpho_model.config import ConfigError
 from morpho_model.vehicle import load_vehicle
 from morpho_msgs_py import convert, frames
+from morpho_msgs_py.diagnostics import status_values
 from morpho_msgs_py.node_params import ParameterError, declare, run_node
-from morpho_msgs_py.qos import publisher, qos_for
+from morpho_msgs_py.qos import publisher, qos_for, subscription
 from morpho_msgs_py.status_pub import StatusPublisher
 
 from .faults import FaultInjector, FaultSchedule, load_fault_file, parse_fault_spec
@@ -141,7 +143,8 @@ class SimNode(Node):
                 initial_alpha_rad=declare(self, "initial_alpha_rad", d.initial_alpha_rad,
                                           "start fold angle [rad]", lo=0.0, hi=math.pi / 2),
                 fault_clock=declare(self, "fault_clock", d.fault_clock,
-                                    "fault time 0: the first arming (armed) or the simulator's start (sim)",
+                                    "fault time 0: the first arming (armed), the trajectory generator's start "
+                                    "(mission, from /morpho/trajectory/status) or the simulator's start (sim)",
                                     choices=FAULT_CLOCKS),
                 servo_output_telemetry=declare(self, "servo_output_telemetry", d.servo_output_telemetry,
                                                "PX4 streams SERVO_OUTPUT_RAW / ACTUATOR_OUTPUT_STATUS (what it "
@@ -220,6 +223,8 @@ class SimNode(Node):
         self.upper_pub = (self.create_publisher(PoseStamped, upper_topic, qos_for("/mocap/pose"))
                           if self.mocap_upper is not None else None)
         self.status_pub = StatusPublisher(self, "/morpho/sim/status")
+        if cfg.fault_clock == "mission":
+            subscription(self, DiagnosticArray, "/morpho/trajectory/status", self.on_trajectory_status)
         self.pace = Pace(self.speed, self.max_lag_s, time.monotonic())
         self._next_clock_t = 0.0
         self._n_events = 0
@@ -334,7 +339,8 @@ class SimNode(Node):
             self._n_events = 0
 
     def _housekeeping(self, executor, now: float) -> None:
-        executor.spin_once(timeout_sec=0.0)            # parameter services
+        for _ in range(4):                             # parameter services, the trajectory status
+            executor.spin_once(timeout_sec=0.0)
         for text in self.lockstep.events:
             if "timeout" in text:
                 self.get_logger().warn(text)
@@ -342,6 +348,26 @@ class SimNode(Node):
                 self.get_logger().info(text)
         self.lockstep.events.clear()
         self.publish_status()
+
+    def on_trajectory_status(self, msg) -> None:
+        """fault_clock 'mission': fault time 0 is where the mission clock was 0 (the stamp minus
+        the mission time ``t_s`` of the first status past 'waiting'), as in the ROS-free closed
+        loop, so a fault hits the same point of the path however long the start took."""
+        if self.faults.started:
+            return
+        v = status_values(msg)
+        if v.get("state", "waiting") == "waiting":
+            return
+        try:
+            t_s = float(v["t_s"])
+        except (KeyError, ValueError):
+            self.get_logger().warn(f"/morpho/trajectory/status without a mission time t_s: {v}",
+                                   throttle_duration_sec=2.0)
+            return
+        stamp = convert.stamp_to_sec(msg.header.stamp)
+        if self.clock_pub is None:                     # wall-clock stamps
+            stamp -= self.wall_now() - self.sitl.t
+        self.sitl.start_fault_clock(stamp - t_s, f"at the mission start ({v['state']})")
 
     def wall_now(self) -> float:
         """The ROS system clock [s] (the node refuses use_sim_time, so this is the wall clock)."""

@@ -379,6 +379,26 @@ def test_sitl_fault_clock_events_touchdown_and_crash():
     assert sitl.plant.motor_health[0] == 0.0
 
 
+def test_sitl_fault_clock_mission_waits_for_the_shell():
+    # 'mission': arming does not start the fault clock; the sim node does, at the trajectory's
+    # start (which it reads from /morpho/trajectory/status), possibly after the fact
+    from morpho_sim.px4_sitl import Px4Sitl, SitlConfig
+
+    inj = FaultInjector(schedule("motor_loss@0.5,motor=0,loss=1"), epoch_s=None)
+    sitl = Px4Sitl(V, SitlConfig(initial_pos_ned=(0.0, 0.0, -2.0), sensor_noise=False, fault_clock="mission"),
+                   faults=inj)
+    sitl._arm_disarm([1.0, 21196.0] + [0.0] * 5)
+    sitl.step(100)
+    assert not inj.started and not any(e.startswith("fault") for _, e in sitl.events)
+    t_start = sitl.t - 0.1                           # the status arrived 0.1 s after the start
+    sitl.start_fault_clock(t_start, "at the mission start")
+    sitl.start_fault_clock(sitl.t, "again")          # only the first call counts
+    assert inj.epoch_s == t_start
+    sitl.step(250)
+    started = [t for t, e in sitl.events if e.startswith("fault motor_loss@0.5") and e.endswith("started")]
+    assert started and abs(started[0] - (t_start + 0.5)) <= sitl.dt + 1e-9
+
+
 @pytest.mark.ros
 @pytest.mark.parametrize("param,value,named", [
     ("faults", "mocap_dropout@1:x", "faults"),

@@ -115,6 +115,7 @@ class TrajectoryGeneratorNode(Node):
             self.get_logger().error(r.message)
         elif r.ok:
             self.get_logger().info(r.message)
+            self.publish_status()        # the start at once: its stamp is the mission's time 0
         return r.ok, r.message
 
     def consumer_listening(self) -> bool:

@@ -168,6 +168,13 @@ def run_nodes(factories: list[Callable[[], Node]], args=None, spin: Callable | N
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0
+    except RuntimeError:
+        # SIGINT / SIGTERM shut the context down between a loop's rclpy.ok() and its publish:
+        # rclpy raises RCLError ("publisher's context is invalid"). That is the stop, not a
+        # failure; anything while the context is up is real
+        if not nodes or rclpy.ok(context=nodes[0].context):
+            raise
+        code = 0
     finally:
         # a node that found its configuration unusable at run time (e.g. a setpoint mode the
         # connected PX4 lacks) sets ``exit_code`` and shuts the context down

@@ -1,10 +1,12 @@
 """`morpho run --kill NODE@T` on either fault clock (--fault-clock armed | mission), without ROS:
-Runner.kill_due on a stand-in for the runner's state."""
+Runner.kill_due on a stand-in for the runner's state, fed by the runner's GraphWatch."""
 from types import SimpleNamespace
 
 import pytest
 
 from morpho_bringup import runner as runner_mod
+from morpho_bringup.watch import GraphWatch
+from morpho_msgs_py.diagnostics import status_msg
 from morpho_sim.faults import schedule_from_cli
 
 
@@ -54,11 +56,16 @@ def test_kill_counts_from_arming(killed):
 def test_kill_counts_from_the_mission_start(killed):
     run = FakeRun("mission")
     run.flying = True
-    run.state["traj"] = {"state": "waiting", "t_s": "0.000"}
     run.at(10.0).at(16.5)                     # armed, the mission not started: no clock
     assert killed == []
-    run.state["traj"] = {"state": "running", "t_s": "0.300"}
-    run.at(17.0)                              # the mission started at 16.7
+    watch = object.__new__(GraphWatch)        # the runner's /diagnostics reader, without a node
+    watch.state, watch.on_level_change = run.state, None
+    watch.state["levels"] = {}
+    for stamp, t_s in ((16.5, None), (17.0, "0.300"), (17.5, "0.700")):   # waiting, then running
+        values = {"state": "waiting", "t_s": "0.000"} if t_s is None else {"state": "running", "t_s": t_s}
+        watch.on_diagnostics(status_msg(stamp, "trajectory_generator", "ok", values["state"], values))
+    assert run.state["mission_epoch_s"] == pytest.approx(16.7)   # the first running status's
+    run.at(17.0)
     run.at(22.6)
     assert killed == []
     run.at(22.75)

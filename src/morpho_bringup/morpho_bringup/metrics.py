@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from morpho_msgs_py.diagnostics import DIAGNOSTICS_TOPIC
+from morpho_msgs_py.diagnostics import DIAGNOSTICS_TOPIC, mission_epoch
 
 from .flight_data import FlightData
 
@@ -128,8 +128,8 @@ def mission_window(flight: FlightData) -> tuple[float | None, float | None]:
         if topic != "/morpho/trajectory/status":
             continue
         state = values.get("state")
-        if state == "running" and start is None:
-            start = t - float(values.get("t_s", 0.0))
+        if start is None:
+            start = mission_epoch(t, values)
         if state == "complete" and end is None:
             end = t - (float(values.get("t_s", 0.0)) - float(values.get("duration_s", 0.0)))
     return start, end

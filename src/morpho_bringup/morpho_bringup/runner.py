@@ -37,6 +37,8 @@ EXIT_OK, EXIT_FAIL, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 #: topics that an injected mocap dropout silences (in sim time), whatever the nodes' health
 MOCAP_DEPENDENT = ("/mocap/pose", "/morpho/odometry", "/morpho/attitude/setpoint")
+#: --fault-clock: what fault and --kill times count from (the sim node's fault_clock)
+FAULT_CLOCK_ORIGINS = {"armed": "arming", "mission": "the mission start"}
 
 
 @dataclass
@@ -309,7 +311,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="inject a fault into the simulator (repeatable): KIND@START[:DURATION][,KEY=VALUE]..., "
                          "e.g. mocap_dropout@5:1.5, motor_loss@6,motor=0,loss=0.3, mavlink_cut@6:4 "
                          "(seconds on --fault-clock; kinds: morpho sim --help)")
-    ap.add_argument("--fault-clock", choices=("armed", "mission"), default="armed",
+    ap.add_argument("--fault-clock", choices=tuple(FAULT_CLOCK_ORIGINS), default="armed",
                     help="what fault and --kill times count from: the first arming (default), or the "
                          "trajectory generator's start (mission: a fault hits the same point of the path "
                          "however long the start took after arming, as in 'morpho sim')")
@@ -698,14 +700,10 @@ class Runner:
         if not kills or not self.flying:
             return
         now = self.node.get_clock().now().nanoseconds * 1e-9
-        mission = getattr(self.args, "fault_clock", "armed") == "mission"
+        clock = self.args.fault_clock
         if getattr(self, "_fault_clock_s", None) is None:
-            traj = self.state["traj"]
-            if not mission:
-                self._fault_clock_s = now
-            elif traj.get("state", "waiting") != "waiting" and "t_s" in traj:
-                self._fault_clock_s = now - float(traj["t_s"])
-            else:
+            self._fault_clock_s = now if clock == "armed" else self.state.get("mission_epoch_s")
+            if self._fault_clock_s is None:
                 return
         for name, t_kill in list(kills):
             if now - self._fault_clock_s < t_kill:
@@ -714,7 +712,7 @@ class Runner:
             for p in self.procs:
                 if p.spec.name == name and p.alive():
                     self.log(f"fault injection: killing node '{name}' (SIGKILL) at "
-                             f"{now - self._fault_clock_s:.2f} s after {'the mission start' if mission else 'arming'}")
+                             f"{now - self._fault_clock_s:.2f} s after {FAULT_CLOCK_ORIGINS[clock]}")
                     try:
                         os.killpg(p.proc.pid, signal.SIGKILL)
                     except ProcessLookupError:
@@ -929,11 +927,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.fault_schedule:                            # the injected faults, kept with the run
         from morpho_sim.faults import save_fault_file
 
-        clock = "the mission start" if args.fault_clock == "mission" else "arming"
+        origin = FAULT_CLOCK_ORIGINS[args.fault_clock]
         args.faults_file = save_fault_file(args.fault_schedule, runner.run_dir / "faults.yaml",
-                                           header=f"faults injected by morpho run (times after {clock}: "
+                                           header=f"faults injected by morpho run (times after {origin}: "
                                                   f"--fault-clock {args.fault_clock})")
-        runner.log(f"faults (times after {clock}): " + "; ".join(args.fault_schedule.specs))
+        runner.log(f"faults (times after {origin}): " + "; ".join(args.fault_schedule.specs))
     return runner.run()
 
 

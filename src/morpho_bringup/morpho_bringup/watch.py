@@ -13,7 +13,7 @@ from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 
 from morpho_msgs_py import convert
-from morpho_msgs_py.diagnostics import DIAGNOSTICS_TOPIC, level_name, status_values
+from morpho_msgs_py.diagnostics import DIAGNOSTICS_TOPIC, level_name, mission_epoch, status_values
 from morpho_msgs_py.qos import qos_for
 
 
@@ -21,7 +21,8 @@ class GraphWatch:
     """Subscriptions (and recorder taps) that keep ``state`` (a dict shared with the runner) current.
 
     ``state['px4']``, ``['traj']``, ``['sim']``: the key/values of the bridge's, trajectory
-    generator's and simulator's statuses; ``state['levels']``: ``{node: (level, message)}``
+    generator's and simulator's statuses; ``state['mission_epoch_s']``: where the mission clock
+    was 0 (from the first running trajectory status); ``state['levels']``: ``{node: (level, message)}``
     of every node that reported on /diagnostics; ``on_level_change(node, old, new,
     message)`` is called when a node's level changes.
     """
@@ -41,6 +42,9 @@ class GraphWatch:
             key = self.KEYS.get(st.name)
             if key is not None:
                 self.state[key] = status_values(msg, st.name)
+                if key == "traj" and self.state.get("mission_epoch_s") is None:
+                    self.state["mission_epoch_s"] = mission_epoch(convert.stamp_to_sec(msg.header.stamp),
+                                                                  self.state[key])
                 if key == "sim":
                     self.state["sim_rx_wall"] = time.monotonic()
             level = level_name(st.level)

@@ -34,6 +34,19 @@ def status_values(msg: DiagnosticArray, name: str | None = None) -> dict:
     return {}
 
 
+def mission_epoch(stamp_s: float, values: dict) -> float | None:
+    """Where the mission clock was 0, from one trajectory generator status (its
+    /morpho/trajectory/status or /diagnostics copy): the stamp minus the mission time ``t_s``
+    while ``running``; None in any other state or without ``t_s``. The clock pauses when the
+    generator stalls or freezes, so the first running status is the one to take."""
+    if values.get("state") != "running":
+        return None
+    try:
+        return float(stamp_s) - float(values["t_s"])
+    except (KeyError, ValueError):
+        return None
+
+
 def _level_int(level) -> int:
     return int.from_bytes(level, "little") if isinstance(level, bytes) else int(level)
 

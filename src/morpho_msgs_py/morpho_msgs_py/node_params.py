@@ -156,22 +156,16 @@ def run_nodes(factories: list[Callable[[], Node]], args=None, spin: Callable | N
             # rclpy 7.1.6's EventsExecutor.spin() delivers no subscription callbacks here
             # (measured: 0 of 500 messages) and ignores SIGTERM; spin_once in a loop works
             while rclpy.ok(context=nodes[0].context):
-                try:
-                    executor.spin_once(timeout_sec=0.5)
-                except RuntimeError:
-                    # the EventsExecutor raises at shutdown ("Unable to convert call argument");
-                    # anything while the context is up is real
-                    if rclpy.ok(context=nodes[0].context):
-                        raise
+                executor.spin_once(timeout_sec=0.5)
     except ParameterError as exc:
         print(f"[FATAL] {exc}", file=sys.stderr, flush=True)
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0
     except RuntimeError:
-        # SIGINT / SIGTERM shut the context down between a loop's rclpy.ok() and its publish:
-        # rclpy raises RCLError ("publisher's context is invalid"). That is the stop, not a
-        # failure; anything while the context is up is real
+        # SIGINT / SIGTERM shut the context down under a spin or a publish: the EventsExecutor
+        # raises ("Unable to convert call argument"), a publish RCLError ("publisher's context
+        # is invalid"). That is the stop, not a failure; anything while the context is up is real
         if not nodes or rclpy.ok(context=nodes[0].context):
             raise
         code = 0

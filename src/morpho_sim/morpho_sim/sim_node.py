@@ -60,7 +60,7 @@ from morpho_model.frames import rot_z
 from morpho_model.config import ConfigError
 from morpho_model.vehicle import load_vehicle
 from morpho_msgs_py import convert, frames
-from morpho_msgs_py.diagnostics import status_values
+from morpho_msgs_py.diagnostics import mission_epoch, status_values
 from morpho_msgs_py.node_params import ParameterError, declare, run_node
 from morpho_msgs_py.qos import publisher, qos_for, subscription
 from morpho_msgs_py.status_pub import StatusPublisher
@@ -350,24 +350,21 @@ class SimNode(Node):
         self.publish_status()
 
     def on_trajectory_status(self, msg) -> None:
-        """fault_clock 'mission': fault time 0 is where the mission clock was 0 (the stamp minus
-        the mission time ``t_s`` of the first status past 'waiting'), as in the ROS-free closed
-        loop, so a fault hits the same point of the path however long the start took."""
+        """fault_clock 'mission': fault time 0 where the mission clock was 0 (the first running
+        status), as in the ROS-free closed loop, so a fault hits the same point of the path
+        however long the start took."""
         if self.faults.started:
             return
         v = status_values(msg)
-        if v.get("state", "waiting") == "waiting":
+        epoch = mission_epoch(convert.stamp_to_sec(msg.header.stamp), v)
+        if epoch is None:
+            if v.get("state") == "running":
+                self.get_logger().warn(f"/morpho/trajectory/status without a mission time t_s: {v}",
+                                       throttle_duration_sec=2.0)
             return
-        try:
-            t_s = float(v["t_s"])
-        except (KeyError, ValueError):
-            self.get_logger().warn(f"/morpho/trajectory/status without a mission time t_s: {v}",
-                                   throttle_duration_sec=2.0)
-            return
-        stamp = convert.stamp_to_sec(msg.header.stamp)
         if self.clock_pub is None:                     # wall-clock stamps
-            stamp -= self.wall_now() - self.sitl.t
-        self.sitl.start_fault_clock(stamp - t_s, f"at the mission start ({v['state']})")
+            epoch -= self.wall_now() - self.sitl.t
+        self.sitl.start_fault_clock(epoch, "at the mission start")
 
     def wall_now(self) -> float:
         """The ROS system clock [s] (the node refuses use_sim_time, so this is the wall clock)."""

@@ -1,6 +1,7 @@
 # MorphoCopter flight stack: every entry point bootstraps its own pinned virtualenv.
 #   make demo   - the main job (see README)
 #   make test   - every test
+#   make test-quick - the edit-loop tier: no graph runs, no ROS processes (-m 'not slow and not ros')
 #   make bench  - the benchmarks in bench/ (printed, never asserted)
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV   := .venv
@@ -16,11 +17,12 @@ export AMENT_PREFIX_PATH := $(CURDIR)/$(VENV)
 export MPLBACKEND := Agg
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: demo test bench venv lock clean help
+.PHONY: demo test test-quick bench venv lock clean help
 
 help:
 	@echo "make demo   run the main job"
 	@echo "make test   run every test"
+	@echo "make test-quick  the quick tier (no graph runs, no ROS processes)"
 	@echo "make bench  run the benchmarks"
 	@echo "make lock   re-resolve requirements.in into requirements.lock"
 
@@ -41,6 +43,9 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest
+
+test-quick: $(STAMP)
+	$(BIN)/python -m pytest -m 'not slow and not ros' -q
 
 BENCH_STAMP := $(VENV)/.bench-stamp
 $(BENCH_STAMP): $(STAMP) requirements-bench.lock

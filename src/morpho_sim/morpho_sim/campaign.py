@@ -43,7 +43,12 @@ from pathlib import Path
 
 import numpy as np
 
+from morpho_model.cli_args import int_in
+
 from .mismatch import FACTORS, Ranges, draw, ranges_from_fields
+
+#: Largest seed a campaign flies: numpy seeds are >= 0, and int32 keeps every derived seed exact.
+MAX_SEED = 2**31 - 1
 
 __all__ = ["Course", "COURSES", "FlightSpec", "CampaignConfig", "fly_one", "fly", "run_flights",
            "summarize", "format_table", "wilson_interval", "load_campaign_config",
@@ -142,7 +147,11 @@ def load_campaign_config(path) -> CampaignConfig:
     data = load_yaml_mapping(path)
     f = Fields(data, path)
     desc = f.string("description", "")
-    ranges = ranges_from_fields(f.sub("ranges")) if f.has("ranges") else Ranges()
+    if f.has("ranges"):
+        ranges = ranges_from_fields(f.sub("ranges"))
+    else:
+        f.raw("ranges", None)            # still a known key: a typo's message must list it
+        ranges = Ranges()
     f.finish()
     return CampaignConfig(ranges, desc, str(path))
 
@@ -517,11 +526,11 @@ def build_parser() -> argparse.ArgumentParser:
                     "the gap course and the paper's evaluations, locally or on a Dask cluster, "
                     "and report the pass rate, the clearance distribution and the worst flights.",
         epilog=EPILOG)
-    p.add_argument("-n", "--flights", type=int, default=100, metavar="N",
+    p.add_argument("-n", "--flights", type=int_in(), default=100, metavar="N",
                    help="flights per course (default 100)")
     p.add_argument("--course", default="gap", metavar="NAME[,NAME]",
                    help=f"course(s): {', '.join(COURSES)}, evaluations or all (default gap)")
-    p.add_argument("--first-seed", type=int, default=0, metavar="S",
+    p.add_argument("--first-seed", type=int_in(0, MAX_SEED), default=0, metavar="S",
                    help="seeds S .. S+N-1 are flown (default 0)")
     p.add_argument("--config", metavar="FILE",
                    help=f"campaign file with the mismatch ranges (default config/{DEFAULT_CONFIG})")
@@ -535,7 +544,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "10 s warm-up); the drawn knobs override the lab's; default: ideal vehicle")
     p.add_argument("--world", metavar="FILE", help="fly the gap course through this world file instead")
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--workers", type=int, metavar="N",
+    g.add_argument("--workers", type=int_in(), metavar="N",
                    help=f"local worker processes (default all cores: {os.cpu_count()})")
     g.add_argument("--scheduler", metavar="ADDRESS",
                    help="run on a Dask distributed cluster, e.g. tcp://host:8786 (start one with "
@@ -544,10 +553,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="write results.jsonl, results.csv, summary.json and campaign.png into DIR")
     p.add_argument("--goal", type=float, default=0.99,
                    help="pass rate the campaign must reach for exit 0 (default 0.99)")
-    p.add_argument("--worst", type=int, default=5, metavar="K", help="worst flights listed (default 5)")
+    p.add_argument("--worst", type=int_in(0, 10_000), default=5, metavar="K", help="worst flights listed (default 5)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON instead of the table")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--reproduce", type=int, metavar="SEED",
+    p.add_argument("--reproduce", type=int_in(0, MAX_SEED), metavar="SEED",
                    help="fly this one seed of --course in this process and print its result")
     p.add_argument("--log", metavar="OUT.csv", help="with --reproduce: write the flight's time series")
     p.add_argument("--summarize", metavar="RESULTS.jsonl", action="append", default=[],
@@ -600,6 +609,17 @@ def main(argv: list[str] | None = None) -> int:
         return _fail(f"--duration must be in (0, 3600] s, got {args.duration}")
     if args.log and args.reproduce is None:
         return _fail("--log needs --reproduce SEED")
+    if args.first_seed + (args.flights if args.reproduce is None else 0) > MAX_SEED:
+        return _fail(f"seeds must be <= {MAX_SEED}")
+    from morpho_model.cli_args import check_output_dir, check_output_file
+
+    try:                                  # before any flight: a bad --out failed after the campaign
+        if args.out:
+            check_output_dir(args.out, "--out")
+        if args.log:
+            check_output_file(args.log, "--log")
+    except ConfigError as exc:
+        return _fail(str(exc))
     cfg_path = args.config if args.config is not None else config_path(DEFAULT_CONFIG)
     try:
         cfg = load_campaign_config(cfg_path)

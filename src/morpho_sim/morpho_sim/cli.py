@@ -12,6 +12,8 @@ import math
 import sys
 from pathlib import Path
 
+from morpho_model.cli_args import check_output_dir, check_output_file, int_in
+
 __all__ = ["main", "build_parser"]
 
 EPILOG = """scenarios (paper section IV):
@@ -37,6 +39,10 @@ examples:
 """
 
 
+#: Largest --seed: numpy seeds must be >= 0, and per-run seeds are derived by adding to it.
+MAX_SEED = 2**31 - 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     from morpho_control.attitude import CONTROLLERS
 
@@ -57,7 +63,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controller", choices=CONTROLLERS, default="adaptive",
                    help="attitude law: adaptive (the paper's eq. 25), fixed (no scaling) or "
                         "allocation (true inertia and B(alpha)); default adaptive")
-    p.add_argument("--seed", type=int, default=0, help="random seed (sensors, disturbances); default 0")
+    p.add_argument("--seed", type=int_in(0, MAX_SEED), default=0,
+                   help=f"random seed (sensors, disturbances), 0..{MAX_SEED}; default 0")
     p.add_argument("--duration", type=float, metavar="S",
                    help="simulated seconds (default: the mission's duration)")
     p.add_argument("--no-noise", action="store_true", help="ideal sensors (no noise, no dropouts)")
@@ -108,7 +115,7 @@ def _table(argv: list[str]) -> int:
         description="Fly every scenario at its default alphas (full length, adaptive law, noise on) "
                     "and print the Markdown table of docs/simulation.md: the worst alpha per column. "
                     "Progress goes to stderr. test_doc_figures.py checks the doc against it.")
-    p.add_argument("--seed", type=int, default=0, help="random seed; default 0 (the doc's)")
+    p.add_argument("--seed", type=int_in(0, MAX_SEED), default=0, help="random seed; default 0 (the doc's)")
     try:
         args = p.parse_args(argv)
     except SystemExit as exc:
@@ -149,6 +156,14 @@ def main(argv: list[str] | None = None) -> int:
     for name, f in (("--mission", args.mission), ("--world", args.world)):
         if f is not None and not Path(f).is_file():
             return _fail(f"{name} {f}: file does not exist")
+    # output paths before the flights: a --log that is a directory failed after minutes of work
+    try:
+        if args.log:
+            check_output_file(args.log, "--log")
+        if args.plots:
+            check_output_dir(args.plots, "--plots")
+    except ConfigError as exc:
+        return _fail(str(exc))
     from .faults import schedule_from_cli
 
     try:

@@ -191,10 +191,20 @@ def _make(kind_name: str, start, duration, raw_params: dict, source, field_of) -
     return Fault(kind_name, start, float(duration), tuple(sorted(params.items())))
 
 
+#: A number of a spec as a person types it: Python's float() also takes '1_0' (10) and
+#: full-width or other Unicode digits, which no user means and no other tool reads alike.
+_NUMBER_RE = re.compile(r"^[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$", re.ASCII)
+_INT_RE = re.compile(r"^[+-]?\d{1,18}$", re.ASCII)
+
+
 def _spec_number(text: str, source, field_name, spec_text, allow_inf=False) -> float:
     t = text.strip()
-    if allow_inf and t.lower() in ("inf", "+inf"):
+    if allow_inf and t.lower() in ("inf", "+inf"):   # explicit "to the end", as when left out
         return math.inf
+    if not _NUMBER_RE.match(t):
+        if t.lower().lstrip("+-") in ("inf", "infinity", "nan"):
+            raise ConfigError(source, field_name, spec_text, f"{t!r} must be finite")
+        raise ConfigError(source, field_name, spec_text, f"{t[:40]!r} is not a number")
     try:
         v = float(t)
     except ValueError:
@@ -236,10 +246,9 @@ def parse_fault_spec(text: str, source="<command line>", field_name: str = "--fa
         if ps.type == "number":
             raw[k] = _spec_number(v, source, field_name, spec_text)
         elif ps.type == "int":
-            try:
-                raw[k] = int(v)
-            except ValueError:
-                raise ConfigError(source, field_name, spec_text, f"{k}={v!r} is not an integer") from None
+            if not _INT_RE.match(v):
+                raise ConfigError(source, field_name, spec_text, f"{k}={v[:40]!r} is not an integer")
+            raw[k] = int(v)
         else:
             raw[k] = v
     try:

@@ -57,6 +57,18 @@ def _run(parser, argv, body) -> int:
         return 2
 
 
+def _check_outputs(files=(), dirs=()) -> None:
+    """Output paths checked before any work: (flag, path or None) pairs."""
+    from morpho_model.cli_args import check_output_dir, check_output_file
+
+    for flag, path in files:
+        if path is not None:
+            check_output_file(path, flag)
+    for flag, path in dirs:
+        if path is not None:
+            check_output_dir(path, flag)
+
+
 # ------------------------------------------------------------------------------ traj
 
 def _traj_parser() -> _Parser:
@@ -173,6 +185,13 @@ def traj_main(argv: list[str] | None = None) -> int:
             raise _UsageError(f"{parser.prog}: error: --sample DT and --csv OUT go together")
         if args.sample is not None and not (math.isfinite(args.sample) and args.sample > 0):
             raise _UsageError(f"{parser.prog}: error: --sample must be > 0 s, got {args.sample}")
+        _check_outputs(files=[("--csv", args.csv)], dirs=[("--plots", args.plots)])
+        if args.alpha is not None:          # the flag's fault, not the file's field 'alpha'
+            from morpho_model.config import check_number
+
+            from .mission import ALPHA_LIMIT_RAD
+
+            check_number(args.alpha, "<command line>", "--alpha", lo=0.0, hi=ALPHA_LIMIT_RAD)
         vehicle = load_vehicle(args.vehicle)
         mission = load_mission(args.mission)
         if args.alpha is not None:
@@ -221,7 +240,8 @@ def _plan_parser() -> _Parser:
     p.add_argument("world", help="world YAML file (start, goal, box obstacles in map_ned)")
     p.add_argument("-o", "--output", required=True, metavar="MISSION", help="mission YAML file to write")
     p.add_argument("--margin", type=float, default=None, metavar="M",
-                   help="clearance between the footprint and every obstacle [m] (default 0.03)")
+                   help="clearance between the footprint and every obstacle [m], in [0, 0.5] "
+                        "(default 0.06)")
     p.add_argument("--plots", metavar="DIR", help="write the configuration-space plot <world>_plan.png into DIR")
     p.add_argument("--vehicle", metavar="FILE", help="vehicle YAML file (default: the shipped MorphoCopter 4-2)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -234,12 +254,11 @@ def plan_main(argv: list[str] | None = None) -> int:
 
     def body(args) -> int:
         from .mission import save_mission
-        from .planner import DEFAULT_MARGIN_M, plan_with_details
+        from .planner import DEFAULT_MARGIN_M, check_margin, plan_with_details
         from .world import load_world
 
-        margin = DEFAULT_MARGIN_M if args.margin is None else args.margin
-        if not (math.isfinite(margin) and 0.0 <= margin <= 0.5):
-            raise _UsageError(f"{parser.prog}: error: --margin must be in [0, 0.5] m, got {margin}")
+        margin = check_margin(DEFAULT_MARGIN_M if args.margin is None else args.margin)
+        _check_outputs(files=[("-o/--output", args.output)], dirs=[("--plots", args.plots)])
         vehicle = load_vehicle(args.vehicle)
         world = load_world(args.world)
         result = plan_with_details(world, vehicle, margin)

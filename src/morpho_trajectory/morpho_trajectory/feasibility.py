@@ -40,18 +40,26 @@ class Violation:
     value: float
     limit: float
     unit: str
-    kind: str          # 'max' (value above limit) or 'min' (value below limit)
+    kind: str          # 'max' (value above limit), 'min' (below limit), 'finite' (NaN or inf)
 
     @property
     def excess(self) -> float:
+        if self.kind == "finite":
+            return float("inf")
         return self.value - self.limit if self.kind == "max" else self.limit - self.value
 
     @property
     def ratio(self) -> float:
         """Relative excess (0.1 = 10 % beyond the limit)."""
+        if self.kind == "finite":
+            return float("inf")
         return self.excess / abs(self.limit) if self.limit else float("inf")
 
     def message(self) -> str:
+        if self.kind == "finite":
+            return (f"segment {self.segment_index} (waypoints[{self.segment_index}] -> "
+                    f"waypoints[{self.segment_index + 1}]) at t = {self.time_s:.2f} s: {self.quantity} "
+                    f"is {self.value} (not a number: the trajectory is numerically broken)")
         word = "exceeds" if self.kind == "max" else "is below"
         return (f"segment {self.segment_index} (waypoints[{self.segment_index}] -> "
                 f"waypoints[{self.segment_index + 1}]) at t = {self.time_s:.2f} s: {self.quantity} "
@@ -139,6 +147,13 @@ def evaluate_feasibility(traj, vehicle: Vehicle, dt_s: float = DEFAULT_DT_S) -> 
     violations = []
     for name, (values, limit, unit, kind) in q.items():
         if name.startswith("_"):
+            continue
+        # NaN compares False with any limit: a NaN quantity is its own, worst violation
+        nonfinite = ~np.isfinite(values)
+        if np.any(nonfinite):
+            i = int(np.argmax(nonfinite))
+            violations.append(Violation(name, int(seg[i]), float(ts[i]), float(values[i]), float(limit), unit,
+                                        "finite"))
             continue
         bad = values > limit if kind == "max" else values < limit
         if np.any(bad):

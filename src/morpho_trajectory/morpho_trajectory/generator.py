@@ -23,6 +23,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from morpho_msgs_py.param_spec import ParameterError, ParamSpec
 
+from .safety import MARGIN_RANGE_M
 from .supervisor import SUPERVISOR_SPECS, Command, MissionSupervisor, supervisor_params
 from .table import SetpointTable
 from .takeoff import MissionClock, with_takeoff
@@ -35,7 +36,7 @@ TRAJECTORY_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("mission_file", "", "mission YAML to fly (or set world_file)"),
     ParamSpec("world_file", "", "world YAML: plan through it (without mission_file), and refuse any "
               "trajectory whose footprint comes closer than margin_m to its walls"),
-    ParamSpec("margin_m", 0.06, "planner safety margin around the real footprint [m]", 0.0, 1.0),
+    ParamSpec("margin_m", 0.06, "planner safety margin around the real footprint [m]", *MARGIN_RANGE_M),
     ParamSpec("alpha_rad", -1.0, "mission-level fold angle override (-1 = use the file's)", -1.0,
               math.pi / 2 + 1e-4),
     ParamSpec("rate_hz", 50.0, "setpoint rate [Hz] (the position loop holds each setpoint to second "

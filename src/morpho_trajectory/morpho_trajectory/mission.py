@@ -45,6 +45,11 @@ MAX_COORD_M = 1000.0
 ALPHA_TOLERANCE_RAD = 1e-4
 #: Largest fold angle a mission may request before the vehicle is known.
 ALPHA_LIMIT_RAD = math.pi / 2 + ALPHA_TOLERANCE_RAD
+#: Shortest time between two waypoints [s], per segment. 1 ms is one period of the fastest
+#: setpoint stream (trajectory_generator ``rate_hz`` <= 1000 Hz): a shorter segment is never
+#: commanded, and its T^-7 weight in the minimum-snap system swamps the other segments' in
+#: double precision (t = 1e-300 next to 10 s gave NaN polynomials called "feasible").
+MIN_STEP_S = 1e-3
 
 
 @dataclass(frozen=True)
@@ -127,6 +132,11 @@ def validate_mission(m: Mission) -> None:
             if last_t is not None and t <= last_t:
                 raise ConfigError(src, f"waypoints[{i}].t", w.t,
                                   f"times must increase: waypoints[{last_i}].t = {last_t}")
+            # waypoints without t in between share the span: each segment needs MIN_STEP_S
+            if last_t is not None and t - last_t < MIN_STEP_S * (i - last_i):
+                raise ConfigError(src, f"waypoints[{i}].t", w.t,
+                                  f"at least {MIN_STEP_S * 1000:g} ms per segment after "
+                                  f"waypoints[{last_i}].t = {last_t} (one period of the fastest setpoint rate)")
             last_t, last_i = t, i
         elif i == 0:
             last_t, last_i = 0.0, 0
@@ -280,4 +290,4 @@ def resolved_yaw_alpha(m: Mission, alpha_default: float) -> tuple[list, list]:
 
 
 __all__ = ["Mission", "Waypoint", "load_mission", "mission_from_dict", "mission_to_dict",
-           "save_mission", "validate_mission", "resolved_yaw_alpha", "ORDERS"]
+           "save_mission", "validate_mission", "resolved_yaw_alpha", "ORDERS", "MIN_STEP_S"]

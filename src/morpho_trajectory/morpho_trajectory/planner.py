@@ -55,6 +55,7 @@ from .clearance import clearance_many, obstacle_name, point_clearance_xy
 from .feasibility import check_feasibility
 from .fold import DEFAULT_RAMP_S, DEFAULT_RATE_FRACTION, transition_duration
 from .mission import Mission, Waypoint, mission_from_dict, mission_to_dict
+from .safety import MARGIN_RANGE_M, check_margin
 from .trajectory import Trajectory, solve_mission
 from .world import World
 
@@ -875,8 +876,7 @@ def plan_with_details(world: World, vehicle: Vehicle, margin_m: float = DEFAULT_
                       settings: PlannerSettings | None = None) -> PlanResult:
     """Plan and verify; return the mission together with the route, passages and clearance."""
     settings = settings or PlannerSettings()
-    if not (math.isfinite(margin_m) and 0.0 <= margin_m <= 0.5):
-        raise ValueError(f"margin must be in [0, 0.5] m, got {margin_m}")
+    margin_m = check_margin(margin_m, "<planner>", "margin_m")
     z = float(world.start_ned[2])
     if abs(world.goal_ned[2] - z) > 1e-6:
         raise ConfigError(world.source, "goal", list(world.goal_ned),
@@ -1005,5 +1005,5 @@ def plan(world: World, vehicle: Vehicle, margin_m: float = DEFAULT_MARGIN_M,
     return plan_with_details(world, vehicle, margin_m, settings).mission
 
 
-__all__ = ["DEFAULT_MARGIN_M", "NoPath", "Passage", "PlanResult", "PlannerSettings", "plan",
+__all__ = ["DEFAULT_MARGIN_M", "MARGIN_RANGE_M", "check_margin", "NoPath", "Passage", "PlanResult", "PlannerSettings", "plan",
            "plan_with_details"]

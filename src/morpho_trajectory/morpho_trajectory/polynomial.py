@@ -29,6 +29,7 @@ stores its coefficients on the unit interval tau = (t - t_i) / T_i in [0, 1].
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from functools import lru_cache
 from math import factorial
@@ -194,19 +195,31 @@ def solve_min_derivative(times, values, r: int, *, start_derivs=None, end_derivs
         korder = np.concatenate([kpow, kpow])
         loc = np.concatenate([kpow, r + kpow])
         power = 1 - 2 * r + korder[:, None] + korder[None, :]
-        vals = K[None, :, :] * Ts[:, None, None] ** power[None, :, :]
+        with np.errstate(all="ignore"):          # overflow: caught as non-finite below
+            vals = K[None, :, :] * Ts[:, None, None] ** power[None, :, :]
         base = (np.arange(m) * r)[:, None, None]
         rows = np.broadcast_to(base + loc[None, :, None], vals.shape)
         cols = np.broadcast_to(base + loc[None, None, :], vals.shape)
-        H = sp.csr_matrix((vals.ravel(), (rows.ravel(), cols.ravel())), shape=(n * r, n * r))
-        fixed_idx = np.flatnonzero(fixed.ravel())
-        H_free = H[free]
-        H_pp = H_free[:, free].tocsc()
-        rhs = -(H_free[:, fixed_idx] @ flat[fixed_idx])
-        sol = spsolve(H_pp, rhs)
-        flat[free] = np.asarray(sol).reshape(free.size, n_axes)
-    D /= (t_ref ** kpow)[None, :, None]
-    return from_knot_derivatives(times, D, r)
+    # Knot times far apart in scale (1e-300 s next to 10 s) overflow T^(1-2r) or make H
+    # singular: numpy and scipy then only warn and return inf/NaN. That is an error of the
+    # knot times, said once, never a NaN polynomial handed on as if it were a trajectory.
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        if free.size:
+            H = sp.csr_matrix((vals.ravel(), (rows.ravel(), cols.ravel())), shape=(n * r, n * r))
+            fixed_idx = np.flatnonzero(fixed.ravel())
+            H_free = H[free]
+            H_pp = H_free[:, free].tocsc()
+            rhs = -(H_free[:, fixed_idx] @ flat[fixed_idx])
+            sol = spsolve(H_pp, rhs)
+            flat[free] = np.asarray(sol).reshape(free.size, n_axes)
+        D /= (t_ref ** kpow)[None, :, None]
+        poly = from_knot_derivatives(times, D, r)
+        finite = bool(np.all(np.isfinite(poly.coeffs)))
+    if not finite:
+        raise ValueError(f"the knot times give no finite minimum-derivative solution (segment durations "
+                         f"{T.min():.3g} s to {T.max():.3g} s are too far apart in scale)")
+    return poly
 
 
 __all__ = ["DERIVATIVE_OF_ORDER", "PiecewisePolynomial", "from_knot_derivatives",

@@ -12,6 +12,22 @@ import numpy as np
 
 from .clearance import clearance_many, obstacle_name
 
+#: The one range of a planner / clearance margin [m], for `morpho plan`, `morpho run` and the
+#: trajectory_generator's ``margin_m``: 0.5 m on each side already closes every gap a fold
+#: is for (the vehicle is 0.447 m wide unfolded); beyond it no plan exists.
+MARGIN_RANGE_M = (0.0, 0.5)
+
+
+def check_margin(margin_m, source="<command line>", field: str = "--margin") -> float:
+    """``margin_m`` as a float within :data:`MARGIN_RANGE_M`, or ConfigError naming ``field``."""
+    from morpho_model.config import ConfigError, check_number
+
+    lo, hi = MARGIN_RANGE_M
+    value = check_number(margin_m, source, field)
+    if not lo <= value <= hi:
+        raise ConfigError(source, field, value, f"must be in [{lo:g}, {hi:g}] m")
+    return value
+
 
 @dataclass(frozen=True)
 class ClearanceCheck:

@@ -65,7 +65,7 @@ def test_traj_plots(tmp_path, capsys):
     ([str(MISSIONS / "figure8.yaml"), "--sample", "0.1"], "go together"),
     ([str(MISSIONS / "figure8.yaml"), "--sample", "-1", "--csv", "x.csv"], "--sample must be > 0"),
     ([str(MISSIONS / "fold_unfold.yaml"), "--alpha", "1.0"], "sets its own alpha"),
-    ([str(MISSIONS / "figure8.yaml"), "--alpha", "3.0"], "field 'alpha'"),
+    ([str(MISSIONS / "figure8.yaml"), "--alpha", "3.0"], "field '--alpha'"),
     ([str(MISSIONS / "figure8.yaml"), "--bogus"], "unrecognized arguments"),
     ([], "required"),
 ])
@@ -103,7 +103,7 @@ def test_plan_writes_a_verified_mission(tmp_path, capsys):
 
 @pytest.mark.parametrize("argv, message", [
     (["/nonexistent/w.yaml", "-o", "x.yaml"], "does not exist"),
-    ([str(config_path("worlds/gap_course.yaml")), "-o", "x.yaml", "--margin", "-0.1"], "--margin must be in"),
+    ([str(config_path("worlds/gap_course.yaml")), "-o", "x.yaml", "--margin", "-0.1"], "'--margin' = -0.1: must be in [0, 0.5] m"),
     ([str(config_path("worlds/gap_course.yaml"))], "-o"),
 ])
 def test_plan_bad_input_exits_2(argv, message, capsys):

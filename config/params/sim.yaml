@@ -6,6 +6,8 @@
     host: "127.0.0.1"
     listen_port: 14580                    # PX4 SITL listens here ...
     remote_port: 14540                    # ... and sends here (px4_bridge fcu_url udpin:127.0.0.1:14540)
+    link: "udp"                           # udp | serial:BAUD[:MAV_x_RATE]: a UART model on simulated time
+                                          # (docs/serial-link.md), e.g. serial:921600
     speed: 1.0                            # upper bound: simulated s per wall s (other nodes: use_sim_time true)
     lockstep: true                        # step only once the stack answered the previous sample
     lockstep_timeout_s: 1.0               # longest wall-clock wait for an answer (counted)

@@ -167,7 +167,7 @@ def build_specs(args, run_dir: Path, cfg: Path, mission_path: Path, ports: dict)
         specs.append(NodeSpec("sim", "morpho_sim.sim_node", p("sim"), dict(
             vehicle, listen_port=ports["px4"], remote_port=ports["onboard"], speed=args.speed,
             seed=args.seed, initial_pos_ned=list(args.start_ned), use_sim_time=False,
-            px4_version=args.px4_version, mocap_convention=args.mocap_convention,
+            px4_version=args.px4_version, mocap_convention=args.mocap_convention, link=args.link,
             stats_file=str((run_dir / "sim_stats.json").resolve())),
             ready_topic="/clock", watch_topic="/mocap/pose", sim_only=True, host="onboard"))
         if getattr(args, "faults_file", None):          # fault injection: <run>/faults.yaml
@@ -265,6 +265,11 @@ def build_parser() -> argparse.ArgumentParser:
                          "the PX4 does not have exits 2 naming the version and the modes that work")
     ap.add_argument("--px4-version", default="1.13", choices=("1.13", "1.14", "1.15", "1.16"),
                     help="the simulated PX4's version (simulation only; with --bench the real one answers)")
+    ap.add_argument("--link", default="udp", metavar="udp|serial:BAUD[:RATE]",
+                    help="the simulated PX4's MAVLink link (simulation only): udp (loopback, no link model) or "
+                         "serial:BAUD, a UART on simulated time with its byte budget, serialization latency, "
+                         "transmit-buffer drops and PX4's stream-rate scaling (RATE: PX4's MAV_x_RATE in B/s, "
+                         "default baud/20), e.g. serial:921600 (docs/serial-link.md)")
     ap.add_argument("--speed", type=float, default=1.0,
                     help="upper bound on simulated seconds per wall second (sim only); the simulator runs in "
                          "lockstep with the stack, so a machine that cannot keep up flies slower, never worse")
@@ -340,6 +345,14 @@ def _validate(args) -> tuple:
         raise ConfigError("<command line>", "--out", str(args.out), "exists and is not a directory")
     if not math.isfinite(args.max_error) or args.max_error <= 0.0:
         raise ConfigError("<command line>", "--max-error", args.max_error, "must be a positive number of metres")
+    from morpho_sim.uart_link import parse_link_spec
+    try:
+        args.link = parse_link_spec(args.link).text
+    except ValueError as exc:
+        raise ConfigError("<command line>", "--link", args.link, str(exc)) from None
+    if args.bench and args.link != "udp":
+        raise ConfigError("<command line>", "--link", args.link, "simulation only: on the bench the link is "
+                          "the real one (--fcu-url, e.g. serial:/dev/ttyAMA0:921600)")
     if args.onboard_netns is not None:
         args.split_peers = _split_peers(args)
     vehicle = load_vehicle(args.vehicle)
@@ -792,6 +805,7 @@ class Runner:
                 metrics["sim"] = json.loads(stats.read_text())
             except ValueError as exc:
                 metrics["sim"] = {"error": f"unreadable {stats}: {exc}"}
+        metrics["link"] = link_load(metrics.get("sim"), self.args.link) if not self.args.bench else None
         metrics["controller"] = self.args.controller
         metrics["setpoint_mode"] = self.state["px4"].get("flying_mode") or self.args.setpoint_mode
         metrics["failure"] = self.failure
@@ -809,6 +823,9 @@ class Runner:
         self._dropout_s = max([f.duration_s for f in schedule if f.kind == "mocap_dropout"] or [0.0]) \
             if schedule else 0.0
         self.log(f"run directory {self.run_dir} (ROS_DOMAIN_ID {env['ROS_DOMAIN_ID']})")
+        if not self.args.bench:
+            self.log(f"MAVLink link: {self.args.link}"
+                     + (" (UART model on simulated time, docs/serial-link.md)" if self.args.link != "udp" else ""))
         previous = signal.signal(signal.SIGINT, self._on_sigint)
         code = EXIT_OK
         try:
@@ -887,12 +904,40 @@ class Runner:
                              f"{lock['timeouts']} timeout(s) of {lock['timeout_s']:g} s")
             lines.append(f"real-time factor: {sim.get('rtf_since_arming', float('nan')):.2f} since arming, "
                          f"{sim['rtf']:.2f} overall (speed bound {sim.get('speed', '?')}); {lock_text}")
+        load = m.get("link")
+        if load and load.get("model") == "serial":
+            lines.append(link_load_text(load))
         lines.append("result: " + ("OK" if code == EXIT_OK else f"FAILED (exit {code})"
                                    + (f": {self.failure.splitlines()[0]}" if self.failure else "")))
         text = "\n".join(lines)
         (self.run_dir / "summary.txt").write_text(text + "\n")
         print(text, flush=True)
         return code
+
+
+def link_load(sim: dict | None, spec: str) -> dict:
+    """metrics.json ``link``: the link and, for a serial one, its load from the simulator's figures."""
+    link = (sim or {}).get("link")
+    if not isinstance(link, dict):
+        return {"spec": spec, "model": "udp" if spec == "udp" else "missing"}
+    ps = link["px4_streams"]
+    out = {"spec": spec, "model": "serial", "wire_bytes_per_s": link["wire_bytes_per_s"],
+           "px4_datarate_bytes_per_s": ps["px4_datarate_bytes_per_s"], "rate_mult": ps["rate_mult"],
+           "rate_mult_min": ps["rate_mult_min"], "scaled_streams": ps["scaled_streams"]}
+    for d in ("down", "up"):
+        x = link[d]
+        out[d] = {k: x[k] for k in ("bytes_per_s", "pct_of_wire", "dropped", "max_fill_bytes",
+                                    "latency_mean_s", "latency_max_s")}
+    return out
+
+
+def link_load_text(load: dict) -> str:
+    d, u = load["down"], load["up"]
+    scaled = ", ".join(load["scaled_streams"]) or "none"
+    return (f"link {load['spec']}: PX4 -> companion {d['bytes_per_s']:.0f} B/s ({d['pct_of_wire']:.1f} % of "
+            f"{load['wire_bytes_per_s']:.0f} B/s), {d['dropped']} dropped; companion -> PX4 "
+            f"{u['bytes_per_s']:.0f} B/s ({u['pct_of_wire']:.1f} %), {u['dropped']} dropped; PX4 rate_mult "
+            f"{load['rate_mult']:.2f} (lowest {load['rate_mult_min']:.2f}), scaled streams: {scaled}")
 
 
 def main(argv: list[str] | None = None) -> int:

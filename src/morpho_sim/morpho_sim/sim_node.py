@@ -6,6 +6,10 @@ Thin shell over :class:`morpho_sim.px4_sitl.Px4Sitl` (simulated PX4 flying the p
 * MAVLink 2 on UDP: listens on ``listen_port`` (14580), sends to ``remote_port`` (14540),
   like PX4 SITL's offboard link -- ``px4_bridge`` with ``fcu_url udpin:127.0.0.1:14540``
   talks to it unchanged;
+* ``link`` ``serial:BAUD`` (default ``udp``): the same UDP socket behind a UART model on
+  simulated time (:class:`morpho_sim.mavlink_link.SerialMavlinkLink`, docs/serial-link.md):
+  the wire's byte budget and serialization latency both ways, PX4's stream-rate scaling,
+  transmit-buffer drops; the link load is in the figures (``stats_file``, ``link``);
 * ``/mocap/pose`` (geometry_msgs/PoseStamped) at ``mocap_rate_hz`` with noise, latency and
   dropouts, in the convention a mocap driver would use (``mocap_convention``: ENU z-up by
   default, NED, Y-up); the rigid body is on the lower arm with the flight controller;
@@ -67,9 +71,10 @@ from morpho_msgs_py.status_pub import StatusPublisher
 
 from .faults import FaultInjector, FaultSchedule, load_fault_file, parse_fault_spec
 from .lockstep import Lockstep, Pace
-from .mavlink_link import UdpMavlinkLink, mavlink2
+from .mavlink_link import SerialMavlinkLink, UdpMavlinkLink, mavlink2
 from .px4_sitl import FAULT_CLOCKS, LOSS_ACTIONS, PX4_VERSIONS, Px4Sitl, SitlConfig
 from .sensors import Mocap
+from .uart_link import LINK_HELP, MAVLINK2_NON_PAYLOAD_BYTES, UartLink, parse_link_spec
 
 CLOCK_MODES = ("sim", "wall")
 
@@ -91,6 +96,11 @@ class SimNode(Node):
         remote_port = declare(self, "remote_port", 14540, "UDP port PX4 sends to (SITL: 14540)", lo=1, hi=65535)
         self.speed = declare(self, "speed", 1.0, "simulated seconds per wall-clock second", lo=0.05, hi=20.0)
         seed = declare(self, "seed", 0, "random seed of the sensors", lo=0, hi=2**31 - 1)
+        link_text = declare(self, "link", "udp", "the MAVLink link between PX4 and the companion: " + LINK_HELP)
+        try:
+            self.link_spec = parse_link_spec(link_text)
+        except ValueError as exc:
+            raise ParameterError(self.get_name(), "link", link_text, str(exc)) from None
         try:
             cfg = SitlConfig(
                 system_id=declare(self, "system_id", d.system_id, "PX4's MAVLink system id", lo=1, hi=255),
@@ -217,6 +227,11 @@ class SimNode(Node):
                                        impair=impair)
         except OSError as exc:
             raise ParameterError(self.get_name(), "listen_port", listen_port, f"cannot bind UDP: {exc}") from None
+        self.serial = None
+        if self.link_spec.kind == "serial":
+            sizes = {i: c.unpacker.size + MAVLINK2_NON_PAYLOAD_BYTES for i, c in mavlink2.mavlink_map.items()}
+            self.serial = SerialMavlinkLink(self.link, UartLink(self.link_spec, sizes,
+                                                                (mavlink2.MAVLINK_MSG_ID_HEARTBEAT,)))
         self.clock_pub = (publisher(self, Clock, "/clock")
                           if self.clock_mode == "sim" else None)
         self.pose_pub = self.create_publisher(PoseStamped, mocap_topic, qos_for("/mocap/pose"))
@@ -230,7 +245,8 @@ class SimNode(Node):
         self._n_events = 0
         self._crash: tuple[float, str] | None = None
         self._armed_at: tuple[float, float] | None = None      # (wall, sim) at the first arming
-        self.get_logger().info(f"simulated PX4 {cfg.px4_version}: UDP {host}:{listen_port} -> {remote_port}, "
+        link_text = "UDP" if self.serial is None else f"{self.link_spec.text} (UART model) over UDP"
+        self.get_logger().info(f"simulated PX4 {cfg.px4_version}: {link_text} {host}:{listen_port} -> {remote_port}, "
                                f"speed {self.speed} (upper bound), lockstep {'on' if use_lockstep else 'off'}, "
                                f"mocap {mocap_topic} ({self.convention}), clock {self.clock_mode}")
 
@@ -273,6 +289,9 @@ class SimNode(Node):
             self._step()
 
     def _receive(self) -> None:
+        if self.serial is not None:
+            self._receive_serial()
+            return
         sitl, lock = self.sitl, self.lockstep
         msgs = self.link.receive()
         if not msgs:
@@ -288,6 +307,37 @@ class SimNode(Node):
                 lock.answered("imu", msg.time_usec, wall)
             elif mtype == "SET_ATTITUDE_TARGET":
                 lock.answered("mocap", msg.time_boot_ms, wall)
+
+    def _receive_serial(self) -> None:
+        """``link`` serial: answers count for the lockstep when they arrive (the stack has
+        computed them), PX4 handles them once the UART has delivered them; its replies go
+        back through the UART at once."""
+        sitl, lock, link = self.sitl, self.lockstep, self.serial
+        msgs = link.receive(sitl.t)
+        if msgs:
+            wall = time.monotonic()
+            for msg in msgs:
+                mtype = msg.get_type()
+                if mtype == "SET_ACTUATOR_CONTROL_TARGET":
+                    lock.answered("imu", msg.time_usec, wall)
+                elif mtype == "SET_ATTITUDE_TARGET":
+                    lock.answered("mocap", msg.time_boot_ms, wall)
+        for msg in link.deliver(sitl.t):
+            sitl.handle(msg)
+        replies = sitl.drain()
+        if replies:
+            link.offer(sitl.t, replies, streams=False)
+        self._release_serial()
+
+    def _release_serial(self) -> None:
+        """Send what the UART delivers before the next step; the IMU samples among it are
+        the ones the lockstep now waits for."""
+        released = self.serial.release(self.sitl.t + self.sitl.dt)
+        if released:
+            wall = time.monotonic()
+            for msg, _ in released:
+                if msg.get_msgId() == mavlink2.MAVLINK_MSG_ID_HIGHRES_IMU:
+                    self.lockstep.sent("imu", msg.time_usec, wall)
 
     def _step(self) -> None:
         sitl, pl = self.sitl, self.sitl.plant
@@ -313,7 +363,11 @@ class SimNode(Node):
                     stamp, frames.position_from_ned(s.pos_ned, self.convention),
                     frames.quat_from_ned_frd(s.quat_xyzw, self.convention), self.mocap_frame))
         out = sitl.drain()
-        if out:
+        if self.serial is not None:
+            self.serial.configure_streams(sitl._intervals)   # PX4 rescales when the streams change
+            self.serial.offer(sitl.t, out, streams=True)
+            self._release_serial()
+        elif out:
             self.link.send_many(out)
             wall = time.monotonic()
             for msg in out:
@@ -377,7 +431,10 @@ class SimNode(Node):
                "rtf_since_arming": self.pace.rtf(wall, t, self._armed_at) if self._armed_at else math.nan,
                "armed_at_s": self._armed_at[1] if self._armed_at else None,
                "speed": self.speed, "lockstep": self.lockstep.summary() if self.lockstep_on else "off",
-               "crashed": self._crash is not None}
+               "crashed": self._crash is not None,
+               "link": (self.link_spec.text if self.serial is None else
+                        self.serial.uart.summary(lambda i: mavlink2.mavlink_map[i].msgname
+                                                 if i in mavlink2.mavlink_map else "BAD_DATA"))}
         if self._crash is not None:
             out["crash_t_s"], out["crash"] = self._crash
         return out

@@ -73,3 +73,65 @@ def test_sending_to_nobody_does_not_raise_and_a_taken_port_does():
             UdpMavlinkLink(("127.0.0.1", p), ("127.0.0.1", 9))
     finally:
         a.close()
+
+
+def _serial_pair(spec="serial:921600"):
+    from morpho_sim.mavlink_link import SerialMavlinkLink
+    from morpho_sim.uart_link import UartLink, parse_link_spec
+    p_px4, p_companion = free_udp_port(), free_udp_port()
+    udp = UdpMavlinkLink(("127.0.0.1", p_px4), ("127.0.0.1", p_companion), 1, 1)
+    sizes = {i: c.unpacker.size + 12 for i, c in mav.mavlink_map.items()}
+    px4 = SerialMavlinkLink(udp, UartLink(parse_link_spec(spec), sizes, (mav.MAVLINK_MSG_ID_HEARTBEAT,)))
+    companion = UdpMavlinkLink(("127.0.0.1", p_companion), ("127.0.0.1", p_px4), 1, 191)
+    return px4, companion
+
+
+def test_serial_link_holds_frames_until_the_wire_delivers_them_and_stamps_answers_at_the_sample():
+    px4, companion = _serial_pair()
+    try:
+        enc = px4.udp.mav
+        px4.configure_streams({mav.MAVLINK_MSG_ID_HIGHRES_IMU: 0.004})
+        imu = enc.highres_imu_encode(1_000_000, 0, 0, -9.8, 0, 0, 0, 0, 0, 0, 1013, 0, 0, 25, 0, 0)
+        px4.offer(1.0, [imu], streams=True)
+        frame = len(imu.get_msgbuf())
+        assert px4.release(1.0 + 0.5 * frame / 92160) == []          # not all its bytes are out
+        (msg, done), = px4.release(1.0 + 0.004)                     # delivered before the next step
+        assert done == pytest.approx(1.0 + frame / 92160)
+        got = wait_receive(companion, 1)
+        assert [m.get_type() for m in got] == ["HIGHRES_IMU"]
+        # the companion's answer carries the sample's time: queued when the sample arrived
+        companion.send(companion.mav.set_actuator_control_target_encode(1_000_000, 0, 1, 1, [0.0] * 8))
+        deadline = time.monotonic() + 2.0
+        msgs = []
+        while not msgs and time.monotonic() < deadline:
+            msgs = px4.receive(1.0)
+            time.sleep(0.002)
+        assert [m.get_type() for m in msgs] == ["SET_ACTUATOR_CONTROL_TARGET"]
+        up = len(msgs[0].get_msgbuf())
+        arrival = done + up / 92160
+        assert px4.deliver(arrival - 1e-6) == []                    # PX4 cannot have it yet
+        assert [m.get_type() for m in px4.deliver(arrival)] == ["SET_ACTUATOR_CONTROL_TARGET"]
+        s = px4.uart.summary()
+        assert (s["down"]["frames"], s["down"]["bytes"]) == (1, frame)
+        assert (s["up"]["frames"], s["up"]["bytes"]) == (1, up)
+    finally:
+        px4.close()
+        companion.close()
+
+
+def test_serial_link_replies_are_not_rate_scaled_but_streams_are():
+    px4, companion = _serial_pair("serial:9600")               # 480 B/s for PX4's streams
+    try:
+        enc = px4.udp.mav
+        imu_id = mav.MAVLINK_MSG_ID_HIGHRES_IMU
+        px4.configure_streams({imu_id: 0.004})
+        assert px4.uart.scheduler.rate_mult < 1.0
+        imus = [enc.highres_imu_encode(k, 0, 0, -9.8, 0, 0, 0, 0, 0, 0, 1013, 0, 0, 25, 0, 0) for k in range(2)]
+        px4.offer(0.0, imus[:1], streams=True)
+        px4.offer(0.004, imus[1:], streams=True)                # due again only after 4 ms / rate_mult
+        px4.offer(0.004, [enc.command_ack_encode(400, 0, 0, 0, 255, 0)], streams=False)
+        out = px4.release(10.0)
+        assert [m.get_type() for m, _ in out] == ["HIGHRES_IMU", "COMMAND_ACK"]
+    finally:
+        px4.close()
+        companion.close()

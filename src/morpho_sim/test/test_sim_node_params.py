@@ -44,7 +44,25 @@ def test_params_file_matches_the_node():
 def test_every_parameter_is_documented():
     doc = (REPO / "docs" / "px4_bridge.md").read_text()
     section = doc[doc.index("## `sim` parameters"):doc.index("## Bench setup")]
+    link_doc = (REPO / "docs" / "serial-link.md").read_text()      # the link model's own parameters
+    section += link_doc[link_doc.index("## `sim` parameters"):]
     names = yaml.safe_load((REPO / "config" / "params" / "sim.yaml").read_text())["/**"]["ros__parameters"]
     missing = [n for n in names if f"`{n}`" not in section
                and not (n.startswith("fold_") and "`fold_*`" in section)]
     assert missing == []
+
+
+def test_a_bad_link_spec_stops_the_node_naming_the_parameter():
+    out = subprocess.run([sys.executable, "-c", SCRIPT, "--ros-args", "-p", f"listen_port:={free_udp_port()}",
+                          "-p", "link:=serial:921601"], capture_output=True, text=True, timeout=60)
+    assert out.returncode != 0
+    assert "link" in out.stderr and "921601" in out.stderr and "not one PX4 opens" in out.stderr
+
+
+def test_the_serial_link_is_taken():
+    out = subprocess.run([sys.executable, "-c", SCRIPT, "--ros-args", "-p", f"listen_port:={free_udp_port()}",
+                          "-p", "link:=serial:921600"], capture_output=True, text=True, timeout=60)
+    line = [ln for ln in out.stdout.splitlines() if ln.startswith("PARAMS ")]
+    assert line, out.stdout + out.stderr
+    assert json.loads(line[0][len("PARAMS "):])["link"] == "serial:921600"
+    assert "serial:921600 (UART model)" in out.stderr

@@ -19,6 +19,7 @@ SUBCOMMANDS = {
     "run": ("morpho_bringup.runner", "main", "start the node graph (simulation or bench)"),
     "bag": ("morpho_bringup.bag_cli", "main", "inspect, measure and plot rosbags"),
     "netns": ("morpho_bringup.netns", "main", "network namespaces to rehearse the onboard/ground split (root)"),
+    "calibrate": ("morpho_bringup.calibrate", "main", "thrust calibration (rotors.thrust_scale, MPC_THR_HOVER) from a hover bag"),
     "px4-step": ("morpho_bringup.px4_step", "main",
                  "roll step at a fold through the simulated PX4 v1.15, PX4 gain/geometry scheduling on and off"),
 }

@@ -15,6 +15,13 @@ eq. (22); equation numbers count the ``equation`` environments of the paper's .t
     alpha with the effectiveness of eq. (6)-(7); the paper's eq. (25) gain scaling
     compensates exactly that, so the wrench on /morpho/wrench/setpoint goes through as is.
 
+Thrust calibration (``rotors.thrust_scale`` = k, measured by ``morpho calibrate thrust``)
+    PX4's output u gives the real rotor k (T_min + u (T_max - T_min)): thrust *and* torque
+    per unit control are k times the model's. So the wrench is divided by k before the
+    inverse mix; k = 1 (no calibration) skips the division and leaves every control as
+    before, bit for bit. The simulated PX4 and the plant never read k (it describes the
+    real motors, which the simulator models by its own ``thrust_scale`` mismatch).
+
 ``attitude`` and ``attitude_rates`` (SET_ATTITUDE_TARGET)
     PX4 runs its own attitude/rate loops on its IMU, i.e. in the FC frame, so the quaternion
     is R_des expressed for the FC (R_des Rz(alpha/2)) and body rates are rotated by
@@ -44,13 +51,25 @@ def quat_wxyz(R: np.ndarray) -> list[float]:
 
 
 class ActuatorScaling:
-    """Wrench <-> PX4 group-0 controls with the vehicle's thrust limits and alpha = 0 geometry."""
+    """Wrench <-> PX4 group-0 controls with the vehicle's thrust limits and alpha = 0 geometry,
+    corrected by the vehicle's thrust calibration ``rotors.thrust_scale`` (module docstring)."""
 
     def __init__(self, vehicle):
         self.vehicle = vehicle
         self.mixer = Px4Mixer(vehicle)
         self._B0 = effectiveness_matrix(0.0, vehicle)
         self._scale = np.array([vehicle.weight_n, 0.1, 0.1, 0.1])
+        self.thrust_scale = float(getattr(vehicle.rotors, "thrust_scale", 1.0))
+        if not (math.isfinite(self.thrust_scale) and self.thrust_scale > 0.0):
+            raise ValueError(f"rotors.thrust_scale must be a finite number > 0, got {self.thrust_scale!r}")
+
+    def _model_wrench(self, thrust_n: float, torque_frd) -> tuple[float, np.ndarray]:
+        """The wrench the *model* motors must make for the real ones to make (T, tau)."""
+        tq = np.asarray(torque_frd, dtype=float)
+        k = self.thrust_scale
+        if k == 1.0:                     # uncalibrated: untouched, bit-identical to before
+            return float(thrust_n), tq
+        return float(thrust_n) / k, tq / k
 
     def controls(self, thrust_n: float, torque_frd) -> tuple[np.ndarray, bool]:
         """([roll, pitch, yaw, throttle], saturated) for T (N, >= 0) and tau_frd (N m).
@@ -58,19 +77,25 @@ class ActuatorScaling:
         ``saturated`` is True when PX4 could not produce the wrench at alpha = 0 (a control
         was clipped or the mixer had to desaturate). ValueError on non-finite input.
         """
-        c = self.mixer.normalize(float(thrust_n), torque_frd)
-        want = np.array([float(thrust_n), *np.asarray(torque_frd, dtype=float)])
+        T_m, tau_m = self._model_wrench(thrust_n, torque_frd)
+        c = self.mixer.normalize(T_m, tau_m)
+        want = np.array([T_m, *tau_m.reshape(-1)])
         got = self._B0 @ self.mixer.mix(c)
         saturated = bool(np.any(np.abs(got - want) > 1e-6 * self._scale))
         return c, saturated
 
     def throttle(self, thrust_n: float) -> float:
         """Throttle in [0, 1] giving collective thrust T with zero torque (PX4's thrust channel)."""
-        return float(self.mixer.normalize(max(0.0, float(thrust_n)), np.zeros(3))[3])
+        T_m = self._model_wrench(max(0.0, float(thrust_n)), np.zeros(3))[0]
+        return float(self.mixer.normalize(T_m, np.zeros(3))[3])
 
     @property
     def hover_throttle(self) -> float:
-        return self.mixer.hover_throttle
+        """Throttle that holds the weight at alpha = 0: PX4's MPC_THR_HOVER for this vehicle
+        (the calibrated one when ``rotors.thrust_scale`` is set)."""
+        if self.thrust_scale == 1.0:
+            return self.mixer.hover_throttle
+        return self.throttle(self.vehicle.weight_n)
 
 
 def attitude_target(R_des_body: np.ndarray, f_des_over_m_ned, R_fc_now: np.ndarray,

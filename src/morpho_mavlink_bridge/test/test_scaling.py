@@ -160,3 +160,86 @@ def test_urt21_layout_and_unknown():
 def test_quat_wxyz_order():
     q = quat_wxyz(Rotation.from_euler("z", 0.7).as_matrix())
     assert q[0] == pytest.approx(math.cos(0.35)) and q[3] == pytest.approx(math.sin(0.35))
+
+
+# --- thrust calibration (rotors.thrust_scale) -----------------------------------------------
+
+def _calibrated(vehicle, k):
+    from dataclasses import replace
+
+    return replace(vehicle, rotors=replace(vehicle.rotors, thrust_scale=k))
+
+
+@pytest.mark.parametrize("k", [0.8, 0.93, 1.2])
+@pytest.mark.parametrize("torque", [[0.0, 0.0, 0.0], [0.2, -0.3, 0.05]])
+def test_calibrated_motors_produce_the_wrench(vehicle, k, torque):
+    """Motors that give k x the model's thrust for a command: PX4 mixing the calibrated
+    controls then makes exactly the wanted wrench (thrust and torque both scale with k)."""
+    s = ActuatorScaling(_calibrated(vehicle, k))
+    thrust = 0.95 * vehicle.weight_n
+    c, sat = s.controls(thrust, torque)
+    assert not sat
+    got = k * (effectiveness_matrix(0.0, vehicle) @ s.mixer.mix(c))
+    np.testing.assert_allclose(got, [thrust, *torque], atol=1e-9)
+    if not any(torque):          # the thrust channel alone: the same map
+        assert s.throttle(thrust) == pytest.approx(c[3], abs=1e-12)
+
+
+def test_calibrated_hover_throttle_is_the_closed_form(vehicle):
+    r = vehicle.rotors
+    for k in (0.85, 1.0, 1.15):
+        s = ActuatorScaling(_calibrated(vehicle, k))
+        per_rotor = vehicle.weight_n / (4.0 * math.cos(vehicle.geometry.motor_tilt_rad) * k)
+        want = (per_rotor - r.thrust_min_n) / (r.thrust_max_n - r.thrust_min_n)
+        assert s.hover_throttle == pytest.approx(want, abs=1e-12)
+        assert s.throttle(vehicle.weight_n) == pytest.approx(want, abs=1e-12)
+
+
+def test_thrust_scale_one_is_bit_identical_to_no_calibration(vehicle, scaling):
+    s1 = ActuatorScaling(_calibrated(vehicle, 1.0))
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        T = float(rng.uniform(0.0, 2.5 * vehicle.weight_n))
+        tau = rng.normal(0.0, 0.3, 3)
+        a, sa = scaling.controls(T, tau)
+        b, sb = s1.controls(T, tau)
+        assert a.tolist() == b.tolist() and sa == sb
+        assert scaling.throttle(T) == s1.throttle(T)
+    assert scaling.hover_throttle == s1.hover_throttle
+
+
+def test_a_weaker_calibrated_vehicle_saturates_earlier(vehicle, scaling):
+    # 0.8: full throttle gives only 80 % of the model's thrust, so 0.9 of the model's maximum
+    # collective thrust is beyond it
+    full = effectiveness_matrix(0.0, vehicle)[0].sum() * vehicle.rotors.thrust_max_n
+    _, sat_nominal = scaling.controls(0.9 * full, [0.0, 0.0, 0.0])
+    c, sat = ActuatorScaling(_calibrated(vehicle, 0.8)).controls(0.9 * full, [0.0, 0.0, 0.0])
+    assert not sat_nominal and sat and c[3] == 1.0
+
+
+def _vehicle_dict():
+    import yaml
+    from morpho_model.paths import default_vehicle_path
+
+    return yaml.safe_load(default_vehicle_path().read_text())
+
+
+def test_vehicle_file_thrust_scale_is_optional_and_validated():
+    from morpho_model.config import ConfigError
+    from morpho_model.vehicle import vehicle_from_dict
+
+    d = _vehicle_dict()
+    assert vehicle_from_dict(d, "v.yaml").rotors.thrust_scale == 1.0
+    d["rotors"]["thrust_scale"] = 0.87
+    assert vehicle_from_dict(d, "v.yaml").rotors.thrust_scale == 0.87
+    for bad in (0.3, 2.5, "x", float("nan"), None, [1.0]):
+        d["rotors"]["thrust_scale"] = bad
+        with pytest.raises(ConfigError, match=r"v\.yaml.*rotors\.thrust_scale"):
+            vehicle_from_dict(d, "v.yaml")
+    # motors that, calibrated, cannot hold the weight: 4.87 N per rotor needed, 6 x 0.7 = 4.2 N there
+    d["rotors"]["thrust_max_n"] = 6.0
+    d["rotors"]["thrust_scale"] = 0.7
+    with pytest.raises(ConfigError, match="cannot hover.*calibrated maximum"):
+        vehicle_from_dict(d, "v.yaml")
+    d["rotors"]["thrust_scale"] = 1.0
+    assert vehicle_from_dict(d, "v.yaml").rotors.thrust_max_n == 6.0

@@ -41,6 +41,10 @@ class Rotors:
     thrust_min_n: float
     time_constant_s: float
     spin: tuple[int, int, int, int]
+    #: measured thrust / modelled thrust for the same command (``morpho calibrate thrust``):
+    #: the real rotor gives thrust_scale (T_min + u (T_max - T_min)) for a PX4 output u.
+    #: Only the bridge's thrust -> PX4 control map divides by it; 1 = uncalibrated.
+    thrust_scale: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -212,7 +216,10 @@ def vehicle_from_dict(data: dict, file: str | Path | None = None) -> Vehicle:
         raise ConfigError(file, "rotors.spin", spin_raw,
                           "the two rotors of an arm must spin alike and the arms oppositely "
                           "(PX4 quad X order: 1 FR, 2 RL upper arm; 3 FL, 4 RR lower arm)")
-    rotors = Rotors(km, tmax, tmin, tau, tuple(int(s) for s in spin_raw))
+    # optional (default 1): a vehicle file without a calibration flies the model as written;
+    # beyond 0.5-2 the thrust limits themselves are wrong, not their calibration
+    thrust_scale = rf.number("thrust_scale", 1.0, lo=0.5, hi=2.0)
+    rotors = Rotors(km, tmax, tmin, tau, tuple(int(s) for s in spin_raw), thrust_scale)
     rf.finish()
 
     ff = f.sub("fold")
@@ -264,10 +271,14 @@ def vehicle_from_dict(data: dict, file: str | Path | None = None) -> Vehicle:
     f.finish()
 
     hover_per_rotor = mass * g / (4.0 * math.cos(geometry.motor_tilt_rad))
-    if hover_per_rotor >= tmax:
+    if hover_per_rotor >= tmax * thrust_scale:
+        # the motors really give thrust_scale x the modelled maximum
         raise ConfigError(file, "rotors.thrust_max_n", tmax,
                           f"cannot hover: each rotor needs {hover_per_rotor:.2f} N "
-                          f"(m g / (4 cos delta))")
+                          f"(m g / (4 cos delta))"
+                          + ("" if thrust_scale == 1.0 else
+                             f", the calibrated maximum is {tmax * thrust_scale:.2f} N "
+                             f"(rotors.thrust_scale {thrust_scale:g})"))
     return Vehicle(name, mass, g, geometry, inertia, rotors, fold, linkage, limits, gains,
                    paper_gains, str(file) if file is not None else "<memory>")
 

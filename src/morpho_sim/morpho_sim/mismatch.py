@@ -12,7 +12,15 @@ motor constant             nominal x [0.9, 1.1]                        motor
 motor time constant        [20, 60] ms                                 motor
 gusts                      peak wind up to 3 m/s, any heading          flight
 mocap latency              [5, 30] ms                                  flight
+thrust map                 all rotors x [1 - f, 1 + f], f = 0 (off)    flight
 =========================  ==========================================  =====================
+
+The thrust map (``thrust_scale_frac``, issue 25 item 3) is the stack's thrust-per-command
+model being wrong for the whole vehicle (a wrong ``rotors.thrust_max_n``, other propellers,
+a different battery): every rotor's thrust for a given command times one factor. It is off
+by default, so the campaign's figures stand; a campaign file's ``ranges`` turn it on (e.g.
+``thrust_scale_frac: 0.2`` for the 0.8-1.2 a vehicle without ``morpho calibrate thrust``
+can be off by).
 
 All draws are uniform. A flight is a pure function of its seed: :func:`draw` uses its own
 random stream (``default_rng([seed, STREAM_TAG])``), independent of the simulator's sensor
@@ -49,9 +57,10 @@ class Ranges:
     motor_time_constant_s: tuple = (0.020, 0.060)  # each motor's lag, [lo, hi] s
     gust_mps: float = 3.0                        # wind speed in [0, g], heading uniform
     mocap_latency_s: tuple = (0.005, 0.030)      # [lo, hi] s
+    thrust_scale_frac: float = 0.0               # every rotor's thrust x [1 - f, 1 + f] (off)
 
     def __post_init__(self):
-        for name in ("mass_frac", "inertia_frac", "motor_constant_frac"):
+        for name in ("mass_frac", "inertia_frac", "motor_constant_frac", "thrust_scale_frac"):
             v = getattr(self, name)
             if not (math.isfinite(v) and 0.0 <= v < 1.0):
                 raise ValueError(f"Ranges.{name} must be in [0, 1), got {v!r}")
@@ -83,6 +92,8 @@ _FILE_KEYS = {
     "motor_time_constant_s": ("interval", 0.001, 0.5),
     "gust_mps": ("number", 0.0, 20.0),
     "mocap_latency_s": ("interval", 0.0, 0.5),
+    # a thrust map off by more than half is not a calibration error but another propulsion
+    "thrust_scale_frac": ("number", 0.0, 0.5),
 }
 
 
@@ -129,6 +140,7 @@ class Mismatch:
     motor_time_constants_s: tuple      # 4 lags, s
     wind_ned: tuple                    # horizontal wind (m/s, NED)
     mocap_latency_s: float
+    thrust_scale: float = 1.0          # every rotor's thrust per command (1: the model is right)
 
     @property
     def gust_mps(self) -> float:
@@ -140,8 +152,9 @@ class Mismatch:
 
     @classmethod
     def from_dict(cls, d: dict) -> "Mismatch":
+        # results written before a knob existed lack its key: that flight had the default
         return cls(**{f.name: (tuple(d[f.name]) if isinstance(d[f.name], list) else d[f.name])
-                      for f in fields(cls)})
+                      for f in fields(cls) if f.name in d})
 
     def factors(self, ranges: Ranges) -> dict:
         """Each knob's size as a fraction of its range (0 = nominal / range bottom, 1 = the
@@ -161,6 +174,7 @@ class Mismatch:
                                     if hi > lo else 0.0),
             "gust": frac(self.gust_mps, ranges.gust_mps),
             "mocap_latency": (float((self.mocap_latency_s - llo) / (lhi - llo)) if lhi > llo else 0.0),
+            "thrust_scale": frac(self.thrust_scale - 1.0, ranges.thrust_scale_frac),
         }
 
     def to_kwargs(self) -> dict:
@@ -169,8 +183,8 @@ class Mismatch:
         :func:`morpho_sim.closed_loop.run_closed_loop`.
 
         Plant: ``mass_scale``, ``inertia_scale``, ``arm_com_offsets_m``,
-        ``motor_constant_scale``, ``motor_time_constants_s`` (the controllers keep the
-        vehicle file's numbers). Mocap: ``latency_s``. Wind: a
+        ``motor_constant_scale``, ``motor_time_constants_s``, and ``thrust_scale`` when it
+        is not 1 (the controllers keep the vehicle file's numbers). Mocap: ``latency_s``. Wind: a
         :class:`~morpho_sim.disturbances.DrydenGust` whose mean is half the drawn wind and
         whose turbulence sigma is a sixth of it, so mean + 3 sigma -- the gust peak -- is the
         drawn speed ("gusts up to 3 m/s"); its seed is drawn from the flight seed on the
@@ -189,6 +203,8 @@ class Mismatch:
                  "arm_com_offsets_m": tuple(self.arm_com_offsets_m),
                  "motor_constant_scale": tuple(self.motor_constant_scale),
                  "motor_time_constants_s": tuple(self.motor_time_constants_s)}
+        if self.thrust_scale != 1.0:     # absent when off: the plant's kwargs stay as before
+            plant["thrust_scale"] = float(self.thrust_scale)
         return {"plant_kwargs": plant, "mocap_kwargs": {"latency_s": float(self.mocap_latency_s)},
                 "disturbances": [gust]}
 
@@ -211,13 +227,15 @@ def draw(seed: int, ranges: Ranges = Ranges()) -> Mismatch:
     speed = rng.uniform(0.0, r.gust_mps)
     heading = rng.uniform(0.0, 2.0 * math.pi)
     latency = rng.uniform(r.mocap_latency_s[0], r.mocap_latency_s[1])
+    # appended last (see above): the older knobs' draws of every seed stay what they were
+    thrust = 1.0 + rng.uniform(-r.thrust_scale_frac, r.thrust_scale_frac)
     return Mismatch(
         seed=int(seed), mass_scale=float(mass), inertia_scale=float(inertia),
         arm_com_offsets_m=tuple(float(x) for x in com),
         motor_constant_scale=tuple(float(x) for x in kf),
         motor_time_constants_s=tuple(float(x) for x in tau),
         wind_ned=(float(speed * math.cos(heading)), float(speed * math.sin(heading)), 0.0),
-        mocap_latency_s=float(latency))
+        mocap_latency_s=float(latency), thrust_scale=float(thrust))
 
 
 FACTORS = ("mass", "inertia", "com_offset", "motor_constant", "motor_time_constant", "gust",

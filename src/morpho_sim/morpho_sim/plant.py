@@ -99,7 +99,9 @@ class Plant:
     ``motor_time_constant_s`` (override), ``ground`` (bool), ``crash_speed_mps``,
     ``crash_tilt_rad``, ``faults`` (FaultInjector or None), and the true vehicle's
     differences from the controllers' model: ``mass_scale``, ``inertia_scale``,
-    ``motor_constant_scale`` (4 factors on the thrust per command), ``motor_time_constants_s``
+    ``motor_constant_scale`` (4 factors on the thrust per command), ``thrust_scale`` (one
+    factor on every rotor's thrust per command: a thrust map the stack has wrong, what
+    ``morpho calibrate thrust`` measures), ``motor_time_constants_s``
     (None: the vehicle's, or ``motor_time_constant_s``, for all four; else 4 values),
     ``battery`` (None = ideal, or a :class:`morpho_sim.battery.Battery`, copied),
     ``rotor_gyro`` with ``rotor_inertia_kgm2`` and ``rotor_speed_max_rad_s``.
@@ -113,7 +115,7 @@ class Plant:
                  crash_speed_mps: float = 1.0, crash_tilt_rad: float = math.radians(45.0),
                  faults=None, mass_scale: float = 1.0, inertia_scale: float = 1.0,
                  motor_constant_scale=(1.0, 1.0, 1.0, 1.0), motor_time_constants_s=None,
-                 battery=None, rotor_gyro: bool = False,
+                 thrust_scale: float = 1.0, battery=None, rotor_gyro: bool = False,
                  rotor_inertia_kgm2: float = ROTOR_INERTIA_KGM2,
                  rotor_speed_max_rad_s: float = ROTOR_SPEED_MAX_RAD_S,
                  wake_thrust_rms: float = 0.0, wake_correlation_s: float = 0.1):
@@ -151,6 +153,11 @@ class Plant:
             raise ValueError(f"Plant: motor_constant_scale must be 4 finite numbers > 0, "
                              f"got {motor_constant_scale!r}")
         self.motor_constant_scale = k
+        ts = thrust_scale
+        if isinstance(ts, bool) or not (isinstance(ts, (int, float, np.floating)) and math.isfinite(ts)
+                                        and 0.0 < ts <= 3.0):
+            raise ValueError(f"Plant: thrust_scale must be a finite number in (0, 3], got {thrust_scale!r}")
+        self.thrust_scale = float(ts)
         self.tau_m = float(motor_time_constant_s if motor_time_constant_s is not None
                            else r.time_constant_s)
         if not (math.isfinite(self.tau_m) and self.tau_m > 0):
@@ -220,9 +227,10 @@ class Plant:
         self.reset()
 
     def _update_gain(self) -> None:
-        """Thrust per command of each rotor: fault health x motor constant x battery sag
-        (x the lower rotors' wake fluctuation)."""
-        self._gain = self.motor_health * self.motor_constant_scale * self._batt_factor
+        """Thrust per command of each rotor: fault health x motor constant x thrust scale x
+        battery sag (x the lower rotors' wake fluctuation)."""
+        # x 1.0 is exact in IEEE arithmetic: the default thrust_scale leaves the plant bit-identical
+        self._gain = self.motor_health * self.motor_constant_scale * self.thrust_scale * self._batt_factor
         if self._wake is not None:
             self._gain = self._gain * self._wake_factor
 

@@ -12,7 +12,7 @@
     imu_stamp: "auto"                     # fcu: FCU clock is the ROS clock (simulation) | arrival (real PX4) | auto: fcu with use_sim_time
     vehicle_file: ""                      # '' = config/vehicles/morphocopter_4_2.yaml
     # setpoints and the offboard sequence
-    setpoint_mode: "actuator_control"     # actuator_control (PX4 <= 1.13) | attitude_rates | attitude | rates_scheduled (1.14+) | auto (from AUTOPILOT_VERSION)
+    setpoint_mode: "auto"                 # auto (from AUTOPILOT_VERSION: actuator_control up to 1.13, rates_scheduled from 1.14) | actuator_control | attitude_rates | attitude | rates_scheduled
     watchdog_rate_hz: 50.0                # offboard sequence / setpoint-loss checks; setpoints go out on arrival
     setpoint_max_age_s: 0.1               # older setpoints are never forwarded
     setpoint_timeout_s: 0.5               # in OFFBOARD without setpoints this long -> NAV_LAND (< COM_OF_LOSS_T)
@@ -34,6 +34,12 @@
     param_timeout_s: 0.3                  # resend PARAM_SET / PARAM_REQUEST_READ without PARAM_VALUE
     param_retries: 5
     param_backup_file: ""                 # '' = $ROS_HOME/morpho/px4_params_sys<target_system>.yaml
+    # the bridge's pre-arm checks (docs/px4_bridge.md "First flight"); an arm request fails with the reason
+    prearm_checks: "auto"                 # auto: require unless fcu_url is loopback (simulator: available) | require | available | off
+    prearm_pos_tolerance_m: 0.05          # PX4's LOCAL_POSITION_NED vs the mocap sent to EKF2
+    prearm_yaw_tolerance_deg: 5.0         # PX4's yaw (FC frame, body yawed alpha/2) vs the mocap's
+    prearm_max_age_s: 1.0                 # telemetry / mocap older than this does not count
+    prearm_telemetry_rate_hz: 5.0         # ESTIMATOR_STATUS, LOCAL_POSITION_NED requested for the checks
     # telemetry requested from PX4 (MAV_CMD_SET_MESSAGE_INTERVAL)
     attitude_rate_hz: 250.0               # ATTITUDE_QUATERNION
     imu_rate_hz: 250.0                    # HIGHRES_IMU

@@ -51,7 +51,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from morpho_model.fold_servo import FoldServo, FoldWiringConfig, ServoCalibration
-from morpho_model.frames import R_to_quat_xyzw, quat_xyzw_to_R
+from morpho_model.frames import R_imu_from_body, R_to_quat_xyzw, quat_xyzw_to_R, yaw_of_R
 
 from . import protocol as P
 from .fold_schedule import FoldSchedule, ScheduleConfig
@@ -67,6 +67,16 @@ FOLD_OUTPUTS = ("actuator_set", "servo_pwm")
 FOLD_SOURCE_PX4 = "px4_output"
 FOLD_SOURCE_MODEL = "command_model"
 ODOMETRY_FRAMES = {"local_ned": mavlink2.MAV_FRAME_LOCAL_NED, "local_frd": mavlink2.MAV_FRAME_LOCAL_FRD}
+#: the bridge's own pre-arm checks (docs/px4_bridge.md "First flight"): require = every check,
+#: missing telemetry is a failure; available = each check once its telemetry has come since
+#: link-up (today's simulator sends no EKF2 state); off = none
+PREARM_CHECKS = ("require", "available", "off")
+#: EKF2's solution_status_flags a vision-only estimate must have before arming: attitude and a
+#: relative horizontal position (PX4 sends estimator_status.solution_status_flags as
+#: ESTIMATOR_STATUS.flags, streams/ESTIMATOR_STATUS.hpp)
+EKF_FLAGS_FOR_ARMING = {mavlink2.ESTIMATOR_ATTITUDE: "attitude", mavlink2.ESTIMATOR_POS_HORIZ_REL: "horizontal position"}
+#: COM_PREARM_MODE (Commander::getPrearmState): 0 disabled, 1 with the safety button off, 2 always
+COM_PREARM_ALWAYS = 2
 
 #: SET_ATTITUDE_TARGET type_mask: quaternion + thrust (the rates ignored), body rates + thrust
 #: (the attitude ignored); DESIGN.md section 5
@@ -78,7 +88,7 @@ TYPE_MASK_RATES = mavlink2.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
 
 @dataclass
 class BridgeConfig(FoldWiringConfig):   # + the fold servo's wiring (fold_*)
-    setpoint_mode: str = "actuator_control"
+    setpoint_mode: str = "auto"               # by AUTOPILOT_VERSION: works against any PX4 (v1.15: rates_scheduled)
     system_id: int = 1
     component_id: int = P.MAV_COMP_ID_ONBOARD_COMPUTER
     target_system: int = 1
@@ -121,6 +131,12 @@ class BridgeConfig(FoldWiringConfig):   # + the fold servo's wiring (fold_*)
     k_factor_max: float = 4.0
     param_timeout_s: float = 0.3
     param_retries: int = 5
+    # pre-arm checks in the bridge (the node's 'auto' is require unless fcu_url is loopback)
+    prearm_checks: str = "available"
+    prearm_pos_tolerance_m: float = 0.05       # PX4's LOCAL_POSITION_NED vs the mocap sent
+    prearm_yaw_tolerance_deg: float = 5.0      # PX4's yaw (FC frame) vs the mocap's
+    prearm_max_age_s: float = 1.0              # telemetry older than this does not count
+    prearm_telemetry_rate_hz: float = 5.0      # ESTIMATOR_STATUS, LOCAL_POSITION_NED requested
 
     def __post_init__(self):
         if self.setpoint_mode not in MODE_CHOICES:
@@ -142,6 +158,10 @@ class BridgeConfig(FoldWiringConfig):   # + the fold servo's wiring (fold_*)
                              f"reports at fold_output_rate_hz ({self.fold_output_rate_hz})")
         if not (self.fold_output_mismatch_rad > 0 and self.fold_output_mismatch_s > 0):
             raise ValueError("fold_output_mismatch_rad and fold_output_mismatch_s must be positive")
+        if self.prearm_checks not in PREARM_CHECKS:
+            raise ValueError(f"prearm_checks must be one of {PREARM_CHECKS}")
+        if not (self.prearm_pos_tolerance_m > 0 and self.prearm_yaw_tolerance_deg > 0 and self.prearm_max_age_s > 0):
+            raise ValueError("prearm tolerances and prearm_max_age_s must be positive")
 
 
     def schedule_config(self) -> ScheduleConfig:
@@ -205,6 +225,24 @@ class BridgeCore:
                            fold_commands=0, fold_output_reports=0, fold_output_unusable=0)
         self.last_controls: list[float] | None = None
         self.log: list[str] = []
+        # PX4's STATUSTEXT: reassembled, relayed (px4_log, drained by the node), kept for the
+        # reason of a refusal (texts) and counted by severity
+        self.statustext = P.StatusTextAssembler()
+        self.px4_log: list[P.StatusText] = []
+        self.px4_texts: deque = deque(maxlen=32)
+        self.statustext_counts: dict[str, int] = {}
+        self.offboard.reason_for = self._refusal_reason
+        # telemetry for the pre-arm checks: (rx t, values)
+        self.est_status: tuple[float, int] | None = None          # ESTIMATOR_STATUS flags
+        self.local_pos: tuple[float, np.ndarray] | None = None    # LOCAL_POSITION_NED x, y, z
+        self.att_yaw: tuple[float, float] | None = None           # ATTITUDE yaw (FC frame)
+        self.landed_state: int | None = None                      # EXTENDED_SYS_STATE
+        self.prearm_failures: list[str] = []
+        # PX4 drives outputs disarmed only when prearmed (COM_PREARM_MODE): None = not known
+        self.prearm_mode: int | None = None
+        self._prearm_param = ParamSync(["COM_PREARM_MODE"], SyncConfig(cfg.param_timeout_s, cfg.param_retries))
+        self.fold_hold: str | None = None                         # why a fold command is held
+        self._prearm_unknown_logged = False
         # the autopilot: mode resolved from AUTOPILOT_VERSION ('auto' waits for it)
         self.px4: AutopilotInfo | None = None
         self.version_state = "unknown"           # unknown | requested | known | unanswered
@@ -291,10 +329,33 @@ class BridgeCore:
             req = P.OperatorRequest(kind, float(t), on_done)
             req.finish(False, f"not {'arming' if kind == 'arm' else 'entering OFFBOARD'}: {self.fatal}")
             return req
-        return self.offboard.request(kind, t, on_done)
+        req = self.offboard.request(kind, t, on_done)
+        if kind == "kill":
+            self.offboard.killed = True            # no setpoint leaves from now on, not from the next tick
+            self.offboard.streaming = False
+        return req
 
-    def arm_blocker(self) -> str | None:
-        """Why arming must wait (None: it need not): the mode, PX4's parameters."""
+    # --- STATUSTEXT ------------------------------------------------------------------------------
+    def _on_statustext(self, texts: list) -> None:
+        for st in texts:
+            name = P.severity_name(st.severity)
+            self.statustext_counts[name] = self.statustext_counts.get(name, 0) + 1
+            self.px4_texts.append(st)
+            self.px4_log.append(st)
+
+    def _refusal_reason(self, cmd: P.CommandRequest) -> str | None:
+        """What PX4 said (STATUSTEXT, WARNING or worse) between sending ``cmd`` and its ACK:
+        Commander reports a refused arm as "Preflight Fail: ..." just before the ACK."""
+        t0 = cmd.first_sent_t if cmd.first_sent_t is not None else cmd.submitted_t
+        t1 = cmd.acked_t if cmd.acked_t is not None else math.inf
+        seen: list[str] = []
+        for st in self.px4_texts:
+            if t0 - 1e-9 <= st.t <= t1 + 1e-9 and st.severity <= P.MAV_SEVERITY_WARNING and st.text not in seen:
+                seen.append(st.text)
+        return "; ".join(seen) or None
+
+    def arm_blocker(self, t: float | None = None) -> str | None:
+        """Why arming must wait (None: it need not): the mode, PX4's parameters, the pre-arm checks."""
         if self.fatal:
             return self.fatal
         if self.link.vehicle.armed:
@@ -311,7 +372,107 @@ class BridgeCore:
             if not self.sync.in_sync():
                 return ("PX4's parameters are not yet matched to the fold: "
                         + "; ".join(self.sync.out_of_sync()[:3]))
+        if t is not None:
+            self.prearm_failures = self.prearm_check(t)
+            if self.prearm_failures:
+                return "pre-arm check failed: " + "; ".join(self.prearm_failures)
         return None
+
+    # --- pre-arm checks ------------------------------------------------------------------------
+    def _fresh(self, item, t: float) -> bool:
+        return item is not None and t - item[0] <= self.cfg.prearm_max_age_s
+
+    def prearm_check(self, t: float) -> list[str]:
+        """The bridge's own checks before it asks PX4 to arm: [] = pass, else one reason each.
+
+        EKF2 fuses the vision data (ESTIMATOR_STATUS flags), PX4's local position and yaw
+        agree with the mocap the bridge sends, and the fold output is as commanded. Under
+        ``available`` a check counts once its telemetry came; under ``require`` missing
+        telemetry fails. Position, yaw and EKF2 need the mocap forwarded (odometry_rate_hz > 0).
+        """
+        cfg = self.cfg
+        if cfg.prearm_checks == "off":
+            return []
+        need = cfg.prearm_checks == "require"
+        out: list[str] = []
+        mocap = cfg.odometry_rate_hz > 0.0
+        odom_fresh = self.odom is not None and self.odom.age(t) <= cfg.prearm_max_age_s
+        if need and not mocap:
+            out.append("odometry_rate_hz is 0: no mocap goes to EKF2 (prearm_checks require needs it)")
+        if mocap:
+            # EKF2 fusing the vision estimate
+            if self._fresh(self.est_status, t):
+                missing = [name for bit, name in EKF_FLAGS_FOR_ARMING.items() if not self.est_status[1] & bit]
+                if missing:
+                    out.append(f"EKF2 has no {' or '.join(missing)} solution (ESTIMATOR_STATUS flags "
+                               f"0x{self.est_status[1]:x}): vision not fused?")
+            elif need or self.est_status is not None:
+                out.append(self._no_telemetry("ESTIMATOR_STATUS", self.est_status, t))
+            if not odom_fresh and (need or self.odom is not None):
+                out.append("no fresh /morpho/odometry (mocap) to compare PX4's estimate with")
+        if mocap and odom_fresh:
+            pos_ned, q_body = self.odom.value[0], self.odom.value[1]
+            if cfg.odometry_frame == "local_ned":       # local_frd: EKF2 turns the frame; not comparable
+                if self._fresh(self.local_pos, t):
+                    err = float(np.linalg.norm(self.local_pos[1] - pos_ned))
+                    if err > cfg.prearm_pos_tolerance_m:
+                        out.append(f"PX4's local position is {err * 100:.1f} cm from the mocap "
+                                   f"(> {cfg.prearm_pos_tolerance_m * 100:.1f} cm)")
+                elif need or self.local_pos is not None:
+                    out.append(self._no_telemetry("LOCAL_POSITION_NED", self.local_pos, t))
+            yaw_px4 = self._px4_yaw(t)
+            if yaw_px4 is not None:
+                # PX4 estimates its own IMU's frame: the body yawed by alpha/2 (as the ODOMETRY sent)
+                yaw_mocap = yaw_of_R(R_imu_from_body(quat_xyzw_to_R(q_body), self.alpha_est))
+                err = math.degrees(abs(math.remainder(yaw_px4 - yaw_mocap, 2.0 * math.pi)))
+                if err > cfg.prearm_yaw_tolerance_deg:
+                    out.append(f"PX4's yaw is {err:.1f} deg from the mocap's (> {cfg.prearm_yaw_tolerance_deg:.1f} deg)")
+            elif need or self.att_fc is not None or self.att_yaw is not None:
+                out.append(self._no_telemetry("ATTITUDE_QUATERNION", self.att_fc, t))
+        fold = self._fold_prearm(t, need)
+        if fold:
+            out.append(fold)
+        return out
+
+    def _no_telemetry(self, name: str, item, t: float) -> str:
+        if item is None:
+            return f"no {name} from PX4"
+        return f"{name} from PX4 is {t - item[0]:.1f} s old"
+
+    def _px4_yaw(self, t: float) -> float | None:
+        if self.att_fc is not None and t - self.att_fc[0] <= self.cfg.prearm_max_age_s:
+            return yaw_of_R(self.att_fc[1])
+        if self._fresh(self.att_yaw, t):
+            return self.att_yaw[1]
+        return None
+
+    def _fold_prearm(self, t: float, need: bool) -> str | None:
+        """The fold output as commanded: PX4's output (the servo follows it, the disarmed PWM
+        too) at the alpha the bridge commands, so arming does not move the arms."""
+        if self.fold_mismatch is not None:
+            return "fold: " + self._mismatch_text()
+        rep = self.fold_output
+        if rep is None or t - rep[0] > self.cfg.fold_output_timeout_s:
+            return f"no servo output report from PX4 ({self.fold_output_note})" if need else None
+        if self.fold_target is None:
+            return None
+        alpha_px4 = _alpha_of_servo(self.fold_obs, self.servo_cal.servo_from_pwm(rep[1]))
+        if abs(alpha_px4 - self.fold_target) > self.cfg.fold_output_mismatch_rad:
+            held = f" (fold command held: {self.fold_hold})" if self.fold_hold else ""
+            return (f"fold: PX4 drives output {self.cfg.fold_servo_output} at {rep[1]:.0f} us = alpha "
+                    f"{alpha_px4:.3f} rad, the fold setpoint is {self.fold_target:.3f} rad{held}: arming would "
+                    "move the arms")
+        return None
+
+    def px4_drives_outputs(self) -> bool | None:
+        """Does PX4 drive its outputs now? Armed: yes; disarmed only when prearmed
+        (COM_PREARM_MODE 2 'Always'; 1 needs the safety button, which MAVLink does not show,
+        so it counts as no); None = COM_PREARM_MODE not known."""
+        if self.link.vehicle.armed:
+            return True
+        if self.prearm_mode is None:
+            return None
+        return self.prearm_mode == COM_PREARM_ALWAYS
 
     # --- MAVLink input -------------------------------------------------------------------------------
     def on_mavlink(self, t: float, msg) -> list[tuple]:
@@ -340,10 +501,29 @@ class BridgeCore:
                 self.tracker.on_ack(t, msg.command, msg.result)
             elif mtype == "AUTOPILOT_VERSION":
                 self._on_version(t, info_from_msg(msg))
+            elif mtype == "STATUSTEXT":
+                self._on_statustext(self.statustext.on_statustext(
+                    t, int(msg.severity), msg.text, getattr(msg, "id", 0), getattr(msg, "chunk_seq", 0)))
             elif mtype == "PARAM_VALUE":
+                name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode(errors="replace")
+                name = name.rstrip("\x00")
+                if self._prearm_param.on_param_value(name, float(msg.param_value), int(msg.param_type)):
+                    self._on_prearm_mode()
                 if self.sync is not None:
-                    name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode(errors="replace")
-                    self.sync.on_param_value(name.rstrip("\x00"), float(msg.param_value), int(msg.param_type))
+                    self.sync.on_param_value(name, float(msg.param_value), int(msg.param_type))
+            elif mtype == "ESTIMATOR_STATUS":
+                self.est_status = (t, int(msg.flags))
+            elif mtype == "LOCAL_POSITION_NED":
+                pos = np.array([msg.x, msg.y, msg.z], dtype=float)
+                if np.all(np.isfinite(pos)):
+                    self.local_pos = (t, pos)
+                else:
+                    self.counts["bad_mavlink"] += 1
+            elif mtype == "ATTITUDE":
+                if math.isfinite(msg.yaw):
+                    self.att_yaw = (t, float(msg.yaw))
+            elif mtype == "EXTENDED_SYS_STATE":
+                self.landed_state = int(msg.landed_state)
             elif mtype == "ATTITUDE_QUATERNION":
                 q = np.array([msg.q2, msg.q3, msg.q4, msg.q1], dtype=float)
                 w = np.array([msg.rollspeed, msg.pitchspeed, msg.yawspeed], dtype=float)
@@ -420,6 +600,14 @@ class BridgeCore:
         if self.schedule is not None and self.cfg.geometry_schedule == "auto":
             self.schedule.set_version(info.version)
 
+    def _on_prearm_mode(self) -> None:
+        p = self._prearm_param.params["COM_PREARM_MODE"]
+        if p.confirmed is not None and p.confirmed != self.prearm_mode:
+            self.prearm_mode = int(p.confirmed)
+            self.log.append(f"PX4 COM_PREARM_MODE = {self.prearm_mode}: outputs driven disarmed "
+                            + ("(prearmed)" if self.prearm_mode == COM_PREARM_ALWAYS else
+                               "only with the safety button off" if self.prearm_mode == 1 else "never"))
+
     def _version_unanswered(self, req: P.CommandRequest) -> None:
         if self.px4 is not None:
             return
@@ -441,6 +629,7 @@ class BridgeCore:
                     on_done=lambda r: None if r.outcome == "accepted" else self._version_unanswered(r)), t)
             if self.sync is not None:
                 self.sync.start()
+            self._prearm_param.start()
             for msg_id, rate in ((mavlink2.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, self.cfg.attitude_rate_hz),
                                  (mavlink2.MAVLINK_MSG_ID_HIGHRES_IMU, self.cfg.imu_rate_hz),
                                  (mavlink2.MAVLINK_MSG_ID_BATTERY_STATUS, self.cfg.battery_rate_hz),
@@ -454,7 +643,9 @@ class BridgeCore:
             self.offboard.on_link_lost(t)
             self.tracker.cancel_all("link lost")
             self.att_fc = None
+            self.est_status = self.local_pos = self.att_yaw = None
             self._fold_last_sent = None
+            self._prearm_param.on_link_lost()
             if self.sync is not None:
                 self.sync.on_link_lost()
 
@@ -515,12 +706,25 @@ class BridgeCore:
         Messages to send (setpoints go out on arrival, not here)."""
         for ev in self.link.update(t):
             self._on_link_event(t, ev)
+        self._on_statustext(self.statustext.flush(t))
         fresh = self.setpoint_fresh(t)
-        self.offboard.arm_blocker = self.arm_blocker()
+        self.offboard.arm_blocker = self.arm_blocker(t)
         for cmd in self.offboard.update(t, self.link.up, self.link.vehicle, self.link.last_heartbeat_t,
                                         fresh, self.setpoint_age(t)):
+            if cmd.label == "KILL":                 # not behind an arm or disarm still retrying
+                self.tracker.preempt(P.MAV_CMD_COMPONENT_ARM_DISARM, "superseded by KILL")
             self.tracker.submit(cmd, t)
-        return self._commands(t) + self._param_messages(t)
+        return self._commands(t) + self._param_messages(t) + self._prearm_param_messages(t)
+
+    def _prearm_param_messages(self, t: float) -> list:
+        if not self.link.up or not self._prearm_param.started:
+            return []
+        out = [self._param_message(item) for item in self._prearm_param.poll(t) if item[0] == "read"]
+        p = self._prearm_param.params["COM_PREARM_MODE"]
+        if p.failed and self.prearm_mode is None and not getattr(self, "_prearm_unknown_logged", False):
+            self._prearm_unknown_logged = True
+            self.log.append("PX4 did not answer COM_PREARM_MODE: whether it drives the fold servo disarmed is unknown")
+        return out
 
     # --- rates_scheduled: PX4's parameters follow the fold ------------------------------------------
     def _param_messages(self, t: float) -> list:
@@ -607,7 +811,11 @@ class BridgeCore:
         dt = 0.0 if self._fold_t is None else max(0.0, t - self._fold_t)
         self._fold_t = t
         out = []
-        if self.fold_target is not None:
+        hold = self._fold_hold_reason()
+        if hold != self.fold_hold:
+            self.log.append(f"fold: command held: {hold}" if hold else "fold: command released")
+            self.fold_hold = hold
+        if self.fold_target is not None and hold is None:
             if self.fold_limiter.value is None:          # start from where the arm is believed to be
                 self.fold_limiter.reset(self.alpha_est, t)
             alpha_cmd = self.fold_limiter.update(self.fold_target, t)
@@ -634,6 +842,21 @@ class BridgeCore:
             obs.servo_rad, obs.alpha_rad, obs.alpha_rate_rad_s = cmd.servo_rad, cmd.alpha_rad, cmd.alpha_rate_rad_s
         est = self.fold_obs if self.fold_source == FOLD_SOURCE_PX4 else self.fold
         return out, est.alpha_rad, est.alpha_rate_rad_s
+
+    def _fold_hold_reason(self) -> str | None:
+        """Disarmed, PX4 drives the servo only when prearmed: a fold command sent then would
+        be a command PX4 holds back and applies at arming (the arms jump). Held instead,
+        with the reason, until PX4 is armed or known to be prearmed. COM_PREARM_MODE not
+        answered: held under prearm_checks require, sent otherwise (today's simulator)."""
+        if self.fold_target is None or not self.link.up:
+            return None
+        drives = self.px4_drives_outputs()
+        if drives is True or (drives is None and self.cfg.prearm_checks != "require"):
+            return None
+        if drives is None:
+            return "disarmed, and PX4's COM_PREARM_MODE is unknown (is it prearmed?)"
+        return (f"disarmed and not prearmed (COM_PREARM_MODE {self.prearm_mode}; 2 = Always drives outputs "
+                "disarmed): PX4 holds the servo at its disarmed PWM")
 
     def _observe_fold(self, t: float) -> None:
         """PX4's reported servo output -> the observed servo model's command; source switch;
@@ -662,8 +885,9 @@ class BridgeCore:
         self.fold_confirmed = source == FOLD_SOURCE_PX4 and self._output_confirms(t, rep[1])
         if source == FOLD_SOURCE_PX4:
             self.fold_obs.command_servo(self.servo_cal.servo_from_pwm(rep[1]))
-        # the mismatch: PX4's output against every command of the last fold_output_mismatch_s
-        if source != FOLD_SOURCE_PX4 or not hist:
+        # the mismatch: PX4's output against every command of the last fold_output_mismatch_s;
+        # not while PX4 holds its outputs disarmed (the disarmed PWM is no command of ours)
+        if source != FOLD_SOURCE_PX4 or not hist or self.px4_drives_outputs() is not True:
             self._mismatch_since = None
             self.fold_mismatch = None
             return
@@ -783,6 +1007,13 @@ class BridgeCore:
             usable_modes=" ".join(usable_modes(self.px4)) if self.px4 else "",
             flying_mode=self.mode or "", **self._schedule_status(),
             last_controls="" if self.last_controls is None else " ".join(f"{c:.4f}" for c in self.last_controls),
+            statustext_last="" if not self.px4_texts else
+            f"[{P.severity_name(self.px4_texts[-1].severity)}] {self.px4_texts[-1].text}",
+            statustext_counts=" ".join(f"{k}={v}" for k, v in sorted(self.statustext_counts.items())),
+            prearm_checks=self.cfg.prearm_checks,
+            prearm="; ".join(self.prearm_failures) if self.prearm_failures else "pass",
+            com_prearm_mode="unknown" if self.prearm_mode is None else self.prearm_mode,
+            fold_hold=self.fold_hold or "", killed=str(self.offboard.killed).lower(),
             **self.counts)
         return level, text, values
 

@@ -267,6 +267,10 @@ class CommandRequest:
     last_sent_t: float | None = None
     acked_t: float | None = None     # when the final COMMAND_ACK arrived
     retry_at: float | None = None    # earliest resend after TEMPORARILY_REJECTED
+    #: resend after TEMPORARILY_REJECTED? An operator's arm refused by PX4's preflight checks
+    #: is an answer, not a lost packet: resending it only repeats the refusal (and its STATUSTEXT)
+    retry_rejected: bool = True
+    first_sent_t: float | None = None
 
     def __post_init__(self):
         p = tuple(float(x) for x in self.params)
@@ -354,6 +358,8 @@ class CommandTracker:
             req.retry_at = None
             return []
         if result == MAV_RESULT_TEMPORARILY_REJECTED:
+            if not req.retry_rejected:
+                return [self._finish(req, "rejected", "TEMPORARILY_REJECTED")]
             if req.transmissions >= self.max_transmissions:
                 return [self._finish(req, "rejected", "TEMPORARILY_REJECTED after "
                                      f"{req.transmissions} transmissions")]
@@ -398,6 +404,13 @@ class CommandTracker:
             send.append(self._transmit(req, t))
         return send, done
 
+    def preempt(self, command: int, reason: str) -> list[CommandRequest]:
+        """Abandon every queued and in-flight request of ``command`` (a kill must not wait
+        behind an arm that is still retrying)."""
+        done = [self._finish(r, "cancelled", reason) for r in self.pending()
+                if r.reliable and r.command == command]
+        return done
+
     def cancel_all(self, reason: str) -> list[CommandRequest]:
         """Abandon every queued and in-flight request (e.g. the link is lost)."""
         done = [self._finish(r, "cancelled", reason) for r in self.pending()]
@@ -408,6 +421,8 @@ class CommandTracker:
     # internals ------------------------------------------------------------------------------------
     def _transmit(self, req: CommandRequest, t: float) -> Transmission:
         confirmation = min(req.transmissions, 255)
+        if req.first_sent_t is None:
+            req.first_sent_t = float(t)
         req.transmissions += 1
         req.last_sent_t = float(t)
         req.retry_at = None
@@ -429,6 +444,72 @@ class CommandTracker:
         return req
 
 
+# --- STATUSTEXT ------------------------------------------------------------------------------------
+
+MAV_SEVERITY_CRITICAL = _mav.MAV_SEVERITY_CRITICAL
+MAV_SEVERITY_ERROR = _mav.MAV_SEVERITY_ERROR
+MAV_SEVERITY_WARNING = _mav.MAV_SEVERITY_WARNING
+MAV_SEVERITY_INFO = _mav.MAV_SEVERITY_INFO
+#: MAV_SEVERITY value -> name without the prefix (EMERGENCY .. DEBUG)
+SEVERITY_NAMES = {v: e.name.removeprefix("MAV_SEVERITY_") for v, e in _mav.enums["MAV_SEVERITY"].items()
+                  if not e.name.endswith("ENUM_END")}
+STATUSTEXT_CHUNK = 50                   # STATUSTEXT.text is char[50]
+
+
+def severity_name(severity: int) -> str:
+    return SEVERITY_NAMES.get(int(severity), f"SEVERITY({severity})")
+
+
+@dataclass
+class StatusText:
+    t: float                 # when the (last chunk of the) message arrived
+    severity: int
+    text: str
+    complete: bool = True    # False: a chunked message whose last chunk never came
+
+
+class StatusTextAssembler:
+    """STATUSTEXT -> whole messages (MAVLink 2 ``id`` / ``chunk_seq`` reassembly).
+
+    common.xml: ``id`` 0 is a message of one chunk; otherwise the chunks of one message
+    share ``id``, count ``chunk_seq`` from 0, and the chunk whose text has a NUL (fewer than
+    50 characters after decoding) is the last. A message whose last chunk does not come
+    within ``timeout_s`` is given out as far as it got (``complete`` False), so a lost chunk
+    never hides a preflight failure.
+    """
+
+    def __init__(self, timeout_s: float = 1.0):
+        self.timeout_s = float(timeout_s)
+        self._partial: dict[int, tuple[float, int, dict[int, str]]] = {}
+
+    def on_statustext(self, t: float, severity: int, text, msg_id: int = 0, chunk_seq: int = 0) -> list[StatusText]:
+        if isinstance(text, (bytes, bytearray)):
+            text = bytes(text).split(b"\0", 1)[0].decode("utf-8", errors="replace")
+        text = str(text).split("\0", 1)[0]
+        out = self.flush(t)
+        msg_id, chunk_seq = int(msg_id or 0), int(chunk_seq or 0)
+        if msg_id == 0:
+            return out + [StatusText(float(t), int(severity), text)]
+        t0, sev, chunks = self._partial.get(msg_id, (float(t), int(severity), {}))
+        chunks[chunk_seq] = text
+        if len(text) < STATUSTEXT_CHUNK:                  # the last chunk
+            self._partial.pop(msg_id, None)
+            seqs = sorted(chunks)
+            whole = seqs == list(range(len(seqs)))
+            return out + [StatusText(float(t), sev, "".join(chunks[k] for k in seqs), whole)]
+        self._partial[msg_id] = (t0, sev, chunks)
+        return out
+
+    def flush(self, t: float) -> list[StatusText]:
+        """Chunked messages overdue for their last chunk, as far as they got."""
+        out = []
+        for msg_id, (t0, sev, chunks) in list(self._partial.items()):
+            if t - t0 > self.timeout_s:
+                del self._partial[msg_id]
+                out.append(StatusText(float(t), sev, "".join(chunks[k] for k in sorted(chunks)), False))
+        return out
+
+
 # --- the offboard sequence ------------------------------------------------------------------------
 
 def set_mode_offboard() -> tuple:
@@ -436,8 +517,10 @@ def set_mode_offboard() -> tuple:
     return (float(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(PX4_MAIN_OFFBOARD), 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
-def arm_disarm(arm: bool) -> tuple:
-    return (1.0 if arm else 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+def arm_disarm(arm: bool, force: bool = False) -> tuple:
+    """COMPONENT_ARM_DISARM params; ``force`` puts PX4's magic 21196 in param2 (a disarm that
+    PX4 honours in the air too: Commander skips its checks, the motors stop at once)."""
+    return (1.0 if arm else 0.0, float(ARM_FORCE_MAGIC) if force else 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 def nav_land() -> tuple:
@@ -472,7 +555,7 @@ class OperatorRequest:
             self.on_done(self)
 
 
-OPERATOR_KINDS = ("arm", "disarm", "offboard", "land")
+OPERATOR_KINDS = ("arm", "disarm", "offboard", "land", "kill")
 
 
 @dataclass
@@ -529,6 +612,11 @@ class OffboardManager:
         #: why arming must wait (set by the bridge each tick; None = it need not): an arm
         #: request is refused with it, and auto_arm waits
         self.arm_blocker: str | None = None
+        #: the reason PX4 gave for refusing a command (its STATUSTEXT before the ACK), set
+        #: by the bridge: (command) -> text or None
+        self.reason_for: Callable[[CommandRequest], str | None] | None = None
+        #: after a kill the stream stays off until the operator asks for OFFBOARD or arming again
+        self.killed = False
         self._submit: list[CommandRequest] = []
 
     # operator ----------------------------------------------------------------------------------
@@ -536,6 +624,14 @@ class OffboardManager:
         if kind not in OPERATOR_KINDS:
             raise ValueError(f"unknown operator request {kind!r}; use one of {OPERATOR_KINDS}")
         req = OperatorRequest(kind, float(t), on_done)
+        if kind == "kill":
+            # everything else the operator asked for is void; no automatic arming after a kill
+            for other in self.requests:
+                other.finish(False, "superseded by KILL")
+            self.requests = []
+            self.auto_done = True
+        elif kind in ("offboard", "arm"):
+            self.killed = False
         self.requests.append(req)
         return req
 
@@ -546,7 +642,7 @@ class OffboardManager:
     def update(self, t: float, link_up: bool, vehicle: VehicleState, heartbeat_t: float | None,
                setpoint_fresh: bool, setpoint_age_s: float) -> list[CommandRequest]:
         self._submit = []
-        streaming = bool(link_up and setpoint_fresh)
+        streaming = bool(link_up and setpoint_fresh and not self.killed)
         if streaming and self.stream_since is None:
             self.stream_since = float(t)
         elif not streaming:
@@ -618,6 +714,13 @@ class OffboardManager:
             self._command(req, MAV_CMD_COMPONENT_ARM_DISARM, arm_disarm(False), t)
         elif req.kind == "land":
             self._command(req, MAV_CMD_NAV_LAND, nav_land(), t)
+        elif req.kind == "kill":
+            # the stream stops at once, not at the ACK: the setpoints are what keeps PX4 in OFFBOARD
+            self.killed = True
+            self.streaming = False
+            self.stream_since = None
+            self._log(t, "KILL: forced disarm (21196), setpoint stream stopped")
+            self._command(req, MAV_CMD_COMPONENT_ARM_DISARM, arm_disarm(False, force=True), t)
 
     def _command(self, req: OperatorRequest, command: int, params: tuple, t: float) -> None:
         def done(cmd: CommandRequest, req=req) -> None:
@@ -628,11 +731,18 @@ class OffboardManager:
                 self._log(cmd.last_sent_t or t, f"{req.kind}: ACCEPTED")
                 req.finish(True, f"{cmd.name}: ACCEPTED")
             else:
-                msg = f"{cmd.name}: {cmd.outcome} ({cmd.detail or result_name(cmd.result)})"
+                why = self.reason_for(cmd) if (self.reason_for and cmd.outcome == "rejected") else None
+                if why:
+                    msg = f"{cmd.name}: rejected by PX4: {why} ({cmd.detail or result_name(cmd.result)})"
+                else:
+                    msg = f"{cmd.name}: {cmd.outcome} ({cmd.detail or result_name(cmd.result)})"
                 self._log(cmd.last_sent_t or t, f"{req.kind}: {msg}")
                 req.finish(False, msg)
 
-        req.command = CommandRequest(command, params, label=req.kind.upper(), on_done=done)
+        # an operator's command refused by PX4 is answered at once (retry_rejected False):
+        # only a kill keeps insisting, since nothing is lost by resending it
+        req.command = CommandRequest(command, params, label=req.kind.upper(), on_done=done,
+                                     retry_rejected=req.kind == "kill")
         self._submit.append(req.command)
 
     def _log(self, t: float, text: str) -> None:

@@ -6,7 +6,8 @@ sends what the core returns. Protocol decisions (offboard sequence, ACKs, retrie
 loss, scaling) are all in the pure modules; see docs/px4_bridge.md.
 
 Services (std_srvs/Trigger; they answer with PX4's COMMAND_ACK, or why nothing was sent):
-``/morpho/px4/arm``, ``/morpho/px4/disarm``, ``/morpho/px4/offboard``, ``/morpho/px4/land``.
+``/morpho/px4/arm``, ``/morpho/px4/disarm``, ``/morpho/px4/offboard``, ``/morpho/px4/land``,
+``/morpho/px4/kill`` (forced disarm, 21196: the motors stop, also in the air).
 The response is deferred until PX4 has answered, without blocking the setpoint stream
 (see :meth:`Px4BridgeNode._start_services`).
 
@@ -44,12 +45,13 @@ from morpho_msgs_py.qos import publisher, subscription
 from morpho_msgs_py.status_pub import StatusPublisher
 
 from . import protocol as P
-from .core import ATTITUDE_INPUT_MODES, FOLD_OUTPUTS, ODOMETRY_FRAMES, BridgeConfig, BridgeCore
+from .core import ATTITUDE_INPUT_MODES, FOLD_OUTPUTS, ODOMETRY_FRAMES, PREARM_CHECKS, BridgeConfig, BridgeCore
 from .fold_schedule import GEOMETRY_SCHEDULES
 from .px4_info import MODE_CHOICES
 from .mav import mavutil
 
-SERVICES = ("arm", "disarm", "offboard", "land")
+SERVICES = ("arm", "disarm", "offboard", "land", "kill")
+PREARM_CHOICES = ("auto",) + PREARM_CHECKS
 
 
 def declare_config(node: Node) -> tuple[BridgeConfig, str, str, dict]:
@@ -196,6 +198,19 @@ def _declare_config(node: Node, d: BridgeConfig):
                                 lo=0.05, hi=5.0),
         param_retries=declare(node, "param_retries", d.param_retries,
                               "resends before a parameter counts as failed", lo=0, hi=20),
+        prearm_checks=_declare_prearm(node, url),
+        prearm_pos_tolerance_m=declare(node, "prearm_pos_tolerance_m", d.prearm_pos_tolerance_m,
+                                       "pre-arm: PX4's LOCAL_POSITION_NED within this of the mocap sent [m]",
+                                       lo=0.005, hi=1.0),
+        prearm_yaw_tolerance_deg=declare(node, "prearm_yaw_tolerance_deg", d.prearm_yaw_tolerance_deg,
+                                         "pre-arm: PX4's yaw within this of the mocap's (in the FC frame) [deg]",
+                                         lo=0.5, hi=45.0),
+        prearm_max_age_s=declare(node, "prearm_max_age_s", d.prearm_max_age_s,
+                                 "pre-arm: PX4 telemetry and mocap older than this do not count [s]", lo=0.1, hi=10.0),
+        prearm_telemetry_rate_hz=declare(node, "prearm_telemetry_rate_hz", d.prearm_telemetry_rate_hz,
+                                         "requested ESTIMATOR_STATUS and LOCAL_POSITION_NED rate [Hz] (pre-arm "
+                                         "checks; not requested with prearm_checks off or odometry_rate_hz 0)",
+                                         lo=1.0, hi=50.0),
     )
     extra = dict(
         url=url,
@@ -226,6 +241,20 @@ def _declare_config(node: Node, d: BridgeConfig):
 
 
 STAMP_SOURCES = ("auto", "fcu", "arrival")
+
+
+def _declare_prearm(node: Node, url) -> str:
+    """``prearm_checks``: auto = require on a link that is not loopback (a real PX4: every
+    check, missing telemetry fails), available on loopback (a simulator: each check once its
+    telemetry comes)."""
+    choice = declare(node, "prearm_checks", "auto",
+                     "the bridge's own pre-arm checks (EKF2 fusing vision, PX4's position and yaw vs the "
+                     "mocap, the fold output as commanded): require = all, missing telemetry fails; "
+                     "available = each once its telemetry came; off; auto = require unless fcu_url is a "
+                     "loopback link (a simulator), then available", choices=PREARM_CHOICES)
+    if choice == "auto":
+        return "available" if url.is_loopback else "require"
+    return choice
 
 
 def _declare_stamps(node: Node) -> bool:
@@ -331,9 +360,28 @@ class Px4BridgeNode(Node):
         for line in self.core.log:
             self.get_logger().info(line)
         self.core.log.clear()
+        for st in self.core.px4_log:
+            self._log_px4(st)
+        self.core.px4_log.clear()
         for _, text in self.core.offboard.events:
             self.get_logger().info(text)
         self.core.offboard.events.clear()
+
+    def _log_px4(self, st) -> None:
+        """PX4's STATUSTEXT at its own level (one call site per severity: rclpy refuses a call
+        site that logs at two). EMERGENCY, ALERT, CRITICAL are ROS's FATAL level."""
+        text = f"PX4 [{P.severity_name(st.severity)}]: {st.text}" + ("" if st.complete else " [incomplete]")
+        log = self.get_logger()
+        if st.severity <= P.MAV_SEVERITY_CRITICAL:
+            log.fatal(text)
+        elif st.severity == P.MAV_SEVERITY_ERROR:
+            log.error(text)
+        elif st.severity == P.MAV_SEVERITY_WARNING:
+            log.warn(text)
+        elif st.severity <= P.MAV_SEVERITY_INFO:
+            log.info(text)
+        else:
+            log.debug(text)
 
     # --- services: answered when PX4 has answered ------------------------------------------
     def _start_services(self) -> None:

@@ -107,6 +107,7 @@ def vehicle():
 
 
 def make(vehicle, **cfg):
+    cfg.setdefault("setpoint_mode", "actuator_control")   # the node's default is auto
     core = BridgeCore(BridgeConfig(**cfg), vehicle, 0.0)
     return core, FakePx4(core)
 
@@ -221,7 +222,8 @@ def test_nacked_commands_bounded_retry_and_final_denial(vehicle):
             if m.get_type() == "COMMAND_LONG":
                 px4.ack(m.command, P.MAV_RESULT_TEMPORARILY_REJECTED)
     sent = [m for t, m in px4.of_type("COMMAND_LONG", start) if m.command == P.MAV_CMD_COMPONENT_ARM_DISARM]
-    assert len(sent) == 3 and all(m.param1 == 1.0 for m in sent)   # 1 + 2 retries
+    # TEMPORARILY_REJECTED is PX4's answer (its preflight checks), not a lost packet: not resent
+    assert len(sent) == 1 and sent[0].param1 == 1.0
     assert arm and not arm[0].success and "rejected" in arm[0].message
     # DENIED is final: one transmission
     land = []

@@ -56,7 +56,9 @@ class Px4Outputs:
             self.core.on_mavlink(self.t, m)
 
     def heartbeat(self):
-        self.feed(self.enc.heartbeat_encode(2, 12, 1, P.encode_custom_mode(4, 3), 3))
+        # armed: PX4 drives its outputs (disarmed and not prearmed it holds the disarmed PWM,
+        # and the bridge neither sends the fold nor judges the output: test_first_flight.py)
+        self.feed(self.enc.heartbeat_encode(2, 12, 1 | 128, P.encode_custom_mode(4, 3), 4))
 
     def servo_output_raw(self, pwm, output=9, port=0):
         raw = [0] * 16
@@ -89,6 +91,7 @@ class Px4Outputs:
 
 
 def make(vehicle, **cfg):
+    cfg.setdefault("setpoint_mode", "actuator_control")   # the node's default is auto
     core = BridgeCore(BridgeConfig(**cfg), vehicle, 0.0)
     px4 = Px4Outputs(core)
     px4.heartbeat()

@@ -175,6 +175,9 @@ def ros():
 
 
 def start_bridge(processes, port, *params):
+    # the scripted peer sends no AUTOPILOT_VERSION: an explicit mode (the node's default is auto)
+    if not any(p.startswith("setpoint_mode:=") for p in params):
+        params = ("setpoint_mode:=actuator_control",) + params
     args = [str(BIN / "px4_bridge"), "--ros-args", "-p", f"fcu_url:=udpin:127.0.0.1:{port}",
             "-p", "link_timeout_s:=1.5", *sum((["-p", p] for p in params), [])]
     return processes.start(args, "px4_bridge")

@@ -49,16 +49,15 @@ def walls_from_world(world) -> Walls:
 
 def walls_from_bag(path: Path) -> Walls | None:
     """The newest ``/morpho/viz/world`` MarkerArray of the bag back in map_ned, or None."""
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
+    from .bags import bag_messages, decode, open_bag
 
-    with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+    with open_bag(path) as reader:
         conns = [c for c in reader.connections if c.topic == "/morpho/viz/world"]
         if not conns:                 # (an empty list would mean every connection to rosbags)
             return None
         last = None
-        for conn, _, raw in reader.messages(connections=conns):
-            last = reader.deserialize(raw, conn.msgtype)
+        for conn, t_ns, raw in bag_messages(reader, path, conns):
+            last = decode(reader, path, conn, raw, t_ns)
     if last is None:
         return None
     boxes, bounds = [], None

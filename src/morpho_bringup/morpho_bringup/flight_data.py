@@ -15,7 +15,7 @@ import numpy as np
 from morpho_msgs_py import convert
 from morpho_msgs_py.diagnostics import level_name
 
-from .bags import cdr_header_stamp, open_bag
+from .bags import bag_messages, cdr_header_stamp, decode, open_bag
 
 
 @dataclass
@@ -73,7 +73,7 @@ def load_flight(path: str | Path) -> FlightData:
     with open_bag(path) as reader:
         for c in reader.connections:
             topics.setdefault(c.topic, {"type": c.msgtype, "count": 0, "bag_t": [], "stamp_t": [], "rejected": 0})
-        for conn, bag_t_ns, raw in reader.messages():
+        for conn, bag_t_ns, raw in bag_messages(reader, path):
             info = topics[conn.topic]
             info["count"] += 1
             bag_t = bag_t_ns * 1e-9
@@ -84,7 +84,7 @@ def load_flight(path: str | Path) -> FlightData:
             t_max = bag_t if t_max is None else max(t_max, bag_t)
             if conn.topic not in (_ODOM, _TRAJ_SP, _FOLD_STATE, _FOLD_SP) and not conn.msgtype.endswith("DiagnosticArray"):
                 continue
-            msg = reader.deserialize(raw, conn.msgtype)
+            msg = decode(reader, path, conn, raw, bag_t_ns)
             try:
                 if conn.topic == _ODOM:
                     o = convert.odometry_from_msg(msg)

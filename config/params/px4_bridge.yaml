@@ -35,7 +35,7 @@
     param_retries: 5
     param_backup_file: ""                 # '' = $ROS_HOME/morpho/px4_params_sys<target_system>.yaml
     # the bridge's pre-arm checks (docs/px4_bridge.md "First flight"); an arm request fails with the reason
-    prearm_checks: "auto"                 # auto: require unless fcu_url is loopback (simulator: available) | require | available | off
+    prearm_checks: "auto"                 # auto: require unless fcu_url is loopback (simulator: available) | require | available | none
     prearm_pos_tolerance_m: 0.05          # PX4's LOCAL_POSITION_NED vs the mocap sent to EKF2
     prearm_yaw_tolerance_deg: 5.0         # PX4's yaw (FC frame, body yawed alpha/2) vs the mocap's
     prearm_max_age_s: 1.0                 # telemetry / mocap older than this does not count

@@ -69,8 +69,8 @@ FOLD_SOURCE_MODEL = "command_model"
 ODOMETRY_FRAMES = {"local_ned": mavlink2.MAV_FRAME_LOCAL_NED, "local_frd": mavlink2.MAV_FRAME_LOCAL_FRD}
 #: the bridge's own pre-arm checks (docs/px4_bridge.md "First flight"): require = every check,
 #: missing telemetry is a failure; available = each check once its telemetry has come since
-#: link-up (today's simulator sends no EKF2 state); off = none
-PREARM_CHECKS = ("require", "available", "off")
+#: link-up (today's simulator sends no EKF2 state); none = no check
+PREARM_CHECKS = ("require", "available", "none")   # not "off": YAML and -p read off as false
 #: EKF2's solution_status_flags a vision-only estimate must have before arming: attitude and a
 #: relative horizontal position (PX4 sends estimator_status.solution_status_flags as
 #: ESTIMATOR_STATUS.flags, streams/ESTIMATOR_STATUS.hpp)
@@ -391,7 +391,7 @@ class BridgeCore:
         telemetry fails. Position, yaw and EKF2 need the mocap forwarded (odometry_rate_hz > 0).
         """
         cfg = self.cfg
-        if cfg.prearm_checks == "off":
+        if cfg.prearm_checks == "none":
             return []
         need = cfg.prearm_checks == "require"
         out: list[str] = []

@@ -209,7 +209,7 @@ def _declare_config(node: Node, d: BridgeConfig):
                                  "pre-arm: PX4 telemetry and mocap older than this do not count [s]", lo=0.1, hi=10.0),
         prearm_telemetry_rate_hz=declare(node, "prearm_telemetry_rate_hz", d.prearm_telemetry_rate_hz,
                                          "requested ESTIMATOR_STATUS and LOCAL_POSITION_NED rate [Hz] (pre-arm "
-                                         "checks; not requested with prearm_checks off or odometry_rate_hz 0)",
+                                         "checks; not requested with prearm_checks none or odometry_rate_hz 0)",
                                          lo=1.0, hi=50.0),
     )
     extra = dict(
@@ -250,7 +250,7 @@ def _declare_prearm(node: Node, url) -> str:
     choice = declare(node, "prearm_checks", "auto",
                      "the bridge's own pre-arm checks (EKF2 fusing vision, PX4's position and yaw vs the "
                      "mocap, the fold output as commanded): require = all, missing telemetry fails; "
-                     "available = each once its telemetry came; off; auto = require unless fcu_url is a "
+                     "available = each once its telemetry came; none; auto = require unless fcu_url is a "
                      "loopback link (a simulator), then available", choices=PREARM_CHOICES)
     if choice == "auto":
         return "available" if url.is_loopback else "require"

@@ -127,7 +127,7 @@ def test_chunked_statustext_is_reassembled_and_a_lost_tail_still_comes_out(vehic
 
 
 def test_a_refused_arm_answers_with_px4s_reason_and_is_not_resent(vehicle):
-    core, px4 = make(vehicle, prearm_checks="off")
+    core, px4 = make(vehicle, prearm_checks="none")
     px4.run(0.5)
     px4.answer[P.MAV_CMD_COMPONENT_ARM_DISARM] = (
         P.MAV_RESULT_TEMPORARILY_REJECTED, [(mav.MAV_SEVERITY_CRITICAL, "Preflight Fail: No valid position estimate")])
@@ -144,7 +144,7 @@ def test_a_refused_arm_answers_with_px4s_reason_and_is_not_resent(vehicle):
 
 
 def test_an_offboard_refusal_carries_the_reason_too(vehicle):
-    core, px4 = make(vehicle, prearm_checks="off")
+    core, px4 = make(vehicle, prearm_checks="none")
     px4.answer[P.MAV_CMD_DO_SET_MODE] = (P.MAV_RESULT_TEMPORARILY_REJECTED,
                                          [(mav.MAV_SEVERITY_CRITICAL, "Switching to Offboard is currently not available")])
     answers = []
@@ -157,7 +157,7 @@ def test_an_offboard_refusal_carries_the_reason_too(vehicle):
 # --- kill ---------------------------------------------------------------------------------------------
 
 def test_kill_is_a_forced_disarm_and_stops_the_stream_at_once(vehicle):
-    core, px4 = make(vehicle, prearm_checks="off")
+    core, px4 = make(vehicle, prearm_checks="none")
     sent = []
 
     def wrench(t):
@@ -284,7 +284,7 @@ def servo_output(px4, pwm):
 
 @pytest.mark.parametrize("prearm_mode, sent_disarmed", [(0, False), (1, False), (2, True)])
 def test_a_fold_on_the_ground_waits_for_px4_to_prearm(vehicle, prearm_mode, sent_disarmed):
-    core, px4 = make(vehicle, prearm_checks="off")
+    core, px4 = make(vehicle, prearm_checks="none")
     px4.run(0.1)
     px4.param_value("COM_PREARM_MODE", prearm_mode)
     core.on_fold_setpoint(px4.t, 1.0)

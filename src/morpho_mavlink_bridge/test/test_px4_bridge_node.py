@@ -408,3 +408,59 @@ def test_bad_parameters_exit_2_with_one_clear_error(processes, params, fragment)
     assert proc.wait(timeout=30) == 2, processes.log_text(proc)
     log = processes.log_text(proc)
     assert "[FATAL]" in log and fragment in log and "Traceback" not in log
+
+
+def test_kill_service_forced_disarm_and_a_refused_arm_says_why(processes, ros):
+    """/morpho/px4/kill: COMPONENT_ARM_DISARM (0, 21196), the stream stops; /morpho/px4/arm refused
+    by PX4 answers with the STATUSTEXT PX4 sent before its ACK."""
+    from geometry_msgs.msg import WrenchStamped
+
+    from morpho_msgs_py import convert
+    from morpho_msgs_py.qos import qos_for
+
+    vehicle = load_vehicle()
+    port = free_port()
+    proc = start_bridge(processes, port, "prearm_checks:=none")
+    peer = Peer(port)
+    try:
+        link_up(peer, proc, processes)
+        pub = ros.node.create_publisher(WrenchStamped, "/morpho/wrench/setpoint", qos_for("/morpho/wrench/setpoint"))
+        stream = lambda: pub.publish(convert.wrench_to_msg(ros.now(), vehicle.weight_n, [0, 0, 0]))  # noqa: E731
+        deadline = time.monotonic() + 20.0
+        while not peer.of_type("SET_ACTUATOR_CONTROL_TARGET") and time.monotonic() < deadline:
+            ros.spin(0.05, each=stream)
+        assert peer.of_type("SET_ACTUATOR_CONTROL_TARGET"), processes.log_text(proc)
+
+        # PX4 refuses the arm: its STATUSTEXT, then TEMPORARILY_REJECTED
+        answer = peer._answer
+
+        def refuse(m):
+            if m.command == P.MAV_CMD_COMPONENT_ARM_DISARM and m.param1 == 1.0:
+                peer.send(peer.enc.statustext_encode(mav.MAV_SEVERITY_CRITICAL,
+                                                     b"Preflight Fail: No valid position estimate", 0, 0))
+                peer.send(peer.enc.command_ack_encode(m.command, P.MAV_RESULT_TEMPORARILY_REJECTED, 0, 0,
+                                                      m.get_srcSystem(), m.get_srcComponent()))
+                return
+            answer(m)
+
+        peer._answer = refuse
+        t_arm = time.monotonic()
+        resp = ros.call("/morpho/px4/arm")
+        assert not resp.success
+        assert resp.message.startswith("ARM: rejected by PX4: Preflight Fail: No valid position estimate"), resp.message
+        assert len(peer.of_type("COMMAND_LONG", since=t_arm, command=P.MAV_CMD_COMPONENT_ARM_DISARM)) == 1
+
+        peer._answer = answer
+        peer.armed = True
+        t_kill = time.monotonic()
+        resp = ros.call("/morpho/px4/kill")
+        assert resp.success and "KILL: ACCEPTED" in resp.message, resp.message
+        kills = peer.of_type("COMMAND_LONG", since=t_kill, command=P.MAV_CMD_COMPONENT_ARM_DISARM)
+        assert kills and (kills[0][1].param1, kills[0][1].param2) == (0.0, 21196.0)
+        ros.spin(0.5, each=stream)
+        t_after = time.monotonic()
+        ros.spin(1.0, each=stream)
+        assert peer.of_type("SET_ACTUATOR_CONTROL_TARGET", since=t_after) == []   # the stream stays off
+        assert "PX4 [CRITICAL]: Preflight Fail: No valid position estimate" in processes.log_text(proc)
+    finally:
+        peer.stop()

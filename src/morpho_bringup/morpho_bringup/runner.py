@@ -283,7 +283,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="do not start the visualizer (markers for RViz2/Foxglove, about 5 %% of a core); "
                          "the bag still gets /tf and /tf_static")
     ap.add_argument("--bench", action="store_true", help="real vehicle: no simulator, no auto-arm")
-    ap.add_argument("--fcu-url", default="udpin:0.0.0.0:14540", help="pymavlink URL of the flight controller (bench)")
+    ap.add_argument("--fcu-url", default="udpin:127.0.0.1:14540", help="pymavlink URL of the flight controller (bench; default loopback: a lab sets its own, e.g. serial:/dev/ttyAMA0:921600 or udpin:<companion IP>:14540, see docs/px4_bridge.md)")
     ap.add_argument("--mocap-topic", default="/mocap/pose",
                     help="topic of the mocap rigid body, e.g. /vrpn_mocap/morpho/pose (docs/bring-your-own.md)")
     ap.add_argument("--mocap-upper-arm", nargs="?", const="/mocap/upper_arm", default=None, metavar="TOPIC",

@@ -4,6 +4,7 @@
   ros__parameters:
     # link
     fcu_url: "udpin:127.0.0.1:14540"      # SITL offboard link; bench: "serial:/dev/ttyAMA0:921600"
+    link_baud: 0                          # UART baud for the byte budget (> 80 % of it: exit 2); 0 = a serial fcu_url's baud, network links not limited
     system_id: 1                          # ours (same system as the autopilot)
     component_id: 191                     # MAV_COMP_ID_ONBOARD_COMPUTER
     target_system: 1                      # PX4 (MAV_SYS_ID)

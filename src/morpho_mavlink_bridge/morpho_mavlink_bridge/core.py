@@ -51,10 +51,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from morpho_model.fold_servo import FoldServo, FoldWiringConfig, ServoCalibration
+from morpho_model.px4_airframe import ca_rotor_params
 from morpho_model.frames import R_imu_from_body, R_to_quat_xyzw, quat_xyzw_to_R, yaw_of_R
 
 from . import protocol as P
-from .fold_schedule import FoldSchedule, ScheduleConfig
+from .fold_schedule import K_NAMES, FoldSchedule, ScheduleConfig
 from .mav import encoder, mavlink2
 from .param_sync import ParamSync, SyncConfig, same
 from .px4_info import MODE_CHOICES, AutopilotInfo, info_from_msg, resolve_mode, usable_modes
@@ -630,11 +631,7 @@ class BridgeCore:
             if self.sync is not None:
                 self.sync.start()
             self._prearm_param.start()
-            for msg_id, rate in ((mavlink2.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, self.cfg.attitude_rate_hz),
-                                 (mavlink2.MAVLINK_MSG_ID_HIGHRES_IMU, self.cfg.imu_rate_hz),
-                                 (mavlink2.MAVLINK_MSG_ID_BATTERY_STATUS, self.cfg.battery_rate_hz),
-                                 (mavlink2.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, self.cfg.fold_output_rate_hz),
-                                 (mavlink2.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS, self.cfg.fold_output_rate_hz)):
+            for msg_id, rate in stream_requests(self.cfg):
                 self.tracker.submit(P.CommandRequest(P.MAV_CMD_SET_MESSAGE_INTERVAL,
                                                      P.message_interval(msg_id, rate),
                                                      label=f"SET_MESSAGE_INTERVAL({msg_id})"), t)
@@ -1029,6 +1026,131 @@ class BridgeCore:
                 "k_clipped": str(self.schedule.clipped).lower(),
                 "geometry_alpha_rad": f"{self.schedule.geometry_alpha:.3f}", "geometry_schedule": self.schedule.mode,
                 "param_sets": s.sets_sent, "param_resends": s.resends}
+
+
+# --- the stream plan and the link's byte budget ------------------------------------------------------
+
+#: MAVLink 2 framing around a payload: 10 header bytes (magic, len, incompat/compat flags, seq,
+#: sysid, compid, 24-bit msgid) + 2 checksum bytes; unsigned frames
+MAVLINK2_OVERHEAD = 12
+#: the contract's fastest mocap (/mocap/pose 100-240 Hz): in the attitude modes one setpoint
+#: goes out per odometry sample, so this bounds their setpoint rate
+MOCAP_RATE_MAX_HZ = 240.0
+#: PX4 streams HIGHRES_IMU only on a new integrated IMU sample: at most IMU_INTEG_RATE (200 Hz
+#: by default; src/modules/mavlink/streams/HIGHRES_IMU.hpp, sensors/vehicle_imu)
+PX4_IMU_INTEG_RATE_HZ = 200.0
+#: the share of a UART the bridge's own streams may fill (issue 25): the rest is headroom for
+#: PX4's Onboard-mode default streams, STATUSTEXT bursts and parameter reads; above it PX4
+#: scales its stream rates down (Mavlink::update_rate_mult) and the IMU the controller runs on
+#: arrives late and thinned
+LINK_BUDGET_FRACTION = 0.8
+
+
+def frame_bytes(msg_id: int) -> int:
+    """Bytes of one MAVLink 2 frame of ``msg_id`` with its full payload (extensions included;
+    MAVLink 2 may trim trailing zeros, so this is the upper bound)."""
+    return mavlink2.mavlink_map[msg_id].unpacker.size + MAVLINK2_OVERHEAD
+
+
+def stream_requests(cfg: BridgeConfig) -> list[tuple[int, float]]:
+    """What the bridge asks PX4 to stream (SET_MESSAGE_INTERVAL), and nothing else: the
+    FC attitude and IMU (/morpho/imu; the attitude modes' FC attitude), the battery, one servo
+    output report (SERVO_OUTPUT_RAW: PX4 sends it on every output driver; ACTUATOR_OUTPUT_STATUS
+    carries the same values and is still read when PX4 sends it), and EKF2's state for the
+    pre-arm checks only where they apply (mocap forwarded, checks not 'none')."""
+    out = [(mavlink2.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, cfg.attitude_rate_hz),
+           (mavlink2.MAVLINK_MSG_ID_HIGHRES_IMU, cfg.imu_rate_hz),
+           (mavlink2.MAVLINK_MSG_ID_BATTERY_STATUS, cfg.battery_rate_hz),
+           (mavlink2.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, cfg.fold_output_rate_hz)]
+    if cfg.prearm_checks != "none" and cfg.odometry_rate_hz > 0.0:
+        out += [(mavlink2.MAVLINK_MSG_ID_ESTIMATOR_STATUS, cfg.prearm_telemetry_rate_hz),
+                (mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED, cfg.prearm_telemetry_rate_hz)]
+    return out
+
+
+@dataclass(frozen=True)
+class BudgetRow:
+    direction: str           # 'in' (PX4 -> bridge) or 'out'
+    name: str
+    rate_hz: float
+    frame_bytes: int
+
+    @property
+    def bytes_per_s(self) -> float:
+        return self.rate_hz * self.frame_bytes
+
+
+def link_budget(cfg: BridgeConfig, vehicle, mode: str | None = None,
+                fold_rate_hz: float = 50.0) -> list[BudgetRow]:
+    """Bytes per second each way for ``mode`` (None: the configured one; 'auto' counts the
+    heavier of what it may pick, actuator_control or rates_scheduled), with every stream at the
+    rate requested, the setpoints at their highest rate and the fold moving all the time
+    (a fold command per ``fold_rate_hz`` tick, the node's ``fold_rate_hz``). Only what the
+    mode sends: SET_ACTUATOR_CONTROL_TARGET in actuator_control, SET_ATTITUDE_TARGET in the
+    attitude modes, the parameter traffic in rates_scheduled only."""
+    mode = mode or cfg.setpoint_mode
+    if mode == "auto":
+        rows = [link_budget(cfg, vehicle, m, fold_rate_hz) for m in ("actuator_control", "rates_scheduled")]
+        return max(rows, key=lambda r: max(_total(r, "in"), _total(r, "out")))
+    m = mavlink2
+    rows = [BudgetRow("in", m.mavlink_map[i].msgname, r, frame_bytes(i)) for i, r in stream_requests(cfg)]
+    rows += [BudgetRow("in", "HEARTBEAT", 1.0, frame_bytes(m.MAVLINK_MSG_ID_HEARTBEAT)),
+             BudgetRow("out", "HEARTBEAT", 1.0, frame_bytes(m.MAVLINK_MSG_ID_HEARTBEAT))]
+    if mode == "actuator_control":      # one wrench per IMU sample (the attitude controller on arrival)
+        rows.append(BudgetRow("out", "SET_ACTUATOR_CONTROL_TARGET", cfg.imu_rate_hz,
+                              frame_bytes(m.MAVLINK_MSG_ID_SET_ACTUATOR_CONTROL_TARGET)))
+    else:                               # one per odometry sample (the position controller on arrival)
+        rows.append(BudgetRow("out", "SET_ATTITUDE_TARGET", MOCAP_RATE_MAX_HZ,
+                              frame_bytes(m.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET)))
+    if cfg.odometry_rate_hz > 0.0:
+        rows.append(BudgetRow("out", "ODOMETRY", cfg.odometry_rate_hz, frame_bytes(m.MAVLINK_MSG_ID_ODOMETRY)))
+    # the fold: a COMMAND_LONG per fold tick while it moves, each answered by a COMMAND_ACK
+    rows += [BudgetRow("out", "COMMAND_LONG (fold)", fold_rate_hz, frame_bytes(m.MAVLINK_MSG_ID_COMMAND_LONG)),
+             BudgetRow("in", "COMMAND_ACK (fold)", fold_rate_hz, frame_bytes(m.MAVLINK_MSG_ID_COMMAND_ACK))]
+    if mode == "rates_scheduled":
+        # per schedule: the two gains, and the CA_ROTOR* values the fold changes (ParamSync sends
+        # only a target that differs from PX4's value) where the geometry follows the fold (on
+        # the ground; in flight too on v1.16+); in flight before v1.16 only the two gains
+        n = len(K_NAMES)
+        if cfg.geometry_schedule != "off":
+            a0, a1 = vehicle.fold.alpha_min_rad, vehicle.fold.alpha_max_rad
+            geo = [ca_rotor_params(a0 + f * (a1 - a0), vehicle) for f in (0.0, 0.25, 0.5, 0.75, 1.0)]
+            n += sum(1 for k in geo[0] if k != "CA_ROTOR_COUNT"
+                     and any(not math.isclose(g[k], geo[0][k], abs_tol=1e-9) for g in geo[1:]))
+        rows += [BudgetRow("out", f"PARAM_SET ({n} per schedule)", n * cfg.schedule_rate_hz,
+                           frame_bytes(m.MAVLINK_MSG_ID_PARAM_SET)),
+                 BudgetRow("in", "PARAM_VALUE (echoes)", n * cfg.schedule_rate_hz,
+                           frame_bytes(m.MAVLINK_MSG_ID_PARAM_VALUE))]
+    return rows
+
+
+def _total(rows: list[BudgetRow], direction: str) -> float:
+    return sum(r.bytes_per_s for r in rows if r.direction == direction)
+
+
+def budget_check(rows: list[BudgetRow], link_baud: int) -> tuple[list[str], str | None]:
+    """(lines to print, None or the one-line refusal): each direction against
+    ``LINK_BUDGET_FRACTION`` of a UART's bytes per second (8N1: 10 bits a byte; full duplex).
+    ``link_baud`` 0: a network link, printed without a limit."""
+    cap = link_baud / 10.0 if link_baud > 0 else None
+    lines = [f"{r.direction:>3} {r.name:<32} {r.rate_hz:7.1f} Hz x {r.frame_bytes:3d} B = {r.bytes_per_s:8.0f} B/s"
+             for r in rows]
+    refusal = None
+    for d in ("in", "out"):
+        total = _total(rows, d)
+        share = f" = {100.0 * total / cap:.0f} % of {link_baud} baud ({cap:.0f} B/s)" if cap else " (no link_baud: not limited)"
+        lines.append(f"{d:>3} total {total:.0f} B/s{share}")
+        if cap and total > LINK_BUDGET_FRACTION * cap and refusal is None:
+            refusal = (f"the MAVLink streams need {total:.0f} B/s {'from' if d == 'in' else 'to'} PX4, more than "
+                       f"{LINK_BUDGET_FRACTION:.0%} of {link_baud} baud ({cap:.0f} B/s): lower the rates "
+                       "(imu_rate_hz, attitude_rate_hz, odometry_rate_hz, ...) or raise the baud")
+    imu = next((r for r in rows if r.name == "HIGHRES_IMU"), None)
+    if imu is not None and imu.rate_hz > PX4_IMU_INTEG_RATE_HZ:
+        lines.append(f"HIGHRES_IMU asked at {imu.rate_hz:.0f} Hz: PX4 sends it at most at IMU_INTEG_RATE "
+                     f"({PX4_IMU_INTEG_RATE_HZ:.0f} Hz by default)")
+    if cap:
+        lines.append("PX4 adds its own Onboard-mode streams on that link (bounded by MAV_x_RATE)")
+    return lines, refusal
 
 
 def _alpha_of_servo(fold: FoldServo, servo_rad: float) -> float:

@@ -45,7 +45,8 @@ from morpho_msgs_py.qos import publisher, subscription
 from morpho_msgs_py.status_pub import StatusPublisher
 
 from . import protocol as P
-from .core import ATTITUDE_INPUT_MODES, FOLD_OUTPUTS, ODOMETRY_FRAMES, PREARM_CHECKS, BridgeConfig, BridgeCore
+from .core import (ATTITUDE_INPUT_MODES, FOLD_OUTPUTS, ODOMETRY_FRAMES, PREARM_CHECKS, BridgeConfig, BridgeCore,
+                   budget_check, link_budget)
 from .fold_schedule import GEOMETRY_SCHEDULES
 from .px4_info import MODE_CHOICES
 from .mav import mavutil
@@ -216,6 +217,11 @@ def _declare_config(node: Node, d: BridgeConfig):
         url=url,
         fold_rate_hz=declare(node, "fold_rate_hz", 50.0, "fold command / fold state rate [Hz]", lo=5.0, hi=200.0),
         status_rate_hz=declare(node, "status_rate_hz", 2.0, "/morpho/px4/status rate [Hz]", lo=0.2, hi=20.0),
+        link_baud=declare(node, "link_baud", 0,
+                          "the link's UART baud for the byte budget (8N1, each direction): the bridge "
+                          "refuses to start (exit 2) when its streams need more than 80 % of it; 0 = from "
+                          "fcu_url: a serial URL's baud, a network link (udp/tcp) is not limited. Set it for "
+                          "a UART behind a network hop (telemetry radio, mavlink-router)", lo=0, hi=20_000_000),
         param_backup_file=declare(node, "param_backup_file", "",
                                   "rates_scheduled: where PX4's original parameters are kept while it holds "
                                   "scheduled ones, so a bridge restarted after a crash restores them "
@@ -283,6 +289,7 @@ class Px4BridgeNode(Node):
         except ValueError as exc:                     # a combination the core refuses
             raise ParameterError(self.get_name(), "(bridge parameters)", None, str(exc)) from None
         self.exit_code = 0
+        self._check_link_budget(cfg, vehicle, extra)
         self._backup_path = Path(extra["param_backup_file"] or _default_backup(cfg.target_system))
         self._backup_written: dict | None = None
         backup = _read_backup(self._backup_path, self)
@@ -343,6 +350,19 @@ class Px4BridgeNode(Node):
                                f"sys/comp {cfg.system_id}/{cfg.component_id} -> "
                                f"{cfg.target_system}/{cfg.target_component}, "
                                f"stamps {'FCU clock' if cfg.fcu_clock_is_ros_time else 'on arrival'}")
+
+    def _check_link_budget(self, cfg: BridgeConfig, vehicle, extra: dict) -> None:
+        """The stream plan's bytes per second each way, printed; more than 80 % of a UART: exit 2."""
+        url = extra["url"]
+        baud = extra["link_baud"] or (url.baud if url.kind == "serial" else 0)
+        rows = link_budget(cfg, vehicle, fold_rate_hz=extra["fold_rate_hz"])
+        lines, refusal = budget_check(rows, baud)
+        if refusal is not None:
+            raise ParameterError(self.get_name(), "link_baud" if extra["link_baud"] else "fcu_url",
+                                 extra["link_baud"] or self.fcu_url, refusal)
+        link = f"UART {baud} baud" if baud else "network link"
+        self.get_logger().info(f"link budget ({link}, setpoint_mode {cfg.setpoint_mode}; 'auto' counts the "
+                               "heavier mode it may pick):\n  " + "\n  ".join(lines))
 
     # --- helpers -----------------------------------------------------------------------------
     def now_s(self) -> float:

@@ -133,10 +133,11 @@ def test_link_up_requests_telemetry_rates_one_at_a_time(vehicle):
     px4.rx.clear()
     px4.run(1.0)                                                             # ACK as they come
     cmds = [m for _, m in px4.of_type("COMMAND_LONG") if m.command == P.MAV_CMD_SET_MESSAGE_INTERVAL]
-    # ... and PX4's servo outputs at fold_output_rate_hz (20 Hz): SERVO_OUTPUT_RAW, ACTUATOR_OUTPUT_STATUS
+    # ... PX4's servo output at fold_output_rate_hz (20 Hz): SERVO_OUTPUT_RAW (ACTUATOR_OUTPUT_STATUS
+    # carries the same, not asked for), and EKF2's state for the pre-arm checks (5 Hz)
     assert [(m.param1, m.param2) for m in cmds] == [(31.0, 4000.0), (105.0, 4000.0), (147.0, 1e6),
-                                                    (36.0, 5e4), (375.0, 5e4)]
-    assert [m.confirmation for m in cmds] == [1, 0, 0, 0, 0]  # the unanswered one was resent
+                                                    (36.0, 5e4), (230.0, 2e5), (32.0, 2e5)]
+    assert [m.confirmation for m in cmds] == [1, 0, 0, 0, 0, 0]  # the unanswered one was resent
 
 
 def test_setpoints_only_from_fresh_finite_wrenches(vehicle):

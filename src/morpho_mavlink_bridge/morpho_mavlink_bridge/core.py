@@ -223,9 +223,14 @@ class BridgeCore:
         self.att_fc: tuple[float, np.ndarray, np.ndarray] | None = None   # (t, R_fc, omega_fc)
         self.counts = dict(rejected_setpoints=0, stale_setpoints=0, saturated=0, sent_setpoints=0,
                            bad_mavlink=0, unknown_mavlink=0, ignored_mavlink=0, sent_odometry=0,
-                           fold_commands=0, fold_output_reports=0, fold_output_unusable=0)
+                           fold_commands=0, fold_output_reports=0, fold_output_unusable=0, rejected_params=0)
         self.last_controls: list[float] | None = None
         self.log: list[str] = []
+        #: lines for the node's log at WARN and ERROR level (implausible input, refusals),
+        #: rate limited per kind (:meth:`_report`)
+        self.warnings: list[str] = []
+        self.errors: list[str] = []
+        self._reported: dict[str, list] = {}        # key -> [last t, suppressed since]
         # PX4's STATUSTEXT: reassembled, relayed (px4_log, drained by the node), kept for the
         # reason of a refusal (texts) and counted by severity
         self.statustext = P.StatusTextAssembler()
@@ -512,6 +517,7 @@ class BridgeCore:
                     self._on_prearm_mode()
                 if self.sync is not None:
                     self.sync.on_param_value(name, float(msg.param_value), int(msg.param_type))
+                self._drain_param_rejections(t)
             elif mtype == "ESTIMATOR_STATUS":
                 self.est_status = (t, int(msg.flags))
             elif mtype == "LOCAL_POSITION_NED":
@@ -600,6 +606,26 @@ class BridgeCore:
                 self._start_schedule()
         if self.schedule is not None and self.cfg.geometry_schedule == "auto":
             self.schedule.set_version(info.version)
+
+    def _report(self, t: float, key: str, text: str, level: str = "error", every_s: float = 5.0) -> None:
+        """One log line per ``key`` at most every ``every_s`` (a flood of bad input must not
+        flood the log); the next line says how many were not logged in between."""
+        last = self._reported.get(key)
+        if last is not None and t - last[0] < every_s:
+            last[1] += 1
+            return
+        more = f" ({last[1]} more since the last report)" if last is not None and last[1] else ""
+        self._reported[key] = [t, 0]
+        (self.errors if level == "error" else self.warnings).append(text + more)
+
+    def _drain_param_rejections(self, t: float) -> None:
+        for sync in (self.sync, self._prearm_param):
+            if sync is None:
+                continue
+            for name, value, why in sync.rejections:
+                self.counts["rejected_params"] += 1
+                self._report(t, f"param:{name}", f"PX4 parameter {name}: {why}")
+            sync.rejections.clear()
 
     def _on_prearm_mode(self) -> None:
         p = self._prearm_param.params["COM_PREARM_MODE"]
@@ -744,7 +770,8 @@ class BridgeCore:
                 self.schedule.reset()
                 s.restore_targets()
         out = [self._param_message(item) for item in s.poll(t)]
-        if s.params["CA_ROTOR_COUNT"].failed and not self.fatal:
+        self._drain_param_rejections(t)
+        if s.params["CA_ROTOR_COUNT"].failed.startswith("no answer") and not self.fatal:
             version = self.px4.text if self.px4 else "(version unknown)"
             self.fatal = (f"setpoint_mode rates_scheduled does not work on PX4 {version}: it has no "
                           "CA_ROTOR_COUNT parameter (no control allocator; PX4 v1.14+ has one); "
@@ -775,7 +802,9 @@ class BridgeCore:
         if self.sync is None or not self.sync.originals_known or not self.link.up:
             return []
         self.sync.restore_targets()
-        return [self._param_message(item) for item in self.sync.poll(t)]
+        out = [self._param_message(item) for item in self.sync.poll(t)]
+        self._drain_param_rejections(t)
+        return out
 
     def restored(self) -> bool:
         """PX4 confirmed its original value for every parameter the schedule touches."""

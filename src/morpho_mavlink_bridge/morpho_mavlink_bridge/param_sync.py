@@ -13,6 +13,8 @@ round trip through float32.
 """
 from __future__ import annotations
 
+import math
+import re
 import struct
 from dataclasses import dataclass, field
 
@@ -20,6 +22,41 @@ from .mav import mavlink2
 
 REAL32 = mavlink2.MAV_PARAM_TYPE_REAL32
 INT32 = mavlink2.MAV_PARAM_TYPE_INT32
+
+#: PX4's own min/max of every parameter the bridge reads or writes (regex on the name ->
+#: (lo, hi, where PX4 defines it)). A value PX4 reports outside it (NaN, inf, 1e30) is not a
+#: setting anyone made: it is never taken as an original, never restored, never written to the
+#: backup file; a PARAM_SET outside it is never sent. Any other name: finite only.
+PX4_RANGES: tuple[tuple[str, float, float, str], ...] = (
+    (r"MC_(ROLL|PITCH)RATE_K", 0.01, 5.0, "mc_rate_control_params.c: @min 0.01 @max 5.0"),
+    (r"CA_ROTOR_COUNT", 0.0, 12.0, "control_allocator/module.yaml: enum of rotor counts (0..8 in v1.14/v1.15)"),
+    (r"CA_ROTOR\d+_P[XYZ]", -100.0, 100.0, "control_allocator/module.yaml: min -100 max 100 [m]"),
+    (r"CA_ROTOR\d+_A[XYZ]", -100.0, 100.0, "control_allocator/module.yaml: min -100 max 100"),
+    (r"CA_ROTOR\d+_CT", 0.0, 100.0, "control_allocator/module.yaml: min 0 max 100"),
+    (r"CA_ROTOR\d+_KM", -1.0, 1.0, "control_allocator/module.yaml: min -1 max 1"),
+    (r"COM_PREARM_MODE", 0.0, 2.0, "commander: enum 0 disabled, 1 safety button, 2 always"),
+)
+
+
+def param_range(name: str) -> tuple[float, float, str] | None:
+    for pattern, lo, hi, where in PX4_RANGES:
+        if re.fullmatch(pattern, name):
+            return lo, hi, where
+    return None
+
+
+def implausible(name: str, value: float) -> str | None:
+    """None if ``value`` is a plausible value of PX4 parameter ``name``, else why not."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return f"{value!r} is not a number"
+    if not math.isfinite(v):
+        return f"{v!r} is not finite"
+    r = param_range(name)
+    if r is not None and not r[0] <= v <= r[1]:
+        return f"{v:g} is outside PX4's range {r[0]:g}..{r[1]:g} ({r[2]})"
+    return None
 
 
 def f32(x: float) -> float:
@@ -57,6 +94,7 @@ class _Param:
     tries: int = 0
     reading: bool = False
     failed: str = ""
+    last_bad: str = ""                      # why PX4's last implausible report of it was refused
 
 
 @dataclass
@@ -80,13 +118,17 @@ class ParamSync:
         self.started = False
         self.sets_sent = 0
         self.resends = 0
+        #: implausible values PX4 reported or the bridge refused to send: (name, value, why),
+        #: drained by the caller (logged as errors); ``rejected`` counts them all
+        self.rejections: list[tuple[str, float, str]] = []
+        self.rejected = 0
 
     # --- reading the originals -----------------------------------------------------------------
     def start(self) -> None:
         """Read every parameter (again): after link-up, or when PX4 may have changed them."""
         self.started = True
         for p in self.params.values():
-            p.reading, p.tries, p.sent_t, p.failed = True, 0, None, ""
+            p.reading, p.tries, p.sent_t, p.failed, p.last_bad = True, 0, None, "", ""
 
     @property
     def originals_known(self) -> bool:
@@ -99,10 +141,19 @@ class ParamSync:
         return {n: p.original for n, p in self.params.items() if p.original is not None}
 
     def adopt_originals(self, values: dict[str, float]) -> None:
-        """Originals from a backup (a bridge that died before restoring): they win over PX4's."""
+        """Originals from a backup (a bridge that died before restoring): they win over PX4's.
+        An implausible one is not adopted (PX4's own value is read instead)."""
         for n, v in values.items():
             if n in self.params:
+                why = implausible(n, v)
+                if why is not None:
+                    self._reject(n, v, f"backup value {why}: not restored")
+                    continue
                 self.params[n].original = float(v)
+
+    def _reject(self, name: str, value, why: str) -> None:
+        self.rejected += 1
+        self.rejections.append((name, value, why))
 
     # --- targets ---------------------------------------------------------------------------------
     def set_targets(self, values: dict[str, float]) -> None:
@@ -132,6 +183,14 @@ class ParamSync:
         if p is None:
             return False
         v = decode_value(value, param_type)
+        why = implausible(name, v)
+        if why is not None:
+            # not PX4's setting: never an original, never "confirmed", so a flood of them changes
+            # nothing. A read keeps asking; answered only like this it fails (poll), which
+            # blocks scheduling and arming with the reason
+            self._reject(name, v, f"PX4 reports {why}")
+            p.last_bad = why
+            return True
         p.ptype = param_type
         p.confirmed = v
         if p.reading:
@@ -159,12 +218,19 @@ class ParamSync:
                 continue
             if p.reading:
                 if p.tries > self.cfg.retries:
-                    p.failed, p.reading = "no answer to PARAM_REQUEST_READ", False
+                    p.failed = (f"PX4 reports {p.last_bad}: not taken as the original, nothing scheduled"
+                                if p.last_bad else "no answer to PARAM_REQUEST_READ")
+                    p.reading = False
                     continue
                 p.tries += 1
                 p.sent_t = t
                 out.append(("read", p.name))
             elif p.original is not None and p.target is not None and not same(p.confirmed, p.target):
+                why = implausible(p.name, p.target)
+                if why is not None:                 # the one place a PARAM_SET is made: checked first
+                    p.failed = f"PARAM_SET {why}: not sent"
+                    self._reject(p.name, p.target, p.failed)
+                    continue
                 if p.tries > self.cfg.retries:
                     p.failed = f"PARAM_SET {p.target:g} not confirmed after {p.tries} tries"
                     continue

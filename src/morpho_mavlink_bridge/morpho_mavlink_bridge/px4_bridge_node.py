@@ -48,6 +48,7 @@ from . import protocol as P
 from .core import (ATTITUDE_INPUT_MODES, FOLD_OUTPUTS, ODOMETRY_FRAMES, PREARM_CHECKS, BridgeConfig, BridgeCore,
                    budget_check, link_budget)
 from .fold_schedule import GEOMETRY_SCHEDULES
+from .param_sync import implausible
 from .px4_info import MODE_CHOICES
 from .mav import mavutil
 
@@ -380,6 +381,12 @@ class Px4BridgeNode(Node):
         for line in self.core.log:
             self.get_logger().info(line)
         self.core.log.clear()
+        for line in self.core.warnings:
+            self.get_logger().warn(line)
+        self.core.warnings.clear()
+        for line in self.core.errors:
+            self.get_logger().error(line)
+        self.core.errors.clear()
         for st in self.core.px4_log:
             self._log_px4(st)
         self.core.px4_log.clear()
@@ -669,6 +676,7 @@ def _read_backup(path: Path, node: Node) -> dict | None:
 
 
 def _write_backup(path: Path, params: dict, system_id: int) -> None:
+    params = {k: float(v) for k, v in params.items() if implausible(k, v) is None}   # never a NaN "original"
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp")
     tmp.write_text("# PX4's original parameters, written by px4_bridge while PX4 holds scheduled values;\n"

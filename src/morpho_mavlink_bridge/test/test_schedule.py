@@ -41,6 +41,7 @@ class ScriptedPx4:
         self.drop_sets = 0            # PARAM_SETs to ignore (lost on the link)
         self.silent = False           # answer no parameter message at all
         self.sets = []                # (t, name, value) applied
+        self.all_sets = []            # (t, name, wire value, type) of every PARAM_SET received
         self.link = True
 
     def _to_core(self, msg):
@@ -72,6 +73,8 @@ class ScriptedPx4:
                 self.armed = m.param1 == 1.0
             self._to_core(self.enc.command_ack_encode(m.command, 0, 0, 0, 1, 191))
         elif kind in ("PARAM_REQUEST_READ", "PARAM_SET"):
+            if kind == "PARAM_SET":
+                self.all_sets.append((self.t, m.param_id, m.param_value, m.param_type))
             if self.silent or m.param_id not in self.params:
                 return
             if kind == "PARAM_SET":
@@ -327,3 +330,76 @@ def test_geometry_follows_the_fold_in_flight_only_where_px4_applies_it_armed(veh
     g = 0.9 if inflight else 0.0
     assert px4.params["MC_ROLLRATE_K"] == pytest.approx(rate_gain_factors(0.9, vehicle, g)[0], rel=1e-6)
     assert core.status(px4.t)[2]["geometry_schedule"] == ("inflight" if inflight else "prearm")
+
+
+# --- implausible parameter values (issue 26, item 1) ------------------------------------------------
+
+def finite_sets(px4):
+    return all(math.isfinite(v) for _, _, v, _ in px4.all_sets)
+
+
+def param_value(px4, name, value):
+    """A PARAM_VALUE from PX4 that nobody asked for."""
+    px4._to_core(px4.enc.param_value_encode(name.encode(), value, mav.MAV_PARAM_TYPE_REAL32, len(px4.params), 0))
+
+
+def test_a_nan_in_px4_is_never_written_back_and_blocks_scheduling_with_its_name(vehicle):
+    core, px4 = make(vehicle)
+    px4.params["MC_ROLLRATE_K"] = float("nan")
+    px4.run(3.0, alpha=0.5)                     # streaming, disarmed: the schedule would run
+    assert px4.all_sets == [] or finite_sets(px4)
+    assert not [n for _, n, _, _ in px4.all_sets if n == "MC_ROLLRATE_K"]
+    assert any("MC_ROLLRATE_K" in e and "nan" in e for e in core.errors), core.errors
+    backup = core.backup()
+    assert backup is None or all(math.isfinite(v) for v in backup.values())
+    r = answers(core, "arm", px4, 0.05)
+    assert not r.success and "MC_ROLLRATE_K" in r.message and "nan" in r.message
+    level, text, _ = core.status(px4.t)
+    assert level == "error" and "MC_ROLLRATE_K" in text
+    # at exit nothing to restore: no NaN goes back either
+    assert core.restore_now(px4.t) == [] and core.restored()
+
+
+def test_an_unsolicited_nan_flood_changes_nothing(vehicle):
+    core, px4 = make(vehicle)
+    px4.silent = True                          # PX4 slow to answer the first reads
+    for k in range(300):
+        if k == 25:
+            px4.silent = False
+        param_value(px4, "CA_ROTOR0_PX", float("nan"))
+        param_value(px4, "CA_ROTOR3_KM", float("inf"))
+        px4.run(0.01, alpha=0.5)
+    assert px4.all_sets and finite_sets(px4)
+    orig = core.sync.originals()
+    assert orig["CA_ROTOR0_PX"] == pytest.approx(ca_rotor_params(0.0, vehicle)["CA_ROTOR0_PX"], rel=1e-6)
+    assert orig["CA_ROTOR3_KM"] == pytest.approx(ca_rotor_params(0.0, vehicle)["CA_ROTOR3_KM"], rel=1e-6)
+    backup = core.backup()
+    assert backup is not None and all(math.isfinite(v) for v in backup.values())
+    # counted, logged, rate limited: 600 bad values in 3 s, one line per parameter
+    assert core.counts["rejected_params"] == 600
+    lines = [e for e in core.errors if "CA_ROTOR0_PX" in e]
+    assert 1 <= len(lines) <= 2 and "not finite" in lines[0]
+    assert core.sync.in_sync()                  # PX4 confirmed the schedule despite the flood
+
+
+def test_a_param_set_outside_px4s_range_is_not_sent(vehicle):
+    k_roll, _ = rate_gain_factors(1.0, vehicle, 0.0)
+    k0 = 4.0
+    assert k0 * k_roll > 5.0                   # PX4's MC_ROLLRATE_K max (mc_rate_control_params.c)
+    core, px4 = make(vehicle)
+    px4.params["MC_ROLLRATE_K"] = k0
+    px4.run(1.5)
+    assert answers(core, "arm", px4).success
+    px4.run(1.0, alpha=1.0)                    # v1.15, armed: alpha = 0 geometry, k_roll scheduled
+    assert [n for _, n, _, _ in px4.all_sets if n == "MC_PITCHRATE_K"]      # the schedule ran
+    assert all(v <= 5.0 for _, n, v, _ in px4.all_sets if n == "MC_ROLLRATE_K")
+    assert any("MC_ROLLRATE_K" in e and "outside PX4's range" in e for e in core.errors), core.errors
+    assert core.status(px4.t)[0] == "error"
+
+
+def test_an_implausible_backup_value_is_not_adopted():
+    from morpho_mavlink_bridge.param_sync import ParamSync
+
+    sync = ParamSync(["MC_ROLLRATE_K", "CA_ROTOR0_PX"])
+    sync.adopt_originals({"MC_ROLLRATE_K": float("nan"), "CA_ROTOR0_PX": 1e30})
+    assert sync.originals() == {} and len(sync.rejections) == 2

@@ -117,3 +117,118 @@ def test_mavsdk_reads_version_parameters_attitude_and_state(processes, client, l
     _, mode = _first(tel.subscribe_flight_mode, lambda m: m != FlightMode.UNKNOWN)
     assert mode == FlightMode.HOLD                 # the simulated PX4 starts in AUTO.LOITER
     assert proc.poll() is None, processes.log_text(proc)
+
+
+# --- the strict simulated PX4 (SitlConfig.strict): Onboard-mode telemetry as PX4 v1.15 streams it ------
+
+class _StrictPx4OverUdp:
+    """The strict stand-in on loopback UDP at real time in a thread, with a mocap bridge feeding it
+    vision ODOMETRY (estimator_type VISION, LOCAL_NED, 50 Hz) from the simulated vehicle's truth.
+    Only the simulator core (no ROS node), so what MAVSDK reads is compared with the state itself."""
+
+    def __init__(self, px4_port: int, client_port: int):
+        import time
+
+        import numpy as np
+        from pymavlink.dialects.v20 import common as mav
+
+        from morpho_model.frames import R_to_quat_xyzw
+        from morpho_model.vehicle import load_vehicle
+        from morpho_sim.mavlink_link import UdpMavlinkLink
+        from morpho_sim.px4_sitl import Px4Sitl, SitlConfig
+
+        self._time, self._np, self._mav, self._q = time, np, mav, R_to_quat_xyzw
+        self.sitl = Px4Sitl(load_vehicle(), SitlConfig(strict=True, px4_version="1.15", sensor_noise=False,
+                                                       initial_pos_ned=(1.0, 2.0, 0.0), initial_yaw_rad=0.5),
+                            seed=1)
+        self.link = UdpMavlinkLink(listen=("127.0.0.1", px4_port), remote=("127.0.0.1", client_port))
+        self.enc = mav.MAVLink(None, srcSystem=1, srcComponent=197)      # the bridge's vision input
+        self.vision = False                       # the test turns the mocap on
+        self.lock = threading.Lock()
+        self.stop = threading.Event()
+        self.error: BaseException | None = None
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _odometry(self):
+        pl = self.sitl.plant
+        x, y, z, w = self._q(pl.R_fc)
+        cov = [math.nan] + [0.0] * 20
+        m = self.enc.odometry_encode(0, self._mav.MAV_FRAME_LOCAL_NED, self._mav.MAV_FRAME_BODY_FRD,
+                                     *pl.state.pos_ned, [w, x, y, z], *(pl.R_fc.T @ pl.state.vel_ned),
+                                     0.0, 0.0, 0.0, cov, cov, 0, self._mav.MAV_ESTIMATOR_TYPE_VISION, 100)
+        return self.enc.decode(bytearray(m.pack(self.enc)))
+
+    def _run(self):
+        try:
+            s, t0, k = self.sitl, self._time.monotonic(), 0
+            every = int(round(0.02 / s.dt))
+            while not self.stop.is_set():
+                lag = t0 + s.t - self._time.monotonic()
+                if lag > 0:
+                    self.stop.wait(lag)
+                    continue
+                with self.lock:
+                    for m in self.link.receive():
+                        if m.get_type() != "BAD_DATA":
+                            s.handle(m)
+                    if self.vision and k % every == 0:
+                        s.handle(self._odometry())
+                    s.step(1)
+                    self.link.send_many(s.drain())
+                k += 1
+        except BaseException as exc:  # noqa: BLE001 - reported by the test
+            self.error = exc
+
+    def close(self):
+        self.stop.set()
+        self.thread.join(5.0)
+        self.link.close()
+
+
+def test_mavsdk_reads_attitude_position_and_health_of_the_strict_px4(client):
+    """MAVSDK's attitude (ATTITUDE / ATTITUDE_QUATERNION), position (LOCAL_POSITION_NED) and health
+    (SYS_STATUS) match the strict stand-in's state: no position and not armable before vision,
+    the estimator's (= the mocap's) position and armable once EKF2 fuses it."""
+    p_px4, p_client = free_udp_port(), free_udp_port()
+    px4 = _StrictPx4OverUdp(p_px4, p_client)
+    try:
+        assert client.add_any_connection(f"udpin://127.0.0.1:{p_client}") == ConnectionResult.SUCCESS
+        system = client.first_autopilot(timeout_s=WAIT_S)
+        assert system is not None and px4.error is None, px4.error
+        tel = Telemetry(system)
+
+        _, euler = _first(tel.subscribe_attitude_euler, lambda e: math.isfinite(e.yaw_deg))
+        assert euler is not None
+        assert euler.yaw_deg == pytest.approx(math.degrees(0.5), abs=1.0)       # initial_yaw_rad
+        assert abs(euler.roll_deg) < 1.0 and abs(euler.pitch_deg) < 1.0
+
+        # before vision: EKF2 has no horizontal position, PX4 sends no LOCAL_POSITION_NED, arming
+        # in Hold would fail (SYS_STATUS health without PREARM_CHECK)
+        _, health = _first(tel.subscribe_health, lambda h: h.is_gyrometer_calibration_ok)
+        assert health is not None and health.is_accelerometer_calibration_ok
+        with px4.lock:
+            assert not px4.sitl._strict_can_arm(px4.sitl.user_mode)[0] and not px4.sitl.ekf.local_position_valid
+        assert health.is_armable is False and health.is_local_position_ok is False
+
+        # vision, and a global origin so that Hold (the mode arming is checked for) can run
+        px4_origin = px4.enc.set_gps_global_origin_encode(1, 473977420, 85455940, 488000, 0)
+        with px4.lock:
+            px4.sitl.handle(px4.enc.decode(bytearray(px4_origin.pack(px4.enc))))
+            px4.vision = True
+        _, pv = _first(tel.subscribe_position_velocity_ned, lambda p: math.isfinite(p.position.north_m))
+        assert pv is not None and px4.error is None, px4.error
+        with px4.lock:
+            est, truth = px4.sitl.ekf.pos_ned.copy(), px4.sitl.plant.state.pos_ned.copy()
+        got = (pv.position.north_m, pv.position.east_m, pv.position.down_m)
+        assert got == pytest.approx(tuple(est), abs=0.02)                       # what EKF2 estimates
+        assert got == pytest.approx(tuple(truth), abs=0.05)                     # = where the vehicle is
+        assert got[:2] == pytest.approx((1.0, 2.0), abs=0.05)
+
+        _, health = _first(tel.subscribe_health, lambda h: h.is_armable and h.is_local_position_ok)
+        assert health is not None, "MAVSDK never saw the strict PX4 armable with a local position"
+        with px4.lock:
+            assert px4.sitl._strict_can_arm(px4.sitl.user_mode)[0]
+        assert px4.error is None, px4.error
+    finally:
+        px4.close()

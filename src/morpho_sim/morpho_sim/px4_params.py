@@ -134,9 +134,45 @@ def _allocator_defs() -> list[ParamDef]:
     return out
 
 
-def param_defs(px4_version: str) -> list[ParamDef]:
-    """Every parameter the stand-in of ``px4_version`` has, with PX4's defaults."""
+def _strict_defs() -> list[ParamDef]:
+    """The strict stand-in's estimator, commander and output parameters (PX4 v1.14-v1.16 defaults:
+    ekf2 module.yaml / ekf2_params.c, commander_params.c, sensors, pwm_out module.yaml)."""
+    out = [_r("EKF2_EV_DELAY", 0.0, "ms", "vision measurement delay relative to IMU"),
+           _i("EKF2_EV_CTRL", 15, "vision aiding bits: 0 hor. pos, 1 vert. pos, 2 vel, 3 yaw"),
+           _i("EKF2_EV_QMIN", 0, "minimum vision quality"),
+           _i("EKF2_EV_NOISE_MD", 0, "0 = use the message's covariance, 1 = the EKF2_EV*_NOISE params"),
+           _r("EKF2_EVP_NOISE", 0.1, "m", "vision position noise (minimum)"),
+           _r("EKF2_EVV_NOISE", 0.1, "m/s", "vision velocity noise (minimum)"),
+           _r("EKF2_EVA_NOISE", 0.1, "rad", "vision angle noise (minimum)"),
+           _r("EKF2_EVP_GATE", 5.0, "SD", "vision position innovation gate"),
+           _r("EKF2_EVV_GATE", 3.0, "SD", "vision velocity innovation gate"),
+           _r("EKF2_HDG_GATE", 2.6, "SD", "heading innovation gate"),
+           _i("EKF2_HGT_REF", 1, "height reference: 0 baro, 1 GNSS, 2 range, 3 vision (reboot)"),
+           _r("EKF2_BARO_NOISE", 3.5, "m"), _r("EKF2_BARO_GATE", 5.0, "SD"),
+           _i("EKF2_MAG_TYPE", 0, "0 automatic, 1 heading, 2 3-axis, 5 none, 6 init only"),
+           _r("EKF2_HEAD_NOISE", 0.3, "rad", "magnetic heading noise"),
+           _r("EKF2_ACC_NOISE", 0.35, "m/s^2"), _r("EKF2_GYR_NOISE", 0.015, "rad/s"),
+           _i("EKF2_NOAID_TOUT", 5000000, "us without aiding before the aiding source counts as lost"),
+           _r("COM_FAIL_ACT_T", 5.0, "s", "hold before a failsafe action (user takeover window)"),
+           _i("COM_OBL_RC_ACT", 0, "offboard loss: 0 Position, 1 Altitude, 2 Stabilized, 3 Return, "
+                                   "4 Land, 5 Hold, 6 Terminate, 7 Disarm"),
+           _i("COM_POSCTL_NAVL", 0, "Position mode without position: 0 Altitude/Manual, 1 Land/Descend (v1.14-v1.16)"),
+           _i("NAV_RCL_ACT", 2, "manual control loss: 1 Hold, 2 Return, 3 Land, 5 Terminate, 6 Disarm"),
+           _i("COM_PREARM_MODE", 0, "0 disabled, 1 safety button, 2 always"),
+           _r("COM_POS_FS_EPH", 5.0, "m", "horizontal position error above which it is invalid"),
+           _i("IMU_INTEG_RATE", 200, "IMU integration (and HIGHRES_IMU) rate [Hz]")]
+    out += [_i(f"PWM_MAIN_DIS{n}", 900, f"PWM MAIN output {n} disarmed value [us]") for n in range(1, 9)]
+    out += [_i(f"PWM_AUX_DIS{n}", 900, f"PWM AUX output {n} (output {n + 8}) disarmed value [us]")
+            for n in range(1, 9)]
+    return out
+
+
+def param_defs(px4_version: str, strict: bool = False) -> list[ParamDef]:
+    """Every parameter the stand-in of ``px4_version`` has, with PX4's defaults (``strict``: also
+    the strict stand-in's EKF2/commander/output parameters)."""
     base = _rate_defs() + _attitude_defs() + _common_defs()
+    if strict:
+        base += _strict_defs()
     if px4_version == "1.13":
         return base + [_i("SYS_CTRL_ALLOC", 0, "0 = legacy mixer (the 1.13 stand-in)")]
     return base + _allocator_defs()
@@ -461,12 +497,14 @@ def airframe_file_text(vehicle, system_id: int = 1, component_id: int = 1) -> st
 
 # --- one version's store ------------------------------------------------------------------------------------
 
-def store_for(px4_version: str, vehicle, airframe_file: str = "", overrides: Mapping | None = None) -> tuple:
+def store_for(px4_version: str, vehicle, airframe_file: str = "", overrides: Mapping | None = None,
+              strict: bool = False) -> tuple:
     """(store, notes) of the stand-in of ``px4_version`` flying ``vehicle`` (see the module docstring).
 
     ``overrides`` (e.g. the SitlConfig mirrors COM_OF_LOSS_T, MPC_LAND_SPEED) are applied last.
+    ``strict``: the store has the strict stand-in's parameters too (:func:`param_defs`).
     """
-    store = ParamStore(param_defs(px4_version))
+    store = ParamStore(param_defs(px4_version, strict))
     notes: list[str] = []
     if px4_version == "1.13":
         store.update(LEGACY_113_GAINS, notify=False)

@@ -27,7 +27,9 @@ from morpho_model.frames import R_to_quat_xyzw, quat_xyzw_to_R, rot_z  # noqa: E
 from morpho_model.px4_mixer import Px4Mixer  # noqa: E402
 
 from . import px4_allocation as _v115  # noqa: E402
+from . import px4_commander as _cmdr  # noqa: E402
 from .plant import Plant  # noqa: E402
+from .px4_ekf import EkfParams, VisionEkf  # noqa: E402
 from .px4_params import ParamProtocol, ParamSubscription, store_for  # noqa: E402
 from .sensors import Imu  # noqa: E402
 
@@ -72,6 +74,18 @@ NAV_OFFBOARD = (mavutil.PX4_CUSTOM_MAIN_MODE_OFFBOARD, 0)
 NAV_LOITER = (mavutil.PX4_CUSTOM_MAIN_MODE_AUTO, mavutil.PX4_CUSTOM_SUB_MODE_AUTO_LOITER)
 NAV_LAND = (mavutil.PX4_CUSTOM_MAIN_MODE_AUTO, mavutil.PX4_CUSTOM_SUB_MODE_AUTO_LAND)
 _NAV_NAMES = {NAV_OFFBOARD: "OFFBOARD", NAV_LOITER: "AUTO.LOITER", NAV_LAND: "AUTO.LAND"}
+#: strict: commander modes -> (main, sub) as px4_custom_mode.h get_px4_custom_mode reports them
+#: (DESCEND shows as AUTO.LAND, TERMINATION as MANUAL)
+_STRICT_NAV = {_cmdr.OFFBOARD: NAV_OFFBOARD, _cmdr.LOITER: NAV_LOITER, _cmdr.LAND: NAV_LAND,
+               _cmdr.DESCEND: NAV_LAND, _cmdr.RTL: (mavutil.PX4_CUSTOM_MAIN_MODE_AUTO, 5),
+               _cmdr.POSCTL: (3, 0), _cmdr.ALTCTL: (2, 0), _cmdr.STAB: (7, 0), _cmdr.TERMINATION: (1, 0)}
+#: MAVLink Onboard mode's default streams (mavlink_main.cpp configure_streams_to_default,
+#: MAVLINK_MODE_ONBOARD, v1.14): message id -> rate [Hz]
+ONBOARD_RATES_HZ = {mavlink2.MAVLINK_MSG_ID_HEARTBEAT: 1.0, mavlink2.MAVLINK_MSG_ID_ATTITUDE: 100.0,
+                    mavlink2.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 50.0, mavlink2.MAVLINK_MSG_ID_HIGHRES_IMU: 50.0,
+                    mavlink2.MAVLINK_MSG_ID_BATTERY_STATUS: 0.5, mavlink2.MAVLINK_MSG_ID_ESTIMATOR_STATUS: 1.0,
+                    mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 5.0, mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 30.0,
+                    mavlink2.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 10.0, mavlink2.MAVLINK_MSG_ID_SYS_STATUS: 5.0}
 
 
 _STREAMS = {  # message id -> name
@@ -111,6 +125,12 @@ class SitlConfig(FoldWiringConfig):   # + the fold servo's wiring (fold_*)
     servo_output_telemetry: bool = True  # SERVO_OUTPUT_RAW / ACTUATOR_OUTPUT_STATUS streams exist
     fold_output_pwm_min_us: float = 1000.0   # the fold output's PWM min/max: DO_SET_ACTUATOR -1 / +1
     fold_output_pwm_max_us: float = 2000.0
+    #: PX4 v1.14-v1.16 as it is, not as kind: EKF2-like vision estimator (position control and
+    #: LOCAL_POSITION_NED from it), HealthAndArmingChecks, disarmed servo outputs, the failsafe
+    #: framework, Onboard-mode streams. docs/strict-px4.md. Default off (the kinder stand-in).
+    strict: bool = False
+    mag_yaw_error_rad: float = 0.0       # strict: the magnetometer's heading minus the mocap/NED heading
+    safety_button: str = "none"          # strict: 'none' (PX4 SITL), 'on' (safety engaged) or 'off'
 
     def __post_init__(self):
         if self.px4_version not in PX4_VERSIONS:
@@ -129,6 +149,10 @@ class SitlConfig(FoldWiringConfig):   # + the fold servo's wiring (fold_*)
             raise ValueError("param_interval_s must be >= 0")
         if not 500.0 <= self.fold_output_pwm_min_us < self.fold_output_pwm_max_us <= 2500.0:
             raise ValueError("fold_output_pwm_min_us < fold_output_pwm_max_us, both in [500, 2500]")
+        if self.safety_button not in ("none", "on", "off"):
+            raise ValueError("safety_button must be 'none', 'on' or 'off'")
+        if not math.isfinite(self.mag_yaw_error_rad):
+            raise ValueError("mag_yaw_error_rad must be finite")
 
 
 # --- PX4-like controllers ---------------------------------------------------------------------
@@ -293,9 +317,11 @@ class Px4Sitl:
         self.hover_throttle = self.mixer.hover_throttle
         self.com_of_loss_t_s = cfg.com_of_loss_t_s
         self.land_speed_mps = cfg.land_speed_mps
-        self.params, self.param_notes = store_for(cfg.px4_version, vehicle, cfg.airframe_file,
-                                                  {"COM_OF_LOSS_T": cfg.com_of_loss_t_s,
-                                                   "MPC_LAND_SPEED": cfg.land_speed_mps})
+        overrides = {"COM_OF_LOSS_T": cfg.com_of_loss_t_s, "MPC_LAND_SPEED": cfg.land_speed_mps}
+        if cfg.strict:   # offboard_loss_action is the bench set-up's COM_OBL_RC_ACT: 4 Land, 5 Hold
+            overrides["COM_OBL_RC_ACT"] = 4 if cfg.offboard_loss_action == "land" else 5
+        self.params, self.param_notes = store_for(cfg.px4_version, vehicle, cfg.airframe_file, overrides,
+                                                  strict=cfg.strict)
         self._param_subs = {m: ParamSubscription(self.params, cfg.param_interval_s)
                             for m in ("nav", "rate", "att", "sensors", "alloc")}
         if self.legacy:
@@ -349,10 +375,17 @@ class Px4Sitl:
         self.servo_output_us = self._servo_cal.pwm_us(self.plant.fold.servo_rad)
         if not self.legacy:
             self.events.extend((0.0, note) for note in self.param_notes)
+        #: strict: the EKF2-like estimator (pos_ned, vel_ned, yaw_rad, local_position_valid, flags);
+        #: None in the kind mode, which flies on the true state
+        self.ekf: VisionEkf | None = None
+        if cfg.strict:
+            self._strict_init()
 
     # --- helpers --------------------------------------------------------------------------
     @property
     def mode_name(self) -> str:
+        if self.ekf is not None:
+            return self.strict_mode
         return _NAV_NAMES[self.nav]
 
     def offboard_signal(self) -> bool:
@@ -362,16 +395,29 @@ class Px4Sitl:
 
     def _event(self, text: str, severity: int = mavlink2.MAV_SEVERITY_INFO) -> None:
         self.events.append((self.t, text))
+        if self.ekf is not None and len(text) > 50:
+            self._statustext_chunks(text, severity)
+            return
         self.out.append(self.enc.statustext_encode(severity, text[:50].encode()))
+
+    def _statustext_chunks(self, text: str, severity: int) -> None:
+        """A long mavlink_log message as PX4's STATUSTEXT stream sends it (MAVLink 2): 50-character
+        chunks sharing a non-zero id, chunk_seq 0, 1, ...; the last one shorter (or empty)."""
+        self._statustext_id = getattr(self, "_statustext_id", 0) % 65535 + 1
+        raw = text.encode()
+        chunks = [raw[i:i + 50] for i in range(0, len(raw), 50)]
+        if len(chunks[-1]) == 50:
+            chunks.append(b"")
+        for seq, chunk in enumerate(chunks):
+            self.out.append(self.enc.statustext_encode(severity, chunk, self._statustext_id, seq))
 
     def _set_nav(self, nav: tuple[int, int], why: str = "") -> None:
         if nav == self.nav:
             return
         self.nav = nav
-        s = self.plant.state
         if nav in (NAV_LOITER, NAV_LAND):
-            self.hold_pos = s.pos_ned.copy()
-            self.hold_yaw = _yaw(self.plant.R_fc)
+            self.hold_pos = self._nav_pv()[0].copy()
+            self.hold_yaw = self._yaw_est()
             self.pos_ctrl.reset()
         self._event(f"mode {_NAV_NAMES[nav]}{': ' + why if why else ''}")
 
@@ -399,6 +445,11 @@ class Px4Sitl:
                 self._on_command(msg)
             elif mtype in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
                 self.out.extend(self.param_protocol.handle(msg))
+            elif mtype == "ODOMETRY" and self.ekf is not None:
+                self.ekf.odometry(self.t, msg)
+            elif mtype == "SET_GPS_GLOBAL_ORIGIN" and self.ekf is not None:
+                if msg.target_system in (0, self.cfg.system_id):
+                    self.global_origin = True     # EKF2: VEHICLE_CMD_SET_GPS_GLOBAL_ORIGIN sets the origin
             elif mtype.startswith("UNKNOWN"):
                 self.counts["unknown"] += 1
         except (AttributeError, TypeError, ValueError, IndexError):
@@ -457,7 +508,10 @@ class Px4Sitl:
             p = [float(v) for v in (m.param1, m.param2, m.param3, m.param4, m.x, m.y, m.z)]
         else:
             p = [float(v) for v in (m.param1, m.param2, m.param3, m.param4, m.param5, m.param6, m.param7)]
-        if cmd == mavlink2.MAV_CMD_DO_SET_MODE:
+        if self.ekf is not None and cmd in (mavlink2.MAV_CMD_DO_SET_MODE, mavlink2.MAV_CMD_COMPONENT_ARM_DISARM,
+                                            mavlink2.MAV_CMD_NAV_LAND):
+            self._ack(m, cmd, self._strict_command(cmd, p))
+        elif cmd == mavlink2.MAV_CMD_DO_SET_MODE:
             self._ack(m, cmd, self._do_set_mode(p))
         elif cmd == mavlink2.MAV_CMD_COMPONENT_ARM_DISARM:
             self._ack(m, cmd, self._arm_disarm(p))
@@ -469,11 +523,15 @@ class Px4Sitl:
             if int(round(p[6])) == 0:
                 v = p[self.cfg.fold_actuator_set - 1]
                 if math.isfinite(v):
-                    self.servo_cmd_rad = self._servo_cal.servo_from_value(v)
                     c = self.cfg            # PX4: [-1, 1] onto the output's PWM min..max
                     u = min(1.0, max(-1.0, v))
-                    self.servo_output_us = c.fold_output_pwm_min_us + 0.5 * (u + 1.0) * (
+                    pwm = c.fold_output_pwm_min_us + 0.5 * (u + 1.0) * (
                         c.fold_output_pwm_max_us - c.fold_output_pwm_min_us)
+                    if self.ekf is not None:        # strict: the output follows it only armed/prearmed
+                        self.actuator_set_us = pwm
+                    else:
+                        self.servo_cmd_rad = self._servo_cal.servo_from_value(v)
+                        self.servo_output_us = pwm
             self._ack(m, cmd, mavlink2.MAV_RESULT_ACCEPTED)
         elif cmd == mavlink2.MAV_CMD_DO_SET_SERVO:
             if self.cfg.px4_version != "1.13":
@@ -551,6 +609,9 @@ class Px4Sitl:
             self._intervals[msg_id] = math.inf
         else:
             self._intervals[msg_id] = max(us * 1e-6, self.dt)
+        if self.ekf is not None and msg_id == mavlink2.MAVLINK_MSG_ID_HIGHRES_IMU:
+            # one HIGHRES_IMU per integrated IMU sample: at most IMU_INTEG_RATE
+            self._intervals[msg_id] = max(self._intervals[msg_id], self._imu_min_interval())
         self._next_due[msg_id] = self.t
         return mavlink2.MAV_RESULT_ACCEPTED
 
@@ -562,7 +623,10 @@ class Px4Sitl:
             return mavlink2.MAV_RESULT_ACCEPTED
         if msg_id in self._intervals and (self.last_imu is not None or msg_id not in (
                 mavlink2.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, mavlink2.MAVLINK_MSG_ID_HIGHRES_IMU)):
-            self.out.append(self._telemetry_message(msg_id))
+            msg = self._telemetry_message(msg_id)
+            if msg is None:
+                return mavlink2.MAV_RESULT_DENIED
+            self.out.append(msg)
             return mavlink2.MAV_RESULT_ACCEPTED
         return mavlink2.MAV_RESULT_DENIED
 
@@ -597,8 +661,10 @@ class Px4Sitl:
         imu = self.imu.sample(self.t, pl.R_fc, pl.omega_fc, pl.specific_force_fc())
         self.last_imu = imu
         self._apply_params()
+        if self.ekf is not None:
+            self._strict_step(imu)
         # failsafe: OFFBOARD without signal
-        if self.nav == NAV_OFFBOARD and not self.offboard_signal():
+        elif self.nav == NAV_OFFBOARD and not self.offboard_signal():
             action = NAV_LAND if self.cfg.offboard_loss_action == "land" else NAV_LOITER
             self.failsafe = True
             self._event(f"Failsafe: no offboard signal, {_NAV_NAMES[action]}", mavlink2.MAV_SEVERITY_WARNING)
@@ -611,6 +677,8 @@ class Px4Sitl:
             cmd = self.mixer.mix(controls) if self.armed else np.zeros(4)
         else:
             cmd = self._control_v115(imu, dt)
+        if self.ekf is not None and self.strict_mode == _cmdr.TERMINATION:
+            cmd = np.zeros(4)            # flight termination: outputs at their failsafe (off) values
         servo = self.servo_cmd_rad
         self.servo_cmd_rad = None
         pl.step(cmd, None, dt, servo_cmd_rad=servo)
@@ -645,26 +713,301 @@ class Px4Sitl:
                 return np.asarray(sp.values, dtype=float)
             if sp.kind == "attitude":
                 R_sp, thrust = sp.values
-                rate_sp = self.att_ctrl.update(imu.R_fc, R_sp)
+                rate_sp = self.att_ctrl.update(self._R_att(imu), R_sp)
             else:
                 rate_sp, thrust = sp.values
             thrust = self.last_controls[3] if thrust is None else thrust
             torque = self.rate_ctrl.update(rate_sp, imu.gyro_frd, dt, landed, sat)
             return np.array([*torque, min(1.0, max(0.0, thrust))])
-        # AUTO.LOITER / AUTO.LAND: position hold on the true state
-        s = self.plant.state
-        if self.hold_pos is None:
-            self.hold_pos, self.hold_yaw = s.pos_ned.copy(), _yaw(self.plant.R_fc)
-        if self.nav == NAV_LOITER and not self.took_off:
+        # AUTO.LOITER / AUTO.LAND: position hold (kind: the true state; strict: the EKF's)
+        sp_auto = self._auto_setpoint(dt)
+        if sp_auto is None:
             return np.zeros(4)                                     # armed on the ground: idle
-        if self.nav == NAV_LAND and self.plant.on_ground:
-            return np.zeros(4)
-        vz = self.land_speed_mps if self.nav == NAV_LAND else None
-        R_sp, thrust_n = self.pos_ctrl.update(dt, s.pos_ned, s.vel_ned, self.hold_pos, self.hold_yaw, vz)
-        rate_sp = self.att_ctrl.update(imu.R_fc, R_sp)
+        R_sp, thrust_n = sp_auto
+        rate_sp = self.att_ctrl.update(self._R_att(imu), R_sp)
         torque = self.rate_ctrl.update(rate_sp, imu.gyro_frd, dt, landed, sat)
         thr = float(self.mixer.normalize(thrust_n, np.zeros(3))[3])
         return np.array([*torque, thr])
+
+    # --- shared by both modes (kind: the true state, bit-identical to before) --------------------
+    def _nav_pv(self):
+        """(pos_ned, vel_ned) the position controller flies on: the true state, or strict the EKF's."""
+        if self.ekf is not None:
+            return self.ekf.pos_ned, self.ekf.vel_ned
+        s = self.plant.state
+        return s.pos_ned, s.vel_ned
+
+    def _yaw_est(self) -> float:
+        return self.ekf.yaw_rad if self.ekf is not None else _yaw(self.plant.R_fc)
+
+    def _R_att(self, imu) -> np.ndarray:
+        """The attitude PX4's controllers see: strict, the true tilt with the EKF's heading."""
+        if self.ekf is None:
+            return imu.R_fc
+        return rot_z(self.ekf.yaw_rad - _yaw(imu.R_fc)) @ imu.R_fc
+
+    def _auto_setpoint(self, dt: float):
+        """AUTO.LOITER / AUTO.LAND (strict also RTL, DESCEND): (R_sp, thrust N), or None = idle."""
+        pos, vel = self._nav_pv()
+        if self.hold_pos is None:
+            self.hold_pos, self.hold_yaw = pos.copy(), self._yaw_est()
+        if self.nav == NAV_LOITER and not self.took_off:
+            return None
+        if self.nav == NAV_LAND and self.plant.on_ground:
+            return None
+        if self.ekf is not None:
+            mode = self.strict_mode
+            if mode == _cmdr.DESCEND:
+                return self._descend_setpoint(dt)
+            if mode == _cmdr.ALTCTL:
+                return self._altctl_setpoint(dt)
+            if mode == _cmdr.STAB:
+                # mc_att_control_main.cpp generate_attitude_setpoint, no manual input: centred
+                # sticks = level, throttle stick centre -> MPC_THR_HOVER (throttle_curve)
+                return rot_z(self.hold_yaw), self.pos_ctrl.m * self.pos_ctrl.g
+            if mode == _cmdr.RTL and self.home_ned is not None:
+                # reduced RTL: to home at the current altitude, then land there
+                target = np.array([self.home_ned[0], self.home_ned[1], self.hold_pos[2]])
+                if float(np.hypot(*(pos[:2] - target[:2]))) < 0.3:
+                    return self.pos_ctrl.update(dt, pos, vel, target, self.hold_yaw, self.land_speed_mps)
+                return self.pos_ctrl.update(dt, pos, vel, target, self.hold_yaw, None)
+        vz = self.land_speed_mps if self.nav == NAV_LAND else None
+        return self.pos_ctrl.update(dt, pos, vel, self.hold_pos, self.hold_yaw, vz)
+
+    def _altctl_setpoint(self, dt: float):
+        """FlightTaskManualAltitude.cpp with no manual input (centred sticks): the horizontal stick
+        is a tilt setpoint, zero = level, so there is no horizontal position or velocity control
+        (the vehicle drifts with whatever velocity it had); the heading is held; the height is
+        held on the estimator's height (the barometer without vision) by mc_pos_control's
+        vertical loop (MPC_Z_P, MPC_Z_VEL_P/I)."""
+        pc, g = self.pos_ctrl, self.pos_ctrl.g
+        z, vz = float(self.ekf.pos_ned[2]), float(self.ekf.vel_ned[2])
+        vz_sp = float(np.clip(pc.kp[2] * (self.hold_pos[2] - z), -pc.vmax[2], pc.vmax[2]))
+        e = vz_sp - vz
+        pc.integral[2] = float(np.clip(pc.integral[2] + pc.ki[2] * e * dt, -3.0, 3.0))
+        acc_z = pc.kv[2] * e + pc.integral[2]
+        up = max(g - acc_z, 0.1 * g)
+        return rot_z(self.hold_yaw), pc.m * up
+
+    def _descend_setpoint(self, dt: float):
+        """FlightTaskDescend.cpp: level (zero horizontal acceleration), heading kept; descend at
+        MPC_LAND_SPEED if the vertical velocity is valid, else at a constant 0.3 m/s^2 downward
+        acceleration setpoint. No horizontal position control: the vehicle drifts."""
+        pc, g = self.pos_ctrl, self.pos_ctrl.g
+        if self.ekf.v_z_valid:
+            vz = float(self.ekf.vel_ned[2])
+            e = self.land_speed_mps - vz
+            pc.integral[2] = float(np.clip(pc.integral[2] + pc.ki[2] * e * dt, -3.0, 3.0))
+            acc_z = pc.kv[2] * e + pc.integral[2]
+        else:
+            acc_z = 0.3
+        up = max(g - acc_z, 0.1 * g)
+        R_sp = rot_z(self.hold_yaw)
+        return R_sp, pc.m * up
+
+    # --- strict: estimator, commander, outputs ------------------------------------------------------
+    def _strict_init(self) -> None:
+        p = self.params
+        self.ekf = VisionEkf(EkfParams.from_store(p))
+        self.global_origin = False
+        self.home_ned: np.ndarray | None = None
+        self.user_mode = _cmdr.LOITER            # commander's user intended mode
+        self.strict_mode = _cmdr.LOITER          # the mode flown (after failsafe selection)
+        self.failsafe_action = _cmdr.Action.NONE
+        self._failsafe = _cmdr.Failsafe()
+        self._lpos_validity = _cmdr.PosVelValidity()
+        self.flags = _cmdr.Flags()
+        self.prearmed = False
+        self.actuator_set_us: float | None = None    # FunctionActuatorSet's value (PWM), NaN until set
+        self.servo_output_us = self._disarmed_us()
+        self._servo_applied_us: float | None = None
+        self._ekf_cfg_seen = -1
+        # Onboard-mode default streams; HIGHRES_IMU at most IMU_INTEG_RATE
+        self._intervals = {k: 1.0 / v for k, v in ONBOARD_RATES_HZ.items()}
+        if not self.cfg.servo_output_telemetry:
+            self._intervals.pop(mavlink2.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW)
+        else:
+            self._intervals[mavlink2.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS] = math.inf
+        self._defaults = dict(self._intervals)
+        self._next_due = {k: 0.0 for k in self._intervals}
+
+    def _disarmed_us(self) -> float:
+        """The fold output's disarmed value: PWM_MAIN_DISn (outputs 1-8) or PWM_AUX_DISn (9-16)."""
+        n = self.cfg.fold_servo_output
+        return float(self.params[f"PWM_MAIN_DIS{n}" if n <= 8 else f"PWM_AUX_DIS{n - 8}"])
+
+    def _imu_min_interval(self) -> float:
+        return 1.0 / max(1.0, float(self.params["IMU_INTEG_RATE"]))
+
+    def _strict_step(self, imu) -> None:
+        """One control period of the strict PX4: EKF2, HealthAndArmingChecks' flags, the failsafe
+        framework, the prearm state and the fold output."""
+        t, pl, p, e = self.t, self.plant, self.params, self.ekf
+        if self._param_subs["nav"].store.generation != self._ekf_cfg_seen:
+            hgt_ref = e.p.hgt_ref                         # EKF2_HGT_REF: taken at boot only (reboot)
+            e.p = EkfParams.from_store(p)
+            e.p.hgt_ref = hgt_ref
+            self._ekf_cfg_seen = self._param_subs["nav"].store.generation
+        yaw_true = _yaw(pl.R_fc)
+        alt = -float(pl.state.pos_ned[2])
+        e.flags["in_air"] = self.took_off and not pl.on_ground
+        e.update(t, pl.R_fc, imu.accel_frd, alt, yaw_true + self.cfg.mag_yaw_error_rad, yaw_true)
+        f = self.flags
+        f.attitude_invalid = False
+        f.local_position_invalid = not self._lpos_validity.update(t, e.local_position_valid, e.eph,
+                                                                    float(p["COM_POS_FS_EPH"]))
+        f.global_position_invalid = f.local_position_invalid or not self.global_origin
+        f.local_altitude_invalid = not e.z_valid
+        f.offboard_control_signal_lost = not self.offboard_signal()
+        f.home_position_invalid = self.home_ned is None or f.global_position_invalid
+        mode, action, text = self._failsafe.update(self.armed, self.user_mode, f, int(p["COM_OBL_RC_ACT"]),
+                                                   int(p["NAV_RCL_ACT"]), com_posctl_navl=int(p["COM_POSCTL_NAVL"]))
+        self.failsafe = action > _cmdr.Action.WARN
+        self.failsafe_action = action
+        if text:
+            self.events.append((t, self._failsafe.notes[-1]))
+            self.out.append(self.enc.statustext_encode(mavlink2.MAV_SEVERITY_CRITICAL, text.encode()))
+        if action == _cmdr.Action.DISARM and self.armed:
+            self._disarm("failsafe")
+        self._fly_mode(mode)
+        # prearm (Commander::getPrearmState) and the fold output (mixer_module.cpp)
+        pm = int(p["COM_PREARM_MODE"])
+        self.prearmed = ((pm == 2 and t > 5.0) or (pm == 1 and self.cfg.safety_button == "off"))
+        disarmed_us = self._disarmed_us()
+        live = self.armed or self.prearmed        # FunctionActuatorSet allows prearm control
+        out = self.actuator_set_us if (live and self.actuator_set_us is not None) else disarmed_us
+        self.servo_output_us = out
+        if out != self._servo_applied_us:
+            self._servo_applied_us = out
+            if out > 0.0:                        # 0 us = no pulses: the servo holds where it is
+                self.servo_cmd_rad = self._servo_cal.servo_from_pwm(out)
+
+    def _fly_mode(self, mode: str) -> None:
+        if mode == self.strict_mode:
+            return
+        self.strict_mode = mode
+        nav = _STRICT_NAV[mode]
+        self.nav = nav
+        if nav != NAV_OFFBOARD:
+            self.hold_pos = self.ekf.pos_ned.copy()
+            self.hold_yaw = self.ekf.yaw_rad
+            self.pos_ctrl.reset()
+        self.events.append((self.t, f"mode {mode}"))
+
+    def _strict_can_arm(self, mode: str) -> tuple[bool, list[str]]:
+        """HealthAndArmingChecks for arming in ``mode``: (can arm, the legacy STATUSTEXTs)."""
+        e, texts = self.ekf, []
+        # modeCheck.cpp: a mode whose requirements fail cannot arm (events only, no STATUSTEXT);
+        # checkArmingRequirement: Land/Descend/RTL/Termination prevent arming
+        ok = _cmdr.mode_can_run(self.flags, mode) and mode not in _cmdr.PREVENT_ARMING
+        # estimatorCheck.cpp checkEstimatorStatus: the first failing innovation check, for every
+        # mode needing an attitude (required_groups = mode_req_attitude), with its legacy text
+        if e.pre_flt_fail_innov_heading:
+            texts.append("Preflight Fail: heading estimate not stable")
+        elif e.pre_flt_fail_innov_vel_horiz:
+            texts.append("Preflight Fail: horizontal velocity unstable")
+        elif e.pre_flt_fail_innov_height:
+            texts.append("Preflight Fail: height estimate not stable")
+        return ok and not texts, texts
+
+    def _strict_command(self, cmd: int, p) -> int:
+        if cmd == mavlink2.MAV_CMD_COMPONENT_ARM_DISARM:
+            action, forced = _lround(p[0]), _lround(p[1]) == 21196
+            if action == 1 and not self.armed:
+                if self.plant.crashed:
+                    return mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
+                ok, texts = self._strict_can_arm(self.user_mode)
+                if not ok and not forced:
+                    for text in texts:
+                        self._event(text, mavlink2.MAV_SEVERITY_CRITICAL)
+                    # Commander::arm
+                    self._event("Arming denied: Resolve system health failures first", mavlink2.MAV_SEVERITY_CRITICAL)
+                    return mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
+                result = self._arm_disarm(p)
+                if self.armed:
+                    self.home_ned = self.ekf.pos_ned.copy() if not self.flags.global_position_invalid else None
+                return result
+            return self._arm_disarm(p)
+        if cmd == mavlink2.MAV_CMD_NAV_LAND:
+            target = _cmdr.LAND
+        else:
+            base, main, sub = int(p[0]), int(round(p[1])), int(round(p[2]))
+            if not base & 1:
+                return mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
+            target = {(6, 0): _cmdr.OFFBOARD, (4, 3): _cmdr.LOITER, (4, 6): _cmdr.LAND,
+                      (4, 5): _cmdr.RTL}.get((main, 0 if main == 6 else sub))
+            if target is None:                 # manual modes need RC, others are not emulated
+                return mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
+        if not _cmdr.mode_can_run(self.flags, target):
+            name = "Offboard" if target == _cmdr.OFFBOARD else target
+            self._event(f"Switching to {name} is currently not available", mavlink2.MAV_SEVERITY_CRITICAL)
+            return mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
+        self.user_mode = target
+        self._failsafe.selected = _cmdr.Action.NONE      # a mode change clears OnModeChange actions
+        self._fly_mode(target)
+        return mavlink2.MAV_RESULT_ACCEPTED
+
+    def landed_state(self) -> int:
+        """EXTENDED_SYS_STATE.landed_state from the land detector."""
+        if not self.armed or self.plant.on_ground:
+            return mavlink2.MAV_LANDED_STATE_ON_GROUND
+        if self.nav == NAV_LAND:
+            return mavlink2.MAV_LANDED_STATE_LANDING
+        return mavlink2.MAV_LANDED_STATE_IN_AIR
+
+    def sys_status_bits(self) -> tuple[int, int, int]:
+        """(present, enabled, health) as SYS_STATUS.hpp fillOutComponent fills them from the
+        health report: IMU, mag, baro, attitude estimate, local position estimate, battery; the
+        PREARM_CHECK health bit when arming in the current mode would pass."""
+        S = mavlink2
+        sensors = (S.MAV_SYS_STATUS_SENSOR_3D_GYRO | S.MAV_SYS_STATUS_SENSOR_3D_ACCEL | S.MAV_SYS_STATUS_SENSOR_3D_MAG
+                   | S.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | S.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+                   | S.MAV_SYS_STATUS_AHRS | S.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+                   | S.MAV_SYS_STATUS_SENSOR_BATTERY)
+        present = sensors
+        health = sensors
+        e = self.ekf
+        if not self.armed and (e.pre_flt_fail_innov_heading or e.pre_flt_fail_innov_vel_horiz
+                               or e.pre_flt_fail_innov_height):
+            health &= ~S.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL    # local_position_estimate error
+        enabled = present | (sensors & ~health)
+        if not self.armed and self._strict_can_arm(self.user_mode)[0]:
+            health |= S.MAV_SYS_STATUS_PREARM_CHECK
+        return present, enabled, health
+
+    def _strict_telemetry(self, msg_id: int):
+        """Strict-only streams; None = nothing to send this time."""
+        e, ms = self.ekf, int(round(self.t * 1e3))
+        imu = self.last_imu
+        if msg_id == mavlink2.MAVLINK_MSG_ID_ATTITUDE:
+            R = self._R_att(imu)
+            roll = math.atan2(R[2, 1], R[2, 2])
+            pitch = -math.asin(max(-1.0, min(1.0, R[2, 0])))
+            g = imu.gyro_frd
+            return self.enc.attitude_encode(ms, roll, pitch, math.atan2(R[1, 0], R[0, 0]), g[0], g[1], g[2])
+        if msg_id == mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
+            if not (e.local_position_valid and e.v_xy_valid):      # LOCAL_POSITION_NED.hpp
+                return None
+            x, y, z = (float(v) for v in e.pos_ned)
+            vx, vy, vz = (float(v) for v in e.vel_ned)
+            # time_boot_ms = the estimate's time (vehicle_local_position.timestamp)
+            return self.enc.local_position_ned_encode(int(round(e.t * 1e3)), x, y, z, vx, vy, vz)
+        if msg_id == mavlink2.MAVLINK_MSG_ID_SYS_STATUS:
+            present, enabled, health = self.sys_status_bits()
+            soc = max(0.0, 1.0 - self.consumed_mah / self.cfg.battery_capacity_mah)
+            current = self.battery_current_a()
+            volt = self.cfg.battery_cells * (3.5 + 0.7 * soc - 0.004 * current)
+            return self.enc.sys_status_encode(present, enabled, health, 0, int(round(volt * 1000)),
+                                              int(round(current * 100)), int(math.ceil(100 * soc)),
+                                              0, 0, 0, 0, 0, 0)
+        if msg_id == mavlink2.MAVLINK_MSG_ID_ESTIMATOR_STATUS:
+            r = e.test_ratios()
+            return self.enc.estimator_status_encode(int(round(self.t * 1e6)), e.solution_status_flags(),
+                                                    r["vel"], r["pos"], r["hgt"], r["hdg"], 0.0, 0.0,
+                                                    e.eph, e.epv)
+        if msg_id == mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
+            return self.enc.extended_sys_state_encode(mavlink2.MAV_VTOL_STATE_UNDEFINED, self.landed_state())
+        return None
 
     # --- parameters ------------------------------------------------------------------------------
     def _apply_params(self) -> None:
@@ -756,7 +1099,7 @@ class Px4Sitl:
         """(torque setpoint, collective thrust 0..1) for the current mode."""
         landed = self._landed()
         rc, ac = self.rate_ctrl, self.att_ctrl
-        q = _v115.quat_from_R(imu.R_fc)
+        q = _v115.quat_from_R(self._R_att(imu))
         if self.nav == NAV_OFFBOARD and self.setpoint is not None:
             sp = self.setpoint
             if sp.kind == "attitude":
@@ -766,13 +1109,10 @@ class Px4Sitl:
                 rate_sp, thrust = sp.values
             thrust = 0.0 if thrust is None else float(thrust)   # PX4: zero-initialised setpoint
             return rc.update(rate, rate_sp, accel, dt, landed), thrust
-        s = self.plant.state
-        if self.hold_pos is None:
-            self.hold_pos, self.hold_yaw = s.pos_ned.copy(), _yaw(self.plant.R_fc)
-        if (self.nav == NAV_LOITER and not self.took_off) or (self.nav == NAV_LAND and self.plant.on_ground):
+        sp_auto = self._auto_setpoint(dt)
+        if sp_auto is None:
             return np.zeros(3), 0.0
-        vz = self.land_speed_mps if self.nav == NAV_LAND else None
-        R_sp, thrust_n = self.pos_ctrl.update(dt, s.pos_ned, s.vel_ned, self.hold_pos, self.hold_yaw, vz)
+        R_sp, thrust_n = sp_auto
         rate_sp = ac.update(q, _v115.quat_from_R(R_sp))
         return rc.update(rate, rate_sp, accel, dt, landed), self._thrust_command(thrust_n)
 
@@ -807,7 +1147,9 @@ class Px4Sitl:
             if not math.isfinite(interval) or self.t + 1e-9 < self._next_due[msg_id]:
                 continue
             self._next_due[msg_id] = max(self._next_due[msg_id] + interval, self.t)
-            self.out.append(self._telemetry_message(msg_id))
+            msg = self._telemetry_message(msg_id)
+            if msg is not None:
+                self.out.append(msg)
 
     def heartbeat(self):
         base = 1 | 4 | 8 | 16 | (128 if self.armed else 0)   # custom, auto, guided, stabilize, armed
@@ -822,6 +1164,11 @@ class Px4Sitl:
         ms = int(round(self.t * 1e3))
         if msg_id == mavlink2.MAVLINK_MSG_ID_HEARTBEAT:
             return self.heartbeat()
+        if self.ekf is not None and msg_id in (mavlink2.MAVLINK_MSG_ID_ATTITUDE, mavlink2.MAVLINK_MSG_ID_SYS_STATUS,
+                                               mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+                                               mavlink2.MAVLINK_MSG_ID_ESTIMATOR_STATUS,
+                                               mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE):
+            return self._strict_telemetry(msg_id)
         if msg_id == mavlink2.MAVLINK_MSG_ID_ATTITUDE_QUATERNION:
             x, y, z, w = R_to_quat_xyzw(imu.R_fc)
             g = imu.gyro_frd

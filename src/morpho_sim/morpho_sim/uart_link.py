@@ -257,7 +257,11 @@ class Px4StreamScheduler:
         self.offered[msg_id] = self.offered.get(msg_id, 0) + 1
         t_us = int(round(t * 1e6))
         last = self._last_sent_us.get(msg_id)
-        if last is None:                               # never sent: at once
+        if msg_id in self.const_ids or self.rate_mult >= 1.0:
+            # the simulated PX4 already sends the stream at its interval: a second scheduler
+            # in series would only drop messages where the two grids disagree in phase
+            self._last_sent_us[msg_id] = t_us
+        elif last is None:                             # never sent: at once
             self._last_sent_us[msg_id] = t_us
         else:
             if last > t_us:

@@ -8,6 +8,7 @@ into a fatal log line and exit code 2, so a node never starts with a bad configu
 from __future__ import annotations
 
 import sys
+import warnings
 from typing import Any, Callable, Iterable
 
 import rclpy
@@ -35,7 +36,8 @@ def declare(node: Node, name: str, default: Any, description: str, *, lo=None, h
     except Exception as exc:  # rclpy rejects out-of-range values or wrong types itself
         given = getattr(node, "_parameter_overrides", {}).get(name)
         raise ParameterError(node.get_name(), name, None if given is None else given.value, str(exc)) from None
-    return check_value(node.get_name(), name, value, default, lo=lo, hi=hi, choices=choices)
+    return check_value(node.get_name(), name, value, default, lo=lo, hi=hi, choices=choices,
+                       namespace=node.get_namespace())
 
 
 def declare_specs(node: Node, specs, on_tune: Callable[[str, Any], None] | None = None) -> dict:
@@ -91,6 +93,92 @@ def reject_undeclared(node: Node) -> None:
                              "unknown parameter (misspelt?); known: " + ", ".join(sorted(node._parameters)))
 
 
+def _node_in_traceback(exc: BaseException) -> Node | None:
+    """The node being constructed when ``exc`` was raised (the ``self`` of a frame), if any."""
+    tb = exc.__traceback__
+    while tb is not None:
+        candidate = tb.tb_frame.f_locals.get("self")
+        if isinstance(candidate, Node):
+            return candidate
+        tb = tb.tb_next
+    return None
+
+
+def _node_name(node: Node | None, factory) -> str:
+    if node is not None:
+        try:
+            return node.get_name()
+        except Exception:      # the handle may not exist yet (Node.__init__ itself failed)
+            pass
+    module = getattr(factory, "__module__", "") or ""
+    return getattr(sys.modules.get(module), "NODE", None) or module.rsplit(".", 1)[-1].removesuffix("_node") or "node"
+
+
+_TYPE_WORDS = {"BOOL": "must be true or false", "INTEGER": "must be an integer", "DOUBLE": "must be a number",
+               "STRING": "must be a string"}
+
+
+def startup_parameter_error(exc: Exception, factory=None) -> ParameterError | None:
+    """rclpy's own refusal of a parameter override, raised from inside a node's constructor
+    (before any of our declare() calls can check it), as the one-line ParameterError naming
+    the parameter; None for an exception that is not about a parameter.
+
+    Covered: a value of the wrong type for a declared parameter (``use_sim_time:=maybe``,
+    checked by rclpy in Node.__init__), a value a descriptor rejects, a topic name rclpy
+    rejects, a QoS override rclpy cannot map (``reliability:=sometimes``) or our QoS check
+    refuses (``depth:=-1``)."""
+    import re
+
+    from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
+                                  NameValidationException)
+    from rclpy.qos_overriding_options import InvalidQosOverridesError
+
+    node = _node_in_traceback(exc)
+    name = _node_name(node, factory)
+    overrides = {}
+    if node is not None:
+        overrides = {k: p.value for k, p in getattr(node, "_parameter_overrides", {}).items()}
+    text = str(exc)
+    if isinstance(exc, InvalidParameterTypeException):
+        m = re.match(r"Trying to set parameter '(.+?)' to '(.*)' of type '(\w+)', expecting type '(?:Type\.)?(\w+)'",
+                     text, re.S)
+        if m:
+            param, expected = m.group(1), m.group(4)
+            return ParameterError(name, param, overrides.get(param, m.group(2)),
+                                  _TYPE_WORDS.get(expected, f"must be of type {expected.lower()}"))
+        return ParameterError(name, text.rsplit(": ", 1)[-1], None, text)
+    if isinstance(exc, InvalidParameterValueException):
+        param = text.rsplit(": ", 1)[-1]
+        return ParameterError(name, param, overrides.get(param), text.rsplit(": ", 1)[0])
+    if isinstance(exc, NameValidationException):
+        # a topic name our declare() did not check (not a *_topic parameter): rclpy's message
+        # quotes the name on its second line; name the parameter that gave it, if one did
+        lines = text.splitlines()
+        quoted = lines[1].strip().strip("'") if len(lines) > 1 else ""
+        given = [k for k, v in overrides.items() if isinstance(v, str) and v == quoted]
+        return ParameterError(name, given[0] if given else "(a topic name)", quoted if quoted else None,
+                              lines[0].rstrip(":"))
+    if isinstance(exc, InvalidQosOverridesError):
+        # "Provided QoS overrides for subscription `/t` with id `None`, are not valid: depth = -1: why"
+        m = re.search(r"for (publisher|subscription) `([^`]*)`.*are not valid: (\w+) = [^:]*: (.*)", text, re.S)
+        if not m:
+            return ParameterError(name, "qos_overrides", None, text)
+        entity, topic, policy, why = m.groups()
+        param = f"qos_overrides.{topic}.{entity}.{policy}"
+        return ParameterError(name, param, overrides.get(param), why)
+    m = re.match(r"Unexpected QoS override for policy `(\w+)`: `(.*)`", text)
+    if isinstance(exc, RuntimeError) and m:
+        policy, value = m.groups()
+        params = [k for k, v in overrides.items()
+                  if k.startswith("qos_overrides.") and k.endswith(f".{policy}") and str(v) == value]
+        choices = {"reliability": "reliable, best_effort, best_available, system_default",
+                   "durability": "volatile, transient_local, best_available, system_default",
+                   "history": "keep_last, keep_all, system_default"}.get(policy, "")
+        return ParameterError(name, params[0] if params else f"qos_overrides.*.{policy}", value,
+                              f"not a QoS {policy} policy" + (f" (one of: {choices})" if choices else ""))
+    return None
+
+
 def clock_ready(node: Node) -> bool:
     """False while a use_sim_time node has not received /clock yet (its time is still 0)."""
     return node.get_clock().now().nanoseconds > 0
@@ -144,7 +232,19 @@ def run_nodes(factories: list[Callable[[], Node]], args=None, spin: Callable | N
     try:
         executor = make_executor()
         for factory in factories:
-            node = factory()
+            try:
+                with warnings.catch_warnings():
+                    # rclpy warns (two lines of stderr) as a qos override sets depth 0 with
+                    # keep_last; our override check then refuses it in one line
+                    warnings.filterwarnings("ignore", message="A zero depth with KEEP_LAST")
+                    node = factory()
+            except ParameterError:
+                raise
+            except Exception as exc:       # rclpy refusing an override inside the constructor
+                converted = startup_parameter_error(exc, factory)
+                if converted is None:
+                    raise
+                raise converted from None
             nodes.append(node)
             reject_undeclared(node)
             executor.add_node(node)

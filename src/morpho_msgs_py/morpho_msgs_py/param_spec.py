@@ -10,6 +10,7 @@ values a node would run with.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 from typing import Any, Iterable
 
@@ -34,8 +35,11 @@ class ParamSpec:
 
 
 def check_value(node_name: str, name: str, value: Any, default: Any, *, lo=None, hi=None,
-                choices: Iterable | None = None) -> Any:
-    """Validate one parameter value against the type of its default, a range or choices."""
+                choices: Iterable | None = None, namespace: str = "/") -> Any:
+    """Validate one parameter value against the type of its default, a range or choices.
+
+    A string parameter whose name ends in ``_topic`` must be a topic name the node (named
+    ``node_name``, in ``namespace``) can use; '' only where the default is '' (not used)."""
     if isinstance(default, bool):
         if not isinstance(value, bool):
             raise ParameterError(node_name, name, value, "must be true or false")
@@ -53,6 +57,11 @@ def check_value(node_name: str, name: str, value: Any, default: Any, *, lo=None,
             raise ParameterError(node_name, name, value, "must be a string")
         if choices is not None and value not in tuple(choices):
             raise ParameterError(node_name, name, value, f"must be one of {list(choices)}")
+        if name.endswith("_topic") and (value or default):   # '' = not used, where that is the default
+            problem = topic_name_problem(value, node_name if _NODE_NAME.fullmatch(node_name) else "node",
+                                         namespace)
+            if problem:
+                raise ParameterError(node_name, name, value, f"not a ROS topic name: {problem}")
     elif isinstance(default, list):
         if not isinstance(value, (list, tuple)):
             raise ParameterError(node_name, name, value, "must be a list")
@@ -60,6 +69,71 @@ def check_value(node_name: str, name: str, value: Any, default: Any, *, lo=None,
             if isinstance(v, float) and not math.isfinite(v):
                 raise ParameterError(node_name, name, value, "must contain finite numbers")
     return value
+
+
+_NODE_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+
+#: rmw's limit on a fully qualified topic name (RMW_TOPIC_MAX_NAME_LENGTH, 255 less the
+#: 8 characters of DDS's "rt" prefix): rclpy's validate_full_topic_name says '255U - 8U'
+TOPIC_MAX_LENGTH = 255 - 8
+_SUBSTITUTIONS = ("node", "ns", "namespace")
+
+
+def topic_name_problem(name: str, node_name: str = "node", namespace: str = "/") -> str | None:
+    """What makes ``name`` no ROS 2 topic name of a node ``node_name`` in ``namespace``, or None.
+
+    rcl's rules (rcl_validate_topic_name, then rcl_expand_topic_name and
+    rmw_validate_full_topic_name on the expanded name), written out so that a parameter
+    file can be checked without rclpy; test_param_topics.py holds them against rclpy's own
+    validators. Checked before rclpy sees the name: rclpy raises InvalidTopicNameException
+    from inside the node's constructor, a traceback that names no parameter.
+    """
+    if not name:
+        return "is empty"
+    if name.endswith("/"):
+        return "must not end with '/'"
+    expanded, subst = [], None
+    for i, c in enumerate(name):
+        if subst is not None:                         # inside {...}
+            if c == "}":
+                if subst not in _SUBSTITUTIONS:
+                    return f"unknown substitution {{{subst}}} (known: {{node}}, {{ns}}, {{namespace}})"
+                expanded.append(node_name if subst == "node" else namespace)
+                subst = None
+            elif c.isascii() and (c.isalnum() or c == "_"):
+                if not subst and c.isdigit():
+                    return f"substitution at {i} starts with a digit"
+                subst += c
+            else:
+                return f"character {c!r} at {i} inside a {{substitution}} (allowed: letters, digits, '_')"
+        elif c == "{":
+            subst = ""
+        elif c == "}":
+            return f"unmatched '}}' at {i}"
+        elif c == "~":
+            if i != 0:
+                return f"'~' at {i}: only as the first character"
+            if len(name) > 1 and name[1] != "/":       # rcl lets a 2-character '~a' through; we do not
+                return "'~' must be followed by '/' (private name: '~/name')"
+            expanded.append(namespace.rstrip("/") + "/" + node_name)
+        elif c.isascii() and (c.isalnum() or c in "_/"):
+            expanded.append(c)
+        else:
+            return f"character {c!r} at {i} (allowed: letters, digits, '_', '/', a leading '~', {{substitutions}})"
+    if subst is not None:
+        return "unmatched '{'"
+    full = "".join(expanded)
+    if not full.startswith("/"):
+        full = namespace.rstrip("/") + "/" + full
+    if full.endswith("/"):
+        return "must not end with '/' once expanded"
+    if "//" in full:
+        return f"must not contain '//' once expanded ({full})"
+    if any(part[:1].isdigit() for part in full.split("/")):
+        return "a name part must not start with a digit" + ("" if full == name else f" once expanded ({full})")
+    if len(full) > TOPIC_MAX_LENGTH:
+        return f"{len(full)} characters once expanded, more than {TOPIC_MAX_LENGTH}"
+    return None
 
 
 def check(node_name: str, spec: ParamSpec, value: Any) -> Any:

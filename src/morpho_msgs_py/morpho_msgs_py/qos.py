@@ -50,7 +50,38 @@ def overridable() -> QoSOverridingOptions:
     (reliability, history, depth, durability) become parameters of the node, settable with
     ``--ros-args -p`` or a params file, as on any rclcpp/rclpy node that enables them."""
     return QoSOverridingOptions([QoSPolicyKind.RELIABILITY, QoSPolicyKind.HISTORY,
-                                 QoSPolicyKind.DEPTH, QoSPolicyKind.DURABILITY])
+                                 QoSPolicyKind.DEPTH, QoSPolicyKind.DURABILITY], callback=_check_overridden)
+
+
+#: Deepest queue an override may ask for (a typo of 1e9 would allocate for a billion samples).
+MAX_DEPTH = 100_000
+
+
+def qos_override_problem(qos: QoSProfile) -> str:
+    """Why a profile with the ``qos_overrides.*`` parameters applied is unusable, or ''.
+
+    The reason starts with ``<policy> = <value>:`` (node_params names the parameter from it).
+    rclpy maps any member name of a policy enum, so ``reliability: unknown`` passes it and
+    rcl then fails with "invalid allocator"; so does ``depth: -1``."""
+    for policy in ("reliability", "durability", "history"):
+        value = getattr(qos, policy)
+        if value.name == "UNKNOWN":
+            return f"{policy} = {value.name.lower()}: not a policy a subscription can ask for"
+    if not 0 <= qos.depth <= MAX_DEPTH:
+        return f"depth = {qos.depth}: must be in [1, {MAX_DEPTH}] (0 only with history keep_all)"
+    if qos.history == HistoryPolicy.KEEP_LAST and qos.depth < 1:
+        return f"depth = {qos.depth}: must be in [1, {MAX_DEPTH}] with history keep_last"
+    return ""
+
+
+def _check_overridden(qos: QoSProfile):
+    """rclpy's QoS-override callback: :func:`qos_override_problem` as a QosCallbackResult
+    (an unsuccessful one makes rclpy raise InvalidQosOverridesError, which run_node reports
+    as one line naming the parameter)."""
+    from rclpy.qos_overriding_options import QosCallbackResult
+
+    reason = qos_override_problem(qos)
+    return QosCallbackResult(successful=not reason, reason=reason)
 
 
 def reliable_subscription(topic_name: str) -> dict:

@@ -71,11 +71,18 @@ class AttitudeControllerNode(Node):
     def now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
+    def _log_events(self) -> None:
+        if self.loop.events:
+            for event in self.loop.events:
+                self.get_logger().warn(event)
+            self.loop.events.clear()
+
     def on_sp(self, msg) -> None:
         try:
             self.loop.on_setpoint(*adapters.attitude_setpoint_args(msg))
         except adapters.NonFiniteMessage as exc:
             self.get_logger().warn(f"attitude setpoint rejected: {exc}", throttle_duration_sec=1.0)
+        self._log_events()
 
     def on_imu(self, msg) -> None:
         try:
@@ -88,10 +95,7 @@ class AttitudeControllerNode(Node):
         except ValueError as exc:
             self.get_logger().error(f"attitude controller rejected its input: {exc}", throttle_duration_sec=1.0)
             return
-        if self.loop.events:
-            for event in self.loop.events:
-                self.get_logger().warn(event)
-            self.loop.events.clear()
+        self._log_events()
         if cmd is not None:
             self.pub.publish(adapters.wrench_msg(args[0], cmd))
         if self.imu_stale_reported:
@@ -103,6 +107,7 @@ class AttitudeControllerNode(Node):
             self.loop.on_fold(*adapters.fold_args(msg))
         except adapters.NonFiniteMessage as exc:
             self.get_logger().warn(f"fold state rejected: {exc}", throttle_duration_sec=1.0)
+        self._log_events()
 
     def on_status(self, msg) -> None:
         armed = adapters.armed_args(msg)

@@ -10,9 +10,20 @@ node (and of the simulator's closed loop):
   covariance. The filter runs in measurement time; :meth:`MocapEstimator.estimate`
   extrapolates to the asked time (latency compensation, coasting through dropouts) and
   the position variance grows while it does;
+* implausible samples (:mod:`morpho_control.plausibility`): a position outside the 1 km
+  volume, a quaternion whose norm is not ~1, or a stamp more than ``FUTURE_STAMP_MAX_S`` ahead of the caller's clock (``now``),
+  is rejected and counted, never adopted (a stamp adopted from 60 s ahead made every later
+  sample "out of order");
 * outliers: an innovation beyond ``gate_sigma`` standard deviations *and* farther than
-  ``jump_m`` is rejected; ``reinit_after`` consecutive outliers mean the object really
-  moved (or the tracker re-acquired it elsewhere): the filter restarts there;
+  ``jump_m`` is rejected; the filter restarts on the outliers only after ``reinit_after``
+  consecutive ones that form one track (each within ``max_speed_mps`` x interval +
+  ``jump_m`` of the previous and of the first): the object really moved, or the tracker
+  re-acquired it elsewhere. An isolated jump or scattered outliers never restart it;
+* a run of ``reinit_after`` samples in order among themselves (one track, as above) but
+  all older than the filter's time means the filter's time is wrong (a future stamp taken
+  where no clock could refuse it): the filter restarts on them;
+* a dropout (no sample for ``stale_s``) restarts the filter on the next sample, unless
+  outliers were rejected since the last accepted one: then only their consistent track does;
 * a frozen tracker (``freeze_samples`` bit-identical poses in a row) is reported as
   ``frozen`` -- real mocap always jitters;
 * status by sample age: ``ok`` (<= ``predict_s``), ``predicting`` (<= ``stale_s``), ``stale``;
@@ -36,6 +47,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from morpho_model.frames import R_body_from_imu, R_to_quat_xyzw, quat_xyzw_to_R
+
+from .plausibility import FUTURE_STAMP_MAX_S, POSITION_MAX_M, QUAT_NORM_TOL, TRACK_SPEED_MAX_MPS
 
 __all__ = ["STATUS_UNINITIALISED", "STATUS_OK", "STATUS_PREDICTING", "STATUS_STALE",
            "STATUS_FROZEN", "EstimatorParams", "Estimate", "MocapEstimator", "StatusLog",
@@ -63,10 +76,12 @@ class EstimatorParams:
     predict_s: float = 0.02             # sample age beyond which the estimate is a prediction
     stale_s: float = 0.25               # sample age beyond which the estimate is stale
     omega_filter_tau_s: float = 0.02    # time constant of the body-rate filter
+    # fastest plausible motion between two samples of one track (a re-acquired body)
+    max_speed_mps: float = TRACK_SPEED_MAX_MPS
 
     def __post_init__(self):
         for name in ("pos_noise_m", "accel_noise_mps2", "gate_sigma", "jump_m", "predict_s",
-                     "stale_s"):
+                     "stale_s", "max_speed_mps"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
                 raise ValueError(f"EstimatorParams.{name} must be a positive finite number, got {v!r}")
@@ -118,7 +133,7 @@ class MocapEstimator:
         self.params = params if params is not None else EstimatorParams()
         self.alpha_rad = 0.0
         self.counts = {"accepted": 0, "non_finite": 0, "outlier": 0, "reinit": 0,
-                       "frozen": 0, "out_of_order": 0}
+                       "frozen": 0, "out_of_order": 0, "implausible": 0, "future_stamp": 0}
         self.reset()
 
     def reset(self) -> None:
@@ -128,7 +143,8 @@ class MocapEstimator:
         self.P = np.zeros((2, 2))
         self.R_body = np.eye(3)
         self.omega = np.zeros(3)
-        self._outliers = 0
+        self._cand = None       # outlier track: [t_first, z_first, t_last, z_last, n]
+        self._behind = None     # track of samples older than self.t, same layout
         self._last_raw = None
         self._same = 0
 
@@ -147,7 +163,20 @@ class MocapEstimator:
         self.P = np.array([[p.pos_noise_m ** 2, 0.0], [0.0, 1.0]])
         self.R_body = R_body
         self.omega = np.zeros(3)
-        self._outliers = 0
+        self._cand = None
+        self._behind = None
+
+    def _track(self, track, t: float, z: np.ndarray):
+        """``track`` extended by the sample (t, z) if it is one more sample of the same moving
+        body (later, within max_speed x interval + jump_m of its last and of its first
+        sample), else a new track starting at it."""
+        p = self.params
+        if track is not None:
+            t0, z0, t1, z1, n = track
+            if (t > t1 and float(np.linalg.norm(z - z1)) <= p.max_speed_mps * (t - t1) + p.jump_m
+                    and float(np.linalg.norm(z - z0)) <= p.max_speed_mps * (t - t0) + p.jump_m):
+                return [t0, z0, t, z, n + 1]
+        return [t, z, t, z, 1]
 
     def _predict_cov(self, dt: float) -> np.ndarray:
         # Discrete white-noise acceleration: a constant acceleration of 1 sigma
@@ -159,8 +188,10 @@ class MocapEstimator:
         p11 = P[1, 1] + q * dt ** 2
         return np.array([[p00, p01], [p01, p11]])
 
-    def on_pose(self, t: float, pos_ned, quat_xyzw) -> tuple[bool, str]:
-        """Offer one mocap sample (stamp s, NED position, marker quaternion FRD -> NED)."""
+    def on_pose(self, t: float, pos_ned, quat_xyzw, now: float | None = None) -> tuple[bool, str]:
+        """Offer one mocap sample (stamp s, NED position, marker quaternion FRD -> NED);
+        ``now``: the receiver's clock, against which a future stamp is refused (None: no
+        clock, e.g. a replay of accepted samples)."""
         try:
             t = float(t)
             z = np.asarray(pos_ned, dtype=float).reshape(3)
@@ -172,8 +203,18 @@ class MocapEstimator:
         if not (math.isfinite(t) and np.all(np.isfinite(z)) and qn > 1e-6):
             self.counts["non_finite"] += 1
             return False, "non-finite or invalid pose"
+        zx, zy, zz = z.tolist()
+        if abs(qn - 1.0) > QUAT_NORM_TOL:       # (the message converter refuses these too)
+            self.counts["implausible"] += 1
+            return False, f"quaternion norm {qn:.4g}: not a unit quaternion"
+        if max(abs(zx), abs(zy), abs(zz)) > POSITION_MAX_M:
+            self.counts["implausible"] += 1
+            return False, f"position {[zx, zy, zz]!r} m outside the {POSITION_MAX_M:g} m volume"
+        if now is not None and t - now > FUTURE_STAMP_MAX_S:
+            self.counts["future_stamp"] += 1
+            return False, f"stamp {t - now:.3f} s ahead of the clock (> {FUTURE_STAMP_MAX_S:g} s)"
         p = self.params
-        raw = (t, *z.tolist(), *(q / qn).tolist())
+        raw = (t, zx, zy, zz, *(q / qn).tolist())
         # frozen tracker: identical poses in a row (the stamp may advance)
         if self._last_raw is not None and raw[1:] == self._last_raw[1:]:
             self._same += 1
@@ -185,14 +226,23 @@ class MocapEstimator:
             return False, "frozen tracker (identical poses)"
 
         R_body = R_body_from_imu(quat_xyzw_to_R(q), self.alpha_rad)
-        if self.t is None or t - self.t > p.stale_s:
+        # after a dropout (stale, no outlier since the last accepted sample) restart on the
+        # first sample; when outliers made it stale, only a consistent track restarts it
+        if self.t is None or (t - self.t > p.stale_s and self._cand is None):
             self._init(t, z, R_body)
             self.counts["accepted"] += 1
             return True, "initialised"
         dt = t - self.t
         if dt <= 0.0:
+            self._behind = self._track(self._behind, t, z)
+            if self._behind[4] >= p.reinit_after:
+                self.counts["reinit"] += 1
+                self._init(t, z, R_body)
+                self.counts["accepted"] += 1
+                return True, "re-initialised: a run of samples in order, all behind the filter's time"
             self.counts["out_of_order"] += 1
             return False, "out-of-order or repeated stamp"
+        self._behind = None
 
         P = self._predict_cov(dt)
         pos_pred = self.pos + self.vel * dt
@@ -200,15 +250,15 @@ class MocapEstimator:
         s = P[0, 0] + p.pos_noise_m ** 2
         if (float(np.max(np.abs(innov))) > p.gate_sigma * math.sqrt(s)
                 and float(np.linalg.norm(innov)) > p.jump_m):
-            self._outliers += 1
-            if self._outliers >= p.reinit_after:
+            self._cand = self._track(self._cand, t, z)
+            if self._cand[4] >= p.reinit_after:
                 self.counts["reinit"] += 1
                 self._init(t, z, R_body)
                 self.counts["accepted"] += 1
                 return True, "re-initialised after persistent outliers"
             self.counts["outlier"] += 1
             return False, f"outlier: innovation {np.linalg.norm(innov):.3f} m"
-        self._outliers = 0
+        self._cand = None
         k0, k1 = P[0, 0] / s, P[0, 1] / s
         self.pos = pos_pred + k0 * innov
         self.vel = self.vel + k1 * innov
@@ -369,7 +419,7 @@ class ArmFoldMeter:
         except (TypeError, ValueError):
             return None
         n = float(np.linalg.norm(q)) if np.all(np.isfinite(q)) else 0.0
-        if not (math.isfinite(t) and n > 1e-6):
+        if not (math.isfinite(t) and 1e-6 < n < math.inf):      # (a norm can overflow)
             return None
         return t, quat_xyzw_to_R(q / n)
 

@@ -34,6 +34,8 @@ from collections import deque
 
 import numpy as np
 
+from .plausibility import ACCEL_MAX_MPS2, TRACK_SPEED_MAX_MPS
+
 __all__ = ["ImuVelocity", "TouchdownDetector", "DESCENDING", "GROUND_CONTACT", "MAYBE_LANDED", "LANDED"]
 
 DESCENDING, GROUND_CONTACT, MAYBE_LANDED, LANDED = "descending", "ground_contact", "maybe_landed", "landed"
@@ -46,13 +48,31 @@ class ImuVelocity:
     m/s^2); ``on_velocity(t, vel_ned)`` for every measured velocity while flying normally;
     ``start(t)`` when the descent begins; :attr:`vel_ned` is the estimate, :attr:`vz_mps` its
     vertical (down +) part.
+
+    Only validated state is stored (the safe output is computed from nothing else): a
+    velocity sample that is non-finite or faster than ``max_speed_mps``, an acceleration
+    non-finite or beyond ``max_accel_mps2`` on an axis (default: a 16 g IMU reading on all
+    three axes, rotated, plus gravity), or a stamp that is not finite is ignored and
+    counted in :attr:`rejected`; a learnt bias beyond ``max_bias_mps2`` on an axis is not
+    used (zero instead: integration without bias correction drifts, a wrong bias of that
+    size would be worse), and the velocity the descent starts from and integrates is kept
+    within ``max_speed_mps``.
     """
 
-    def __init__(self, bias_window_s: float = 5.0, max_step_s: float = 0.05):
+    #: 1 m/s^2 (~0.1 g) per axis: ten times a calibrated MEMS accelerometer's bias plus a
+    #: 0.3 deg attitude offset (module docstring); beyond it the learnt value is no bias.
+    MAX_BIAS_MPS2 = 1.0
+
+    def __init__(self, bias_window_s: float = 5.0, max_step_s: float = 0.05, max_speed_mps: float = TRACK_SPEED_MAX_MPS,
+                 max_accel_mps2: float = math.sqrt(3.0) * ACCEL_MAX_MPS2 + 9.81):
         if not bias_window_s > 0.0:
             raise ValueError(f"bias_window_s must be > 0, got {bias_window_s!r}")
         self.window_s = float(bias_window_s)
         self.max_step_s = float(max_step_s)
+        self.max_speed_mps = float(max_speed_mps)
+        self.max_accel_mps2 = float(max_accel_mps2)
+        self.max_bias_mps2 = self.MAX_BIAS_MPS2
+        self.rejected = {"velocity": 0, "accel": 0, "bias": 0, "start_velocity": 0}
         self._t_acc: float | None = None
         self._int_a = np.zeros(3)     # integral of a since the first sample [m/s]
         self._hist: deque = deque()   # (t, integral at t, velocity measured at t)
@@ -64,19 +84,34 @@ class ImuVelocity:
     def vz_mps(self) -> float:
         return float(self.vel_ned[2])
 
+    def _speed_ok(self, v) -> bool:
+        x, y, z = v
+        return math.hypot(x, y, z) <= self.max_speed_mps      # False for NaN too, no overflow
+
     def on_accel(self, t: float, a_ned) -> None:
+        ax, ay, az = a_ned
+        lim = self.max_accel_mps2
+        if not (math.isfinite(t) and abs(ax) <= lim and abs(ay) <= lim and abs(az) <= lim):
+            self.rejected["accel"] += 1
+            return
         if self._t_acc is not None:
             dt = min(max(t - self._t_acc, 0.0), self.max_step_s)   # a gap is not integrated as if it lasted
             self._int_a = self._int_a + a_ned * dt
             if self.active:
                 self.vel_ned = self.vel_ned + (a_ned - self.bias_mps2) * dt
+                if not self._speed_ok(self.vel_ned):       # integrated drift: never beyond the plausible
+                    self.vel_ned = self.vel_ned * (self.max_speed_mps / float(np.linalg.norm(self.vel_ned)))
         self._t_acc = t
 
     def on_velocity(self, t: float, vel_ned) -> None:
         h = self._hist
         if self.active or (h and t <= h[-1][0]):
             return
-        h.append((t, self._int_a, np.array(vel_ned, dtype=float)))
+        v = np.array(vel_ned, dtype=float)
+        if v.shape != (3,) or not (math.isfinite(t) and self._speed_ok(v)):
+            self.rejected["velocity"] += 1
+            return
+        h.append((t, self._int_a, v))
         while len(h) > 2 and t - h[1][0] >= self.window_s:
             h.popleft()
 
@@ -93,12 +128,19 @@ class ImuVelocity:
 
     def start(self, t: float) -> None:
         """Begin the descent at ``t``: from the last measured velocity, with the bias frozen."""
-        self.bias_mps2 = self.bias_estimate()
+        bias = self.bias_estimate()
+        if not float(np.max(np.abs(bias))) <= self.max_bias_mps2:
+            self.rejected["bias"] += 1
+            bias = np.zeros(3)
+        self.bias_mps2 = bias
         if self._hist:
             t_v, a_v, vel_v = self._hist[-1]
             # the accelerometer has run on since the last measurement
             since = max(0.0, (self._t_acc if self._t_acc is not None else t_v) - t_v)
             self.vel_ned = vel_v + (self._int_a - a_v) - self.bias_mps2 * since
+            if not self._speed_ok(self.vel_ned):
+                self.rejected["start_velocity"] += 1
+                self.vel_ned = vel_v.copy()         # validated on the way in
         else:
             self.vel_ned = np.zeros(3)
         self.active = True

@@ -19,7 +19,15 @@ import numpy as np
 from .attitude import AttitudeController
 from morpho_model.frames import R_body_from_imu, quat_xyzw_to_R
 from .landing import GROUND_CONTACT, LANDED, MAYBE_LANDED, ImuVelocity, TouchdownDetector
+from .plausibility import (ACCEL_MAX_MPS2, FUTURE_STAMP_MAX_S, GYRO_MAX_RAD_S, POSITION_MAX_M, QUAT_NORM_TOL,
+                           ROTATION_TOL, YAW_MAX_RAD, Rejections, max_abs3, norm3, speed_max_mps,
+                           thrust_accel_max_mps2, trajectory_accel_max_mps2)
 from .position import PositionController, desired_rotation
+
+#: An output beyond this many times the vehicle's limit is no saturation but a broken
+#: intermediate (validated inputs give at most ~20x: 2000 deg/s times kd at full fold): the
+#: safe output takes over instead of clipping it.
+ABSURD_OUTPUT_FACTOR = 100.0
 
 
 @dataclass
@@ -55,6 +63,45 @@ def _yaw_of_quat(q_xyzw) -> float:
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
+# --- plausibility checks of the loops' inputs: (field, value, reason) of the first failure, or None --
+
+def _stamp_bad(field: str, t, newest: float | None):
+    """Not a finite stamp, or more than FUTURE_STAMP_MAX_S after ``newest`` (the loop's own time)."""
+    if not math.isfinite(t):
+        return field, t, "not a finite stamp"
+    if newest is not None and t - newest > FUTURE_STAMP_MAX_S:
+        return field, t, f"{t - newest:.3f} s ahead of the loop's newest sample (> {FUTURE_STAMP_MAX_S:g} s)"
+    return None
+
+
+def _abs_bad(field: str, a, limit: float, unit: str):
+    m = max_abs3(a)
+    return None if m <= limit else (field, a, f"|component| {m:.4g} {unit} beyond {limit:.4g}")
+
+
+def _norm_bad(field: str, a, limit: float, unit: str):
+    n = norm3(a)
+    return None if n <= limit else (field, a, f"norm {n:.4g} {unit} beyond {limit:.4g}")
+
+
+def _quat_bad(field: str, q):
+    x, y, z, w = q
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    return None if abs(n - 1.0) <= QUAT_NORM_TOL else (field, q, f"norm {n:.4g}: not a unit quaternion")
+
+
+def _rotation_bad(field: str, R: np.ndarray):
+    if R.shape != (3, 3):
+        return field, R.shape, "not a 3x3 matrix"
+    e = float(np.max(np.abs(R.T @ R - _I3))) if math.isfinite(float(R.sum())) else math.nan
+    if not e <= ROTATION_TOL or np.linalg.det(R) <= 0.0:
+        return field, "R", f"not a rotation (|R^T R - I| = {e:.3g})"
+    return None
+
+
+_I3 = np.eye(3)
+
+
 class PositionLoop:
     """Position controller node logic, one step per odometry sample (paper eq. 11-16 inside).
 
@@ -67,7 +114,15 @@ class PositionLoop:
       position (or the first odometry position), zero velocity and acceleration;
     * not armed: the integral is reset every step, so nothing winds up on the ground;
     * the integration step is the odometry interval, at most ``2 / rate_hz`` (``rate_hz``:
-      the nominal odometry rate; also the first step).
+      the nominal odometry rate; also the first step);
+    * implausible input (:mod:`morpho_control.plausibility`: position beyond 1 km, speed beyond
+      the vehicle's, trajectory acceleration beyond full thrust plus gravity, a non-finite stamp,
+      a non-unit quaternion) is rejected, not used:
+      counted in :attr:`rejections`, the first of a burst in :attr:`events`, the status WARN
+      while it goes on. An odometry sample rejected gets no output;
+    * a trajectory setpoint the controller cannot use (ValueError or a non-finite output)
+      is dropped until the next one: the loop holds the current position and reports ERROR;
+      if even that fails it publishes nothing (the attitude loop's safe output) and says why.
     """
 
     def __init__(self, controller: PositionController, rate_hz: float,
@@ -82,14 +137,64 @@ class PositionLoop:
         self.hold: PositionTargets | None = None
         self.armed: bool | None = None
         self.events: list[str] = []
+        vehicle = controller.vehicle
+        self.speed_max_mps = speed_max_mps(vehicle)
+        self.accel_max_mps2 = trajectory_accel_max_mps2(vehicle)
+        self.rejections = Rejections()
+        self.fault: str | None = None      # why the newest setpoint (or every output) is unusable
+        self._sp_bad = False                # the newest trajectory setpoint made the controller fail
+        self._no_output = False             # the last tick with fresh odometry gave nothing
+
+    def _t_loop(self) -> float | None:
+        return None if self.odom is None else self.odom[0]
+
+    def _reject(self, bad) -> None:
+        line = self.rejections.reject(self._t_loop(), *bad)
+        if line is not None:
+            self.events.append(line)
 
     def on_odometry(self, t: float, pos_ned, vel_ned, quat_xyzw) -> AttitudeCommand | None:
-        """One odometry sample stamped ``t``: the attitude command for it (see :meth:`tick`)."""
-        self.odom = (t, np.asarray(pos_ned, float), np.asarray(vel_ned, float), np.asarray(quat_xyzw, float))
+        """One odometry sample stamped ``t``: the attitude command for it (see :meth:`tick`);
+        None when it is rejected (implausible)."""
+        try:
+            t = float(t)
+            pos, vel, quat = np.asarray(pos_ned, float), np.asarray(vel_ned, float), np.asarray(quat_xyzw, float)
+            bad = (_stamp_bad("odometry.stamp", t, None) or _abs_bad("odometry.pos_ned", pos, POSITION_MAX_M, "m")
+                   or _norm_bad("odometry.vel_ned", vel, self.speed_max_mps, "m/s")
+                   or _quat_bad("odometry.quat_xyzw", quat))
+        except (TypeError, ValueError) as exc:
+            bad = ("odometry", "", f"malformed: {exc}")
+        if bad is not None:
+            self._reject(bad)
+            return None
+        self.odom = (t, pos, vel, quat)
+        line = self.rejections.end_of_burst(t)
+        if line is not None:
+            self.events.append(line)
         return self.tick(t)
 
     def on_setpoint(self, t: float, targets: PositionTargets) -> None:
-        self.setpoint = (t, targets)
+        """A trajectory setpoint; an implausible one is rejected (not stored)."""
+        try:
+            t = float(t)
+            yaw = float(targets.yaw_rad)
+            tg = PositionTargets(np.asarray(targets.pos_ned, float), np.asarray(targets.vel_ned, float),
+                                 np.asarray(targets.acc_ned, float), yaw)
+            # no future bound here: the odometry may be stale while setpoints flow, and a stamp
+            # beyond setpoint_timeout_s either way already makes tick() hold position
+            bad = (_stamp_bad("trajectory.stamp", t, None)
+                   or _abs_bad("trajectory.pos_ned", tg.pos_ned, POSITION_MAX_M, "m")
+                   or _norm_bad("trajectory.vel_ned", tg.vel_ned, self.speed_max_mps, "m/s")
+                   or _norm_bad("trajectory.acc_ned", tg.acc_ned, self.accel_max_mps2, "m/s^2")
+                   or (None if abs(yaw) <= YAW_MAX_RAD else ("trajectory.yaw_rad", yaw, f"beyond {YAW_MAX_RAD:g} rad")))
+        except (TypeError, ValueError, AttributeError) as exc:
+            bad = ("trajectory", "", f"malformed: {exc}")
+        if bad is not None:
+            self._reject(bad)
+            return
+        self.setpoint = (t, tg)
+        if self._sp_bad:
+            self._sp_bad, self.fault = False, None
 
     def on_armed(self, armed: bool) -> None:
         self.armed = bool(armed)
@@ -101,13 +206,23 @@ class PositionLoop:
         """(level, message, values) for the node's diagnostics at time ``t``."""
         values = {"armed": _tristate(self.armed),
                   "odometry_age_s": _age(t, self.odom), "setpoint_age_s": _age(t, self.setpoint)}
+        values.update(self.rejections.values())
+        rejecting = self.rejections.active(self._t_loop())
+        suffix = f"; rejecting input: {self.rejections.last}" if rejecting else ""
         if self.odom is None:
-            return "stale", "no odometry yet", values
+            return "stale", "no odometry yet" + suffix, values
         if not self.odometry_fresh(t):
-            return "error", "odometry stale: no attitude setpoints", values
+            return "error", "odometry stale: no attitude setpoints" + suffix, values
+        if self._no_output:
+            return "error", f"no attitude setpoint output: {self.fault}" + suffix, values
         if self.hold is not None:
             values["hold_ned"] = str(np.round(self.hold.pos_ned, 3).tolist())
-            return "warn", "no trajectory setpoint: holding position", values
+            if self._sp_bad:
+                return "error", f"trajectory setpoint unusable ({self.fault}): holding position" + suffix, values
+            return "warn", "no trajectory setpoint: holding position" + suffix, values
+        if rejecting:
+            # not "tracking": the reviewer found rejected input reported as such
+            return "warn", f"rejecting input: {self.rejections.last}; flying the newest plausible input", values
         return "ok", "tracking", values
 
     def step_s(self, t: float) -> float:
@@ -116,29 +231,60 @@ class PositionLoop:
         return step
 
     def tick(self, t: float) -> AttitudeCommand | None:
-        """The output at time ``t`` from the newest inputs (None: no fresh odometry)."""
+        """The output at time ``t`` from the newest inputs (None: no fresh odometry, or the
+        controller failed even on a position hold)."""
         if not self.odometry_fresh(t):
             return None
         _, pos, vel, quat = self.odom
-        if self.setpoint is not None and abs(t - self.setpoint[0]) <= self.setpoint_timeout_s:
+        if (self.setpoint is not None and not self._sp_bad
+                and abs(t - self.setpoint[0]) <= self.setpoint_timeout_s):
             target = _extrapolated(self.setpoint[1], t - self.setpoint[0])
             if self.hold is not None:
                 self.events.append(f"{t:.3f}: setpoints back")
             self.hold = None
         else:
-            if self.hold is None:
-                if self.setpoint is not None:
-                    last = self.setpoint[1]
-                    self.hold = PositionTargets(last.pos_ned.copy(), np.zeros(3), np.zeros(3), last.yaw_rad)
-                else:
-                    self.hold = PositionTargets(pos.copy(), np.zeros(3), np.zeros(3), _yaw_of_quat(quat))
-                self.events.append(f"{t:.3f}: holding {np.round(self.hold.pos_ned, 3).tolist()}")
-            target = self.hold
+            target = self._hold_target(t, pos, quat)
         if self.armed is False:
             self.ctrl.reset()
-        out = self.ctrl.update(self.step_s(t), pos, vel, target.pos_ned, target.vel_ned, target.acc_ned,
-                               target.yaw_rad)
+        dt = self.step_s(t)
+        out, why = self._update(dt, pos, vel, target)
+        if out is None and self.hold is None:
+            # the setpoint made the controller fail: drop it, hold here (status ERROR)
+            self._sp_bad, self.fault = True, why
+            self.events.append(f"{t:.3f}: trajectory setpoint unusable ({why}): holding position")
+            target = self._hold_target(t, pos, quat, here=True)
+            out, why = self._update(dt, pos, vel, target)
+        if out is None:
+            if not self._no_output:
+                self.events.append(f"{t:.3f}: no attitude setpoint output: {why}")
+            self._no_output, self.fault = True, why
+            return None
+        self._no_output = False
         return AttitudeCommand(out.R_des, out.f_des_ned / self.ctrl.mass_kg, vel)
+
+    def _hold_target(self, t: float, pos, quat, here: bool = False) -> PositionTargets:
+        if self.hold is None:
+            if self.setpoint is not None and not here:
+                last = self.setpoint[1]
+                self.hold = PositionTargets(last.pos_ned.copy(), np.zeros(3), np.zeros(3), last.yaw_rad)
+            else:
+                self.hold = PositionTargets(pos.copy(), np.zeros(3), np.zeros(3), _yaw_of_quat(quat))
+            self.events.append(f"{t:.3f}: holding {np.round(self.hold.pos_ned, 3).tolist()}")
+        return self.hold
+
+    def _update(self, dt: float, pos, vel, target: PositionTargets):
+        """(controller output, '') or (None, why) when it raises or gives a non-finite output."""
+        try:
+            out = self.ctrl.update(dt, pos, vel, target.pos_ned, target.vel_ned, target.acc_ned, target.yaw_rad)
+        except (ValueError, FloatingPointError, OverflowError) as exc:
+            out, why = None, str(exc)
+        else:
+            if math.isfinite(float(out.f_des_ned.sum()) + float(out.R_des.sum())):
+                return out, ""
+            out, why = None, "non-finite controller output"
+        if not math.isfinite(float(self.ctrl.e_int.sum())):
+            self.ctrl.reset()
+        return out, why
 
 
 def _tristate(flag: bool | None) -> str:
@@ -184,7 +330,19 @@ class AttitudeLoop:
     * ``allocation`` mode outputs B(0) T_alloc, the wrench PX4's fixed alpha = 0 mixer
       turns into the allocated rotor thrusts T_alloc;
     * the integration step is the IMU interval, at most ``2 / rate_hz`` (``rate_hz``: the
-      nominal IMU rate; also the first step).
+      nominal IMU rate; also the first step);
+    * implausible input (:mod:`morpho_control.plausibility`: gyro beyond 2000 deg/s, accelerometer
+      beyond 16 g, a non-unit quaternion; a setpoint force beyond the rotors' total thrust, a
+      velocity beyond the vehicle's, R_des no rotation, a stamp more than 0.5 s ahead of the
+      newest IMU sample; alpha 10 deg outside the fold range) is rejected, not used: counted
+      in :attr:`rejections`, the first of a burst in :attr:`events`, the status WARN while it
+      goes on. A rejected IMU sample gets no output; a rejected setpoint is not stored (the
+      held one ages into the safe output);
+    * the output is bounded by the vehicle: thrust within the four rotors' total, each torque
+      within what the rotors can give about that axis at alpha = 0 (the mixer PX4 applies);
+      a non-finite output, or one beyond :data:`ABSURD_OUTPUT_FACTOR` times those, engages the
+      safe output (status ERROR, saying why) until the next setpoint; if even the safe output
+      fails, nothing is published and the status says so.
     """
 
     def __init__(self, controller: AttitudeController, rate_hz: float, B0: np.ndarray,
@@ -202,7 +360,21 @@ class AttitudeLoop:
         self.failsafe_gain_1_s = failsafe_gain_1_s
         self.failsafe_idle_after_s = failsafe_idle_after_s
         self.failsafe_since: float | None = None
-        self.vspeed = ImuVelocity()
+        vehicle = controller.vehicle
+        self.speed_max_mps = speed_max_mps(vehicle)
+        self.force_max_mps2 = thrust_accel_max_mps2(vehicle)
+        t_max = float(vehicle.rotors.thrust_max_n)
+        # |B(0) u| <= sum_i |B(0)_ki| T_max for rotor thrusts 0 <= u <= T_max: the most the
+        # rotors can give on each axis through PX4's alpha = 0 mixer
+        lim = np.abs(self.B0).sum(axis=1) * t_max
+        self.thrust_max_n, self.torque_max_frd = float(lim[0]), lim[1:].copy()
+        margin = math.radians(10.0)
+        self.alpha_range_rad = (vehicle.fold.alpha_min_rad - margin, vehicle.fold.alpha_max_rad + margin)
+        self.rejections = Rejections()
+        self.fault: str | None = None      # why the newest setpoint (or every output) is unusable
+        self._sp_bad = False
+        self._no_output = False
+        self.vspeed = ImuVelocity(max_speed_mps=self.speed_max_mps)
         # horizontal velocity damping of the safe descent: stops 0.3 m/s within ~0.12 m (near walls)
         self.failsafe_drift_gain_1_s = 2.5
         self.failsafe_max_tilt_rad = math.radians(10.0)
@@ -218,11 +390,34 @@ class AttitudeLoop:
         self.in_failsafe = False
         self.events: list[str] = []
 
+    def _t_loop(self) -> float | None:
+        return None if self.imu is None else self.imu[0]
+
+    def _reject(self, bad) -> None:
+        line = self.rejections.reject(self._t_loop(), *bad)
+        if line is not None:
+            self.events.append(line)
+
     def on_imu(self, t: float, quat_fc_xyzw, omega_fc_frd, accel_fc_frd=None) -> WrenchCommand | None:
-        """One IMU sample stamped ``t``: the wrench for it (see :meth:`tick`)."""
-        accel = None if accel_fc_frd is None else np.asarray(accel_fc_frd, float)
-        q = np.asarray(quat_fc_xyzw, float)
-        self.imu = (t, q, np.asarray(omega_fc_frd, float), accel)
+        """One IMU sample stamped ``t``: the wrench for it (see :meth:`tick`); None when it is
+        rejected (implausible)."""
+        try:
+            t = float(t)
+            accel = None if accel_fc_frd is None else np.asarray(accel_fc_frd, float)
+            q = np.asarray(quat_fc_xyzw, float)
+            w = np.asarray(omega_fc_frd, float)
+            bad = (_stamp_bad("imu.stamp", t, None) or _quat_bad("imu.quat_fc_xyzw", q)
+                   or _abs_bad("imu.omega_fc_frd", w, GYRO_MAX_RAD_S, "rad/s")
+                   or (None if accel is None else _abs_bad("imu.accel_fc_frd", accel, ACCEL_MAX_MPS2, "m/s^2")))
+        except (TypeError, ValueError) as exc:
+            bad = ("imu", "", f"malformed: {exc}")
+        if bad is not None:
+            self._reject(bad)
+            return None
+        self.imu = (t, q, w, accel)
+        line = self.rejections.end_of_burst(t)
+        if line is not None:
+            self.events.append(line)
         R_fc = quat_xyzw_to_R(q)
         if accel is not None:
             # specific force + gravity, NED: what ImuVelocity integrates
@@ -238,13 +433,38 @@ class AttitudeLoop:
         return self.vspeed.vz_mps
 
     def on_setpoint(self, t: float, R_des, f_des_over_m_ned, vel_ned=None) -> None:
-        self.setpoint = (t, np.asarray(R_des, float), np.asarray(f_des_over_m_ned, float))
-        if vel_ned is not None:
-            self.vspeed.on_velocity(t, vel_ned)
+        """An attitude setpoint; an implausible one is rejected (not stored, its velocity not
+        learnt from)."""
+        try:
+            t = float(t)
+            R = np.asarray(R_des, float)
+            f = np.asarray(f_des_over_m_ned, float)
+            vel = None if vel_ned is None else np.asarray(vel_ned, float)
+            bad = (_stamp_bad("setpoint.stamp", t, self._t_loop()) or _rotation_bad("setpoint.R_des", R)
+                   # the position loop's output is within its thrust_max_n < 4 T_max
+                   or _norm_bad("setpoint.f_des_over_m_ned", f, self.force_max_mps2, "m/s^2")
+                   or (None if vel is None else _norm_bad("setpoint.vel_ned", vel, self.speed_max_mps, "m/s")))
+        except (TypeError, ValueError) as exc:
+            bad = ("setpoint", "", f"malformed: {exc}")
+        if bad is not None:
+            self._reject(bad)
+            return
+        self.setpoint = (t, R, f)
+        if self._sp_bad:
+            self._sp_bad, self.fault = False, None
+        if vel is not None:
+            self.vspeed.on_velocity(t, vel)
 
     def on_fold(self, alpha_rad: float) -> None:
-        if math.isfinite(alpha_rad):
-            self.alpha_rad = float(alpha_rad)
+        try:
+            a = float(alpha_rad)
+        except (TypeError, ValueError):
+            a = math.nan
+        lo, hi = self.alpha_range_rad
+        if not lo <= a <= hi:
+            self._reject(("fold.alpha_rad", a, f"outside the fold range [{lo:.3f}, {hi:.3f}] rad"))
+            return
+        self.alpha_rad = a
 
     def on_armed(self, armed: bool) -> None:
         self.armed = bool(armed)
@@ -254,17 +474,28 @@ class AttitudeLoop:
         values = {"armed": _tristate(self.armed), "alpha_rad": f"{self.alpha_rad:.3f}",
                   "mode": self.ctrl.mode, "imu_age_s": _age(t, self.imu), "setpoint_age_s": _age(t, self.setpoint)}
         if self.imu is None:
+            values.update(self.rejections.values())
             return "stale", "no IMU yet", values
         if t - self.imu[0] > self.imu_timeout_s:
             return "error", "IMU stale: no wrench output", values
+        values.update(self.rejections.values())
+        values.update({f"safe_descent.{k}": str(v) for k, v in self.vspeed.rejected.items() if v})
+        rejecting = self.rejections.active(self._t_loop())
+        suffix = f"; rejecting input: {self.rejections.last}" if rejecting else ""
         if self.setpoint is None:
-            return "stale", "no attitude setpoint yet", values
+            return "stale", "no attitude setpoint yet" + suffix, values
+        if self._no_output:
+            return "error", f"no wrench output: {self.fault}" + suffix, values
         if self.in_failsafe:
             values.update(failsafe_since_s=f"{self.failsafe_since:.3f}", descent_stage=self.touchdown.stage,
                           vz_est_mps=f"{self.vz_est_mps:.3f}", accel_bias_mps2=str(np.round(self.vspeed.bias_mps2, 4).tolist()))
+            why = f"attitude setpoint unusable ({self.fault})" if self._sp_bad else "attitude setpoint stale"
             if self.touchdown.stage == LANDED:
-                return "error", "attitude setpoint stale: landed by the safe descent, idle", values
-            return "error", "attitude setpoint stale: safe output (damped descent)", values
+                return "error", f"{why}: landed by the safe descent, idle" + suffix, values
+            return "error", f"{why}: safe output (damped descent)" + suffix, values
+        if rejecting:
+            # not "tracking": the reviewer found rejected input reported as such
+            return "warn", f"rejecting input: {self.rejections.last}; flying the newest plausible input", values
         return "ok", "tracking", values
 
     def safe_setpoint(self, t: float, R_fc: np.ndarray, accel_fc_frd, omega_fc=None):
@@ -312,40 +543,91 @@ class AttitudeLoop:
         return step
 
     def tick(self, t: float, R_fc: np.ndarray | None = None) -> WrenchCommand | None:
-        """The output at time ``t`` from the newest inputs (None: no fresh IMU or no setpoint yet)."""
+        """The output at time ``t`` from the newest inputs (None: no fresh IMU or no setpoint
+        yet, or even the safe output failed)."""
         if self.imu is None or t - self.imu[0] > self.imu_timeout_s or self.setpoint is None:
             return None
         _, q_fc, w_fc, accel = self.imu
         if R_fc is None:
             R_fc = quat_xyzw_to_R(q_fc)
-        if t - self.setpoint[0] <= self.setpoint_timeout_s:
+        age = t - self.setpoint[0]
+        use_setpoint = age <= self.setpoint_timeout_s and age >= -FUTURE_STAMP_MAX_S and not self._sp_bad
+        if use_setpoint:
             R_des, f_des = self.setpoint[1], self.setpoint[2] * self.ctrl.vehicle.mass_kg
             if self.in_failsafe:
                 self.events.append(f"{t:.3f}: setpoints back, leaving the safe output")
                 self.vspeed.stop()
             self.in_failsafe = False
         else:
-            if not self.in_failsafe:
-                self.failsafe_since = t
-                self.vspeed.start(t)
-                self.touchdown.reset(t)
-                self._fs_up_n, self._fs_t = None, None
-                self.events.append(f"{t:.3f}: attitude setpoint stale, safe output (damped descent): from "
-                                   f"v {np.round(self.vspeed.vel_ned, 2).tolist()} m/s, accelerometer bias "
-                                   f"{np.round(self.vspeed.bias_mps2, 3).tolist()} m/s^2")
-            self.in_failsafe = True
-            stage = self.touchdown.stage
-            R_des, f_des = self.safe_setpoint(t, R_fc, accel, w_fc)
-            if self.touchdown.stage != stage:
-                self.events.append(f"{t:.3f}: safe descent: {self.touchdown.stage}")
+            R_des, f_des = self._safe_output(t, R_fc, accel, w_fc)
         if self.armed is False:
             self.ctrl.reset()
-        out = self.ctrl.update(self.step_s(t), R_fc, w_fc, self.alpha_rad, R_des, f_des)
+        dt = self.step_s(t)
+        out, why = self._control(dt, R_fc, w_fc, R_des, f_des)
+        if out is None and use_setpoint:
+            # the setpoint made the controller fail: drop it until the next one, fly the safe output
+            self._sp_bad, self.fault = True, why
+            self.events.append(f"{t:.3f}: attitude setpoint unusable ({why}): safe output")
+            R_des, f_des = self._safe_output(t, R_fc, accel, w_fc)
+            out, why = self._control(dt, R_fc, w_fc, R_des, f_des)
+        if out is None:
+            if not self._no_output:
+                self.events.append(f"{t:.3f}: no wrench output: {why}")
+            self._no_output, self.fault = True, why
+            return None
+        self._no_output = False
+        thrust, torque = out
         landed = self.in_failsafe and self.touchdown.stage == LANDED
-        if out.rotor_thrusts_n is not None:
-            w = self.B0 @ out.rotor_thrusts_n
-            return WrenchCommand(float(w[0]), w[1:], self.in_failsafe, landed)
-        return WrenchCommand(out.thrust_n, np.asarray(out.torque_frd, float), self.in_failsafe, landed)
+        return WrenchCommand(thrust, torque, self.in_failsafe, landed)
+
+    def _safe_output(self, t: float, R_fc: np.ndarray, accel, w_fc):
+        """(R_des, f_des) of the safe output, entering it at ``t`` if not in it yet."""
+        if not self.in_failsafe:
+            self.failsafe_since = t
+            self.vspeed.start(t)
+            self.touchdown.reset(t)
+            self._fs_up_n, self._fs_t = None, None
+            self.events.append(f"{t:.3f}: attitude setpoint stale, safe output (damped descent): from "
+                               f"v {np.round(self.vspeed.vel_ned, 2).tolist()} m/s, accelerometer bias "
+                               f"{np.round(self.vspeed.bias_mps2, 3).tolist()} m/s^2")
+        self.in_failsafe = True
+        stage = self.touchdown.stage
+        R_des, f_des = self.safe_setpoint(t, R_fc, accel, w_fc)
+        if self.touchdown.stage != stage:
+            self.events.append(f"{t:.3f}: safe descent: {self.touchdown.stage}")
+        return R_des, f_des
+
+    def _control(self, dt: float, R_fc, w_fc, R_des, f_des):
+        """((thrust_n, torque_frd) within the vehicle's limits, '') or (None, why): the controller
+        raised, or its output is non-finite or absurd (module constant ABSURD_OUTPUT_FACTOR)."""
+        try:
+            out = self.ctrl.update(dt, R_fc, w_fc, self.alpha_rad, R_des, f_des)
+        except (ValueError, FloatingPointError, OverflowError, np.linalg.LinAlgError) as exc:
+            out, why = None, str(exc)
+        else:
+            if out.rotor_thrusts_n is not None:
+                w = self.B0 @ out.rotor_thrusts_n
+                thrust, torque = float(w[0]), w[1:]
+            else:
+                thrust, torque = float(out.thrust_n), np.asarray(out.torque_frd, float)
+            lim_t, lim_q = self.thrust_max_n, self.torque_max_frd
+            tx, ty, tz = torque.tolist()
+            if not (math.isfinite(thrust + tx + ty + tz)):
+                out, why = None, f"non-finite output (thrust {thrust!r} N, torque {[tx, ty, tz]!r} N m)"
+            elif (thrust > ABSURD_OUTPUT_FACTOR * lim_t or abs(tx) > ABSURD_OUTPUT_FACTOR * lim_q[0]
+                  or abs(ty) > ABSURD_OUTPUT_FACTOR * lim_q[1] or abs(tz) > ABSURD_OUTPUT_FACTOR * lim_q[2]):
+                out, why = None, (f"absurd output (thrust {thrust:.4g} N, torque {[tx, ty, tz]!r} N m; limits "
+                                  f"{lim_t:.3g} N, {np.round(lim_q, 3).tolist()} N m)")
+            else:
+                # saturate at the vehicle's limits (a no-op within them: normal flight unchanged)
+                if thrust > lim_t or thrust < 0.0:
+                    thrust = min(max(thrust, 0.0), lim_t)
+                if abs(tx) > lim_q[0] or abs(ty) > lim_q[1] or abs(tz) > lim_q[2]:
+                    torque = np.clip(torque, -lim_q, lim_q)
+                return (thrust, torque), ""
+        if not math.isfinite(float(self.ctrl.e_int.sum())):
+            self.ctrl.reset()
+        return None, why
 
 
 class EstimatorLoop:
@@ -368,6 +650,8 @@ class EstimatorLoop:
         self.marker_on_lower_arm = bool(marker_on_lower_arm)
         self.fold_meter = fold_meter
         self.status_log = StatusLog()
+        self.rejections = Rejections()     # every rejected pose but a frozen tracker's (its own status)
+        self.events: list[str] = []
 
     @property
     def stale_s(self) -> float:
@@ -379,15 +663,28 @@ class EstimatorLoop:
 
     def on_non_finite(self) -> None:
         self.est.counts["non_finite"] += 1
+        line = self.rejections.reject(self.est.t, "mocap_pose", "", "non-finite or invalid message")
+        if line is not None:
+            self.events.append(line)
 
-    def on_pose(self, now: float, t: float, pos_ned, quat_ned_frd):
-        """(estimate to publish or None, why not: '' when published)."""
-        ok, why = self.est.on_pose(t, pos_ned, quat_ned_frd)
+    def on_pose(self, now: float | None, t: float, pos_ned, quat_ned_frd):
+        """(estimate to publish or None, why not: '' when published). ``now`` None: the node
+        has no clock yet (use_sim_time before the first /clock, when its time reads 0): no
+        future-stamp or arrival-age check can be made, the sample is judged on its own (a
+        future stamp taken then is given up by the filter's run-behind rule)."""
+        ok, why = self.est.on_pose(t, pos_ned, quat_ned_frd, now=now)
         if not ok:
+            if not why.startswith("frozen"):
+                line = self.rejections.reject(self.est.t, "mocap_pose", pos_ned, f"{why} (stamp {t!r})")
+                if line is not None:
+                    self.events.append(line)
             return None, f"mocap pose rejected: {why}"
+        line = self.rejections.end_of_burst(self.est.t)
+        if line is not None:
+            self.events.append(line)
         if self.fold_meter is not None:
             self.fold_meter.on_lower_arm(t, quat_ned_frd)
-        age = now - t
+        age = 0.0 if now is None else now - t
         if age > self.stale_s:
             return None, f"mocap pose {age:.3f} s old (> stale_s): not published"
         return self.est.estimate(t), ""
@@ -420,6 +717,12 @@ class EstimatorLoop:
 
         e = self.est.estimate(now)
         level, text, values = STATUS_LEVEL[e.status], e.status, dict(age_s=f"{e.age_s:.3f}", **self.est.counts)
+        if self.rejections.last:
+            values["rejected_last"] = self.rejections.last
+        if self.rejections.active(self.est.t):
+            text = f"{text}; rejecting mocap poses: {self.rejections.last}"
+            if level == "ok":
+                level = "warn"
         meter = self.fold_meter
         if meter is None:
             values["fold_mocap"] = "off"

@@ -9,12 +9,12 @@ from __future__ import annotations
 import numpy as np
 
 from morpho_msgs_py.frames import CONVENTIONS
-from morpho_msgs_py.param_spec import ParamSpec
+from morpho_msgs_py.param_spec import ParameterError, ParamSpec
 
 from .attitude import CONTROLLERS, AttitudeController, AttitudeGains
 from .estimator import EstimatorParams
 from .loops import AttitudeLoop, PositionLoop
-from .position import PositionController, PositionGains
+from .position import PositionController, PositionGains, position_gains_unstable
 
 VEHICLE_FILE = ParamSpec("vehicle_file", "", "vehicle YAML ('' = the shipped MorphoCopter 4-2)")
 
@@ -47,7 +47,23 @@ def position_gains(vehicle, values: dict) -> PositionGains:
                          integral_limit_m_s=vehicle.gains.integral_limit_position_m_s)
 
 
+def check_position_gains(values: dict, changed: dict | None = None, node: str = "position_controller") -> None:
+    """Raise :class:`ParameterError` when the position gains in ``values`` updated by
+    ``changed`` ({name: value}, e.g. one ``set_parameters`` call) are unstable on an axis
+    (:func:`morpho_control.position.position_gains_unstable`, the vehicle loader's rule).
+    The error names the changed gain of that axis (or its ki when none changed)."""
+    v = dict(values)
+    v.update(changed or {})
+    for axis in ("xy", "z"):
+        names = [f"gains.{axis}.{n}" for n in ("kp", "kv", "ki")]
+        why = position_gains_unstable(*(float(v[n]) for n in names))
+        if why is not None:
+            name = next((n for n in names if changed and n in changed), names[2])
+            raise ParameterError(node, name, v[name], f"with the other gains of '{axis}': {why}")
+
+
 def build_position_loop(vehicle, values: dict) -> PositionLoop:
+    check_position_gains(values)
     ctrl = PositionController(vehicle, position_gains(vehicle, values), max_speed_xy_mps=values["max_speed_xy_mps"],
                               max_speed_z_mps=values["max_speed_z_mps"], max_accel_xy_mps2=values["max_accel_xy_mps2"])
     return PositionLoop(ctrl, values["rate_hz"],

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["PositionGains", "PositionOutput", "PositionController", "desired_force",
-           "desired_rotation"]
+           "desired_rotation", "position_gains_unstable"]
 
 _EZ = np.array([0.0, 0.0, 1.0])
 
@@ -54,6 +54,20 @@ class PositionGains:
         xy, z = g.position_xy, g.position_z
         return cls(np.array([xy.kp, xy.kp, z.kp]), np.array([xy.kd, xy.kd, z.kd]),
                    np.array([xy.ki, xy.ki, z.ki]), float(g.integral_limit_position_m_s))
+
+
+def position_gains_unstable(kp: float, kv: float, ki: float) -> str | None:
+    """Why the gains of one axis make eq. (11)'s nominal loop unstable, or None when stable.
+
+    The rule the vehicle-file loader applies (``morpho_model.vehicle._check_position_gains``):
+    on a double integrator, e'' = -kv e' - kp e - ki int e has the characteristic polynomial
+    s^3 + kv s^2 + kp s + ki, and Routh-Hurwitz needs kv kp > ki (with all of them >= 0, the
+    parameter ranges, that also needs kp > 0 and kv > 0).
+    """
+    if not kv * kp > ki:
+        return (f"unstable: kp = {kp!r}, kv = {kv!r}, ki = {ki!r}: eq. (11) on a double integrator needs "
+                f"kv * kp > ki (Routh-Hurwitz on s^3 + kv s^2 + kp s + ki; here {kv * kp:.4g} <= {ki:.4g})")
+    return None
 
 
 @dataclass(frozen=True)

@@ -16,6 +16,7 @@ from __future__ import annotations
 import sys
 
 from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import SetParametersResult
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -27,7 +28,11 @@ from morpho_msgs_py.qos import publisher, subscription
 from morpho_msgs_py.status_pub import StatusPublisher
 
 from . import adapters
-from .params import VEHICLE_FILE, build_position_loop, position_gains, position_specs
+from .params import VEHICLE_FILE, build_position_loop, check_position_gains, position_gains, position_specs
+
+
+#: loop events that are warnings (implausible input, a burst of it over)
+_WARN_EVENTS = ("input rejected", "inputs accepted again")
 
 
 class PositionControllerNode(Node):
@@ -40,6 +45,10 @@ class PositionControllerNode(Node):
             raise ParameterError(self.get_name(), "vehicle_file", vehicle_file, str(exc)) from None
         specs = position_specs(self.vehicle)
         self.values = declare_specs(self, specs, on_tune=self._set_gain)
+        check_position_gains(self.values, node=self.get_name())   # the start values: ParameterError -> [FATAL], exit 2
+        # Added after declare_specs' callback, so rclpy runs it first: an unstable combination
+        # is refused before any gain is applied.
+        self.add_on_set_parameters_callback(self._check_gains)
         self.loop = build_position_loop(self.vehicle, self.values)
         self.ctrl = self.loop.ctrl
         self.was_publishing = False
@@ -50,6 +59,18 @@ class PositionControllerNode(Node):
         self.create_timer(0.1, self.on_watchdog)
         self.status_pub = StatusPublisher(self)
         self.create_timer(0.5, self.on_diagnostics)
+
+    def _check_gains(self, params) -> SetParametersResult:
+        """Refuse a set_parameters call whose gains together are unstable (with the reason)."""
+        changed = {p.name: p.value for p in params if p.name.startswith("gains.")}
+        if changed:
+            try:
+                check_position_gains(self.values, changed, self.get_name())
+            except ParameterError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+            except (TypeError, ValueError):
+                pass        # a wrongly typed value: declare_specs' own callback says why
+        return SetParametersResult(successful=True)
 
     def _set_gain(self, name: str, value: float) -> None:
         self.values[name] = float(value)
@@ -70,21 +91,29 @@ class PositionControllerNode(Node):
         except ValueError as exc:
             self.get_logger().error(f"position controller rejected its input: {exc}", throttle_duration_sec=1.0)
             return
-        if self.loop.events:
-            for event in self.loop.events:
-                self.get_logger().info(event)
-            self.loop.events.clear()
+        self._log_events()
         if cmd is not None:
             self.pub.publish(adapters.attitude_setpoint_msg(args[0], cmd))
             if not self.was_publishing:
                 self.was_publishing = True
                 self.get_logger().info("attitude setpoints flowing")
 
+    def _log_events(self) -> None:
+        if self.loop.events:
+            for event in self.loop.events:
+                # two call sites: rclpy refuses one call site logging at two severities
+                if event.startswith(_WARN_EVENTS) or "unusable" in event or "no attitude setpoint output" in event:
+                    self.get_logger().warn(event)
+                else:
+                    self.get_logger().info(event)
+            self.loop.events.clear()
+
     def on_sp(self, msg: MultiDOFJointTrajectory) -> None:
         try:
             self.loop.on_setpoint(*adapters.trajectory_setpoint_args(msg))
         except adapters.NonFiniteMessage as exc:
             self.get_logger().warn(f"trajectory setpoint rejected: {exc}", throttle_duration_sec=1.0)
+        self._log_events()
 
     def on_status(self, msg: DiagnosticArray) -> None:
         armed = adapters.armed_args(msg)

@@ -142,7 +142,14 @@ class StateEstimatorNode(Node):
         self.on_sample(t, pos, q)
 
     def on_sample(self, t: float, pos, q) -> None:
-        e, why = self.loop.on_pose(self.now_s(), *adapters.mocap_pose_ned(t, pos, q, self.convention))
+        # before the first /clock a use_sim_time node's time is 0: every stamp would look
+        # "ahead of the clock", so no clock is given (the filter's own rules still apply)
+        now = self.now_s() if clock_ready(self) else None
+        e, why = self.loop.on_pose(now, *adapters.mocap_pose_ned(t, pos, q, self.convention))
+        if self.loop.events:            # the first rejection of a burst and its end, with field and value
+            for event in self.loop.events:
+                self.get_logger().warn(event)
+            self.loop.events.clear()
         if e is None:
             self.get_logger().warn(why, throttle_duration_sec=1.0)
             return

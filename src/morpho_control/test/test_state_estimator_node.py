@@ -82,6 +82,40 @@ def test_samples_older_than_stale_s_are_not_published(processes, ros_probe):
     assert "old (> stale_s): not published" in log and "mocap status: stale" in log
 
 
+def test_a_pose_stamped_60_s_ahead_is_refused_and_odometry_goes_on(processes, ros_probe):
+    # issue 26: one pose 60 s ahead was adopted as the filter's time, every later pose was
+    # "out of order", no odometry for the rest of the run, and the status stayed OK
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+
+    node, got, pub = _start_matched(processes, ros_probe)
+    statuses = []
+    ros_probe.node.create_subscription(DiagnosticArray, "/morpho/estimator/status", statuses.append,
+                                       qos_for("/morpho/estimator/status"))
+    now = lambda: ros_probe.node.get_clock().now().nanoseconds * 1e-9  # noqa: E731
+    pose = lambda t, k: convert.pose_to_msg(t, [1e-4 * k, 0.0, 1.0], [0, 0, 0, 1], "world")  # noqa: E731
+    for k in range(60):
+        pub.publish(pose(now(), k))
+        ros_probe.spin_for(1 / 120)
+    assert ros_probe.spin_until(lambda: len(got) > 20, 10.0), processes.log_text(node)
+    pub.publish(pose(now() + 60.0, 60))
+    t_after = now()
+    warned = []
+    for k in range(61, 181):                  # 1 s of good poses after it
+        pub.publish(pose(now(), k))
+        ros_probe.spin_for(1 / 120)
+        warned += [s for a in statuses for s in a.status if s.level == DiagnosticStatus.WARN]
+        statuses.clear()
+    ros_probe.spin_for(0.2)
+    after = [o for o in map(convert.odometry_from_msg, got) if o.t > t_after]
+    assert len(after) > 60, f"{len(after)} odometry messages after the future-stamped pose; " + processes.log_text(node)
+    assert all(o.t < t_after + 5.0 for o in map(convert.odometry_from_msg, got))   # the 60 s stamp never published
+    assert any("ahead of the clock" in s.message for s in warned), [s.message for s in warned]
+    node.terminate()
+    node.wait(timeout=10)
+    log = processes.log_text(node)
+    assert "ahead of the clock" in log and "out-of-order" not in log
+
+
 def test_bad_parameter_stops_the_node_naming_it(processes):
     node = processes.start(NODE + ["--ros-args", "-p", "mocap_convention:=zup"], "bad")
     assert node.wait(timeout=30) == 2

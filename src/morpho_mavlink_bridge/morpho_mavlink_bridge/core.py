@@ -58,7 +58,7 @@ from . import protocol as P
 from .fold_schedule import K_NAMES, FoldSchedule, ScheduleConfig
 from .mav import encoder, mavlink2
 from .param_sync import ParamSync, SyncConfig, same
-from .px4_info import MODE_CHOICES, AutopilotInfo, info_from_msg, resolve_mode, usable_modes
+from .px4_info import MODE_CHOICES, AutopilotInfo, implausible_version, info_from_msg, resolve_mode, usable_modes
 from .scaling import ActuatorScaling, RateLimiter, RatePGains, attitude_target, odometry_fc, rates_target
 
 #: modes whose setpoint is /morpho/attitude/setpoint (the others: /morpho/wrench/setpoint)
@@ -223,7 +223,8 @@ class BridgeCore:
         self.att_fc: tuple[float, np.ndarray, np.ndarray] | None = None   # (t, R_fc, omega_fc)
         self.counts = dict(rejected_setpoints=0, stale_setpoints=0, saturated=0, sent_setpoints=0,
                            bad_mavlink=0, unknown_mavlink=0, ignored_mavlink=0, sent_odometry=0,
-                           fold_commands=0, fold_output_reports=0, fold_output_unusable=0, rejected_params=0)
+                           fold_commands=0, fold_output_reports=0, fold_output_unusable=0, rejected_params=0,
+                           ignored_versions=0)
         self.last_controls: list[float] | None = None
         self.log: list[str] = []
         #: lines for the node's log at WARN and ERROR level (implausible input, refusals),
@@ -251,7 +252,8 @@ class BridgeCore:
         self._prearm_unknown_logged = False
         # the autopilot: mode resolved from AUTOPILOT_VERSION ('auto' waits for it)
         self.px4: AutopilotInfo | None = None
-        self.version_state = "unknown"           # unknown | requested | known | unanswered
+        self.version_state = "unknown"           # unknown | requested | known | unanswered | refused
+        self._version_wanted = False             # this link-up's AUTOPILOT_VERSION not yet taken
         self.mode: str | None = None if cfg.setpoint_mode == "auto" else cfg.setpoint_mode
         self.fatal: str | None = None             # a mode this PX4 cannot fly: the node exits 2
         self.schedule: FoldSchedule | None = None
@@ -590,16 +592,45 @@ class BridgeCore:
         self.fold_output_note = why
 
     def _on_version(self, t: float, info: AutopilotInfo) -> None:
-        first = self.px4 is None
+        """AUTOPILOT_VERSION: taken once per link-up (the answer to the bridge's request); the
+        first accepted one decides the setpoint mode for the whole run. Any other is logged
+        and changes nothing; an implausible one is refused (before a mode is chosen: fatal)."""
+        if not self._version_wanted:
+            self.counts["ignored_versions"] += 1
+            agrees = self.px4 is not None and info == self.px4
+            self._report(t, "version", f"AUTOPILOT_VERSION {info.text} not asked for"
+                         + (" (as at link-up)" if agrees else
+                            f" (link-up said {self.px4.text if self.px4 else 'nothing yet'})")
+                         + f": ignored, the setpoint mode stays {self.mode or 'undecided'}",
+                         level="warn" if agrees else "error")
+            return
+        self._version_wanted = False
+        why = implausible_version(info)
+        if why is not None:
+            self.counts["ignored_versions"] += 1
+            if self.px4 is None:
+                self.version_state = "refused"
+                self.fatal = why
+                if self.cfg.setpoint_mode == "auto":
+                    self.mode = None
+            else:
+                self._report(t, "version", f"{why}; the bridge keeps flying {self.mode} (PX4 {self.px4.text} "
+                                           "at the first link-up)")
+            return
+        if self.px4 is not None:                      # a later link-up: the mode was decided before
+            if info != self.px4:
+                self.counts["ignored_versions"] += 1
+                self._report(t, "version", f"PX4 now reports {info.text}, {self.px4.text} at the first link-up: "
+                                           f"the bridge keeps flying {self.mode} (restart it after a firmware change)")
+            return
         self.px4, self.version_state = info, "known"
         mode, error = resolve_mode(self.cfg.setpoint_mode, info)
         if error:
             self.fatal = error
             self.mode = None
             return
-        if first:
-            self.log.append(f"PX4 {info.text}; setpoint modes that work: {', '.join(usable_modes(info))}; "
-                            f"flying {mode}" + (" (auto)" if self.cfg.setpoint_mode == "auto" else ""))
+        self.log.append(f"PX4 {info.text}; setpoint modes that work: {', '.join(usable_modes(info))}; "
+                        f"flying {mode}" + (" (auto)" if self.cfg.setpoint_mode == "auto" else ""))
         if mode != self.mode:
             self.mode = mode
             if mode == "rates_scheduled" and self.sync is None:
@@ -636,6 +667,7 @@ class BridgeCore:
                                "only with the safety button off" if self.prearm_mode == 1 else "never"))
 
     def _version_unanswered(self, req: P.CommandRequest) -> None:
+        self._version_wanted = False
         if self.px4 is not None:
             return
         self.version_state = "unanswered"
@@ -648,12 +680,14 @@ class BridgeCore:
     def _on_link_event(self, t: float, ev: str) -> None:
         if ev == "found":
             self.log.append(f"link to system {self.cfg.target_system} up")
+            # every link-up: which PX4 answers now (the first answer decides the mode)
+            self._version_wanted = True
             if self.px4 is None:
                 self.version_state = "requested"
-                self.tracker.submit(P.CommandRequest(
-                    P.MAV_CMD_REQUEST_MESSAGE, (float(mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION),) + (0.0,) * 6,
-                    label="REQUEST AUTOPILOT_VERSION",
-                    on_done=lambda r: None if r.outcome == "accepted" else self._version_unanswered(r)), t)
+            self.tracker.submit(P.CommandRequest(
+                P.MAV_CMD_REQUEST_MESSAGE, (float(mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION),) + (0.0,) * 6,
+                label="REQUEST AUTOPILOT_VERSION",
+                on_done=lambda r: None if r.outcome == "accepted" else self._version_unanswered(r)), t)
             if self.sync is not None:
                 self.sync.start()
             self._prearm_param.start()

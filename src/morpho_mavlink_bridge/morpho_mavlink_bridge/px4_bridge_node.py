@@ -50,7 +50,7 @@ from .core import (ATTITUDE_INPUT_MODES, FOLD_OUTPUTS, ODOMETRY_FRAMES, PREARM_C
 from .fold_schedule import GEOMETRY_SCHEDULES
 from .param_sync import implausible
 from .px4_info import MODE_CHOICES
-from .mav import mavutil
+from .mav import PeerLockedUdpin, mavutil
 
 SERVICES = ("arm", "disarm", "offboard", "land", "kill")
 PREARM_CHOICES = ("auto",) + PREARM_CHECKS
@@ -303,10 +303,14 @@ class Px4BridgeNode(Node):
         if url.kind == "udpin":
             _check_udp_port_free(self, url)
         try:
-            self.conn = mavutil.mavlink_connection(url.pymavlink_device, baud=url.baud or 115200,
-                                                   source_system=cfg.system_id,
-                                                   source_component=cfg.component_id,
-                                                   autoreconnect=True)
+            if url.kind == "udpin":             # answers the autopilot only, not every UDP sender
+                self.conn = PeerLockedUdpin(url.host, url.port, cfg.target_system, cfg.link_timeout_s,
+                                            source_system=cfg.system_id, source_component=cfg.component_id)
+            else:
+                self.conn = mavutil.mavlink_connection(url.pymavlink_device, baud=url.baud or 115200,
+                                                       source_system=cfg.system_id,
+                                                       source_component=cfg.component_id,
+                                                       autoreconnect=True)
         except ImportError as exc:
             raise ParameterError(self.get_name(), "fcu_url", self.fcu_url,
                                  f"serial links need pyserial ({exc})") from None
@@ -393,6 +397,10 @@ class Px4BridgeNode(Node):
         for _, text in self.core.offboard.events:
             self.get_logger().info(text)
         self.core.offboard.events.clear()
+        for text in getattr(self.conn, "events", ()):
+            self.get_logger().info(text)
+        if getattr(self.conn, "events", None):
+            self.conn.events.clear()
 
     def _log_px4(self, st) -> None:
         """PX4's STATUSTEXT at its own level (one call site per severity: rclpy refuses a call
@@ -652,6 +660,10 @@ class Px4BridgeNode(Node):
     def on_status(self) -> None:
         t = self.now_s()
         level, text, values = self.core.status(t)
+        if isinstance(self.conn, PeerLockedUdpin):
+            peer = self.conn.peer
+            values.update(udp_peer="" if peer is None else f"{peer[0]}:{peer[1]}",
+                          foreign_datagrams=self.conn.dropped)
         self._flush_log()
         self.status_pub.publish(t, level, text, values)
 

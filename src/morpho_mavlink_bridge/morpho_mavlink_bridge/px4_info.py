@@ -18,6 +18,13 @@ MODE_CHOICES = ("auto",) + SETPOINT_MODES
 #: only allocation path from v1.14 on.
 V1_14 = (1, 14, 0)
 
+#: the PX4 releases the project knows: the attitude modes are documented from v1.10, the
+#: simulated PX4 models v1.13-v1.16 (docs/px4_bridge.md "Modes and PX4 versions"), and main
+#: reports the next minor (1.17) as dev/alpha. Anything else (0.0.0, 255.255.255, 2.x, another
+#: autopilot's numbering) is not a PX4 the bridge can reason about: refused.
+PX4_VERSION_MIN = (1, 10, 0)
+PX4_VERSION_MAX = (1, 17, 255)
+
 _FW_TYPES = {mavlink2.FIRMWARE_VERSION_TYPE_DEV: "dev", mavlink2.FIRMWARE_VERSION_TYPE_ALPHA: "alpha",
              mavlink2.FIRMWARE_VERSION_TYPE_BETA: "beta", mavlink2.FIRMWARE_VERSION_TYPE_RC: "rc",
              mavlink2.FIRMWARE_VERSION_TYPE_OFFICIAL: ""}
@@ -44,6 +51,19 @@ def decode_sw_version(flight_sw_version: int) -> tuple[tuple[int, int, int], int
 def info_from_msg(msg) -> AutopilotInfo:
     version, fw_type = decode_sw_version(msg.flight_sw_version)
     return AutopilotInfo(version, fw_type, int(msg.capabilities))
+
+
+def implausible_version(info: AutopilotInfo) -> str | None:
+    """None for a PX4 release the project knows, else the one-line reason it is refused."""
+    v = ".".join(str(x) for x in info.version)
+    if info.fw_type not in _FW_TYPES:
+        return (f"AUTOPILOT_VERSION reports {v} with release type {info.fw_type} (flight_sw_version's low byte "
+                "is none of FIRMWARE_VERSION_TYPE dev/alpha/beta/rc/official): not a PX4 version")
+    if not PX4_VERSION_MIN <= tuple(info.version) <= PX4_VERSION_MAX:
+        lo, hi = (".".join(str(x) for x in b[:2]) for b in (PX4_VERSION_MIN, PX4_VERSION_MAX))
+        return (f"AUTOPILOT_VERSION reports PX4 {v}: not a PX4 release the bridge knows (v{lo} .. v{hi}); "
+                "check target_system / fcu_url (is this PX4?) or its firmware")
+    return None
 
 
 def why_not(mode: str, info: AutopilotInfo | None) -> str | None:

@@ -38,6 +38,7 @@ class ScriptedPx4:
         self.params = {"MC_ROLLRATE_K": 1.0, "MC_PITCHRATE_K": 1.0}
         if ca:
             self.params.update({k: v for k, v in ca_rotor_params(0.0, load_vehicle()).items()})
+        self.packed = None            # flight_sw_version as sent (None: version, official)
         self.drop_sets = 0            # PARAM_SETs to ignore (lost on the link)
         self.silent = False           # answer no parameter message at all
         self.sets = []                # (t, name, value) applied
@@ -66,7 +67,8 @@ class ScriptedPx4:
                     self._to_core(self.enc.command_ack_encode(m.command, P.MAV_RESULT_UNSUPPORTED, 0, 0, 1, 191))
                     return
                 self._to_core(self.enc.command_ack_encode(m.command, 0, 0, 0, 1, 191))
-                self._to_core(self.enc.autopilot_version_encode(0, sw_version(*self.version), 0, 0, 0,
+                packed = self.packed if self.packed is not None else sw_version(*self.version)
+                self._to_core(self.enc.autopilot_version_encode(0, packed, 0, 0, 0,
                                                                 [0] * 8, [0] * 8, [0] * 8, 0, 0, 0))
                 return
             if m.command == P.MAV_CMD_COMPONENT_ARM_DISARM:
@@ -403,3 +405,54 @@ def test_an_implausible_backup_value_is_not_adopted():
     sync = ParamSync(["MC_ROLLRATE_K", "CA_ROTOR0_PX"])
     sync.adopt_originals({"MC_ROLLRATE_K": float("nan"), "CA_ROTOR0_PX": 1e30})
     assert sync.originals() == {} and len(sync.rejections) == 2
+
+
+# --- which PX4: once per link-up, and only a PX4 the project knows (issue 26, item 6) ----------------
+
+def autopilot_version(px4, packed):
+    px4._to_core(px4.enc.autopilot_version_encode(0, packed, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 0))
+
+
+def test_an_unsolicited_autopilot_version_later_does_not_switch_the_mode(vehicle):
+    core, px4 = make(vehicle, "auto", version=(1, 15, 4))
+    px4.run(1.0)
+    assert core.mode == "rates_scheduled"
+    autopilot_version(px4, sw_version(1, 13, 3))          # long after link-up, nobody asked
+    px4.run(0.5)
+    assert core.mode == "rates_scheduled" and core.fatal is None and core.px4.version == (1, 15, 4)
+    assert core.counts["ignored_versions"] == 1
+    assert any("1.13.3" in e and "not asked for" in e for e in core.errors), core.errors
+    # the same PX4 again: no error, still counted
+    autopilot_version(px4, sw_version(1, 15, 4))
+    assert core.counts["ignored_versions"] == 2 and core.mode == "rates_scheduled"
+
+
+def test_a_later_link_up_answering_another_version_keeps_the_mode(vehicle):
+    core, px4 = make(vehicle, "auto", version=(1, 15, 4))
+    px4.run(1.0)
+    px4.link = False
+    px4.run(4.0)                                          # link lost
+    assert not core.link.up
+    px4.link, px4.version = True, (1, 13, 3)
+    px4.run(1.0)                                          # link-up again: asked again, answered 1.13.3
+    assert core.link.up and core.mode == "rates_scheduled" and core.px4.version == (1, 15, 4)
+    assert any("now reports 1.13.3" in e for e in core.errors), core.errors
+
+
+@pytest.mark.parametrize("mode", ["auto", "attitude_rates"])
+@pytest.mark.parametrize("version", [(0, 0, 0), (255, 255, 255), (1, 99, 0), (2, 0, 0), (4, 5, 1)])
+def test_an_implausible_version_is_refused_with_a_clear_message(vehicle, mode, version):
+    core, px4 = make(vehicle, mode, version=version)
+    px4.run(0.5)
+    text = ".".join(map(str, version))
+    assert core.fatal and text in core.fatal and "not a PX4 release the bridge knows" in core.fatal
+    assert not core.setpoint_fresh(px4.t)
+    r = answers(core, "arm", px4, 0.05)
+    assert not r.success and text in r.message
+
+
+def test_a_version_byte_that_is_no_release_type_is_refused(vehicle):
+    core, px4 = make(vehicle, "auto")
+    px4.packed = (1 << 24) | (15 << 16) | (4 << 8) | 0x37
+    px4.run(0.5)
+    assert core.fatal and "release type 55" in core.fatal

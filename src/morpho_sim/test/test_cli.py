@@ -84,4 +84,4 @@ def test_table_subcommand_help_and_bad_seed(capsys):
     assert main(["table", "--help"]) == 0
     assert "docs/simulation.md" in capsys.readouterr().out
     assert main(["table", "--seed", "x"]) == 2
-    assert "--seed: invalid int value: 'x'" in capsys.readouterr().err
+    assert "--seed: invalid integer: 'x'" in capsys.readouterr().err

@@ -79,6 +79,43 @@ EKF_FLAGS_FOR_ARMING = {mavlink2.ESTIMATOR_ATTITUDE: "attitude", mavlink2.ESTIMA
 #: COM_PREARM_MODE (Commander::getPrearmState): 0 disabled, 1 with the safety button off, 2 always
 COM_PREARM_ALWAYS = 2
 
+# --- plausibility: what PX4 reports and what the controllers ask for (issue 26, item 3) ---------------
+#: HIGHRES_IMU / ATTITUDE_QUATERNION body rates: PX4 runs its common IMUs (ICM-42688-P,
+#: ICM-20689, BMI088) at their +-2000 deg/s full scale; a rate beyond twice that is no
+#: measurement (3.4e38 is FLT_MAX, a broken encoder or a corrupted frame with a valid CRC)
+GYRO_MAX_RAD_S = math.radians(4000.0)
+#: HIGHRES_IMU specific force: those IMUs measure up to +-16 g (BMI088's accelerometer +-24 g);
+#: beyond 32 g no measurement
+ACCEL_MAX_MPS2 = 32.0 * 9.80665
+#: BATTERY_STATUS.battery_remaining is a percentage (PX4 sends roundf(remaining * 100), 0..100,
+#: -1 unknown; streams/BATTERY_STATUS.hpp): 101..127 is not a charge
+BATTERY_REMAINING_MAX = 1.0
+#: the pack voltage (the sum of voltages[], PX4 puts an unknown-cell pack's total in the first
+#: fields): a 16S LiHV pack at full charge is 16 x 4.35 = 69.6 V, far above the 4S pack this
+#: vehicle flies (16.8 V); above 70 V (e.g. 655 V = ten fields of 65534 mV) it is no battery
+BATTERY_VOLTAGE_MAX_V = 70.0
+#: a wrench or acceleration setpoint beyond this multiple of what the four rotors can produce is
+#: not a saturation (clipped and counted) but a broken controller: refused, with a log line
+SETPOINT_MARGIN = 2.0
+
+
+@dataclass(frozen=True)
+class SetpointLimits:
+    """The largest thrust, torque and thrust acceleration the vehicle's rotors can produce."""
+
+    thrust_n: float
+    torque_nm: float
+    accel_mps2: float
+
+    @classmethod
+    def of(cls, vehicle) -> "SetpointLimits":
+        g, r = vehicle.geometry, vehicle.rotors
+        t_all = 4.0 * float(r.thrust_max_n)
+        # each rotor: at most T_max at its distance from the pivot, plus its drag moment K_m T_max
+        arm = math.hypot(g.arm_length_m, max(abs(g.rotor_z_upper_m), abs(g.rotor_z_lower_m)))
+        return cls(t_all, t_all * (arm + abs(float(r.moment_coefficient_m))), t_all / float(vehicle.mass_kg))
+
+
 #: SET_ATTITUDE_TARGET type_mask: quaternion + thrust (the rates ignored), body rates + thrust
 #: (the attitude ignored); DESIGN.md section 5
 TYPE_MASK_ATTITUDE = (mavlink2.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
@@ -189,6 +226,7 @@ class BridgeCore:
         self.t0 = float(t0)
         self.enc = encoder(cfg.system_id, cfg.component_id)
         self.scaling = ActuatorScaling(vehicle)
+        self.limits = SetpointLimits.of(vehicle)
         self.rate_gains = RatePGains(cfg.rates_kp_roll_pitch, cfg.rates_kp_yaw,
                                      cfg.rates_max_roll_pitch_rad_s, cfg.rates_max_yaw_rad_s)
         self.link = P.LinkMonitor(cfg.link_timeout_s, cfg.target_system, cfg.target_component)
@@ -224,7 +262,7 @@ class BridgeCore:
         self.counts = dict(rejected_setpoints=0, stale_setpoints=0, saturated=0, sent_setpoints=0,
                            bad_mavlink=0, unknown_mavlink=0, ignored_mavlink=0, sent_odometry=0,
                            fold_commands=0, fold_output_reports=0, fold_output_unusable=0, rejected_params=0,
-                           ignored_versions=0)
+                           ignored_versions=0, implausible_mavlink=0, implausible_setpoints=0)
         self.last_controls: list[float] | None = None
         self.log: list[str] = []
         #: lines for the node's log at WARN and ERROR level (implausible input, refusals),
@@ -286,6 +324,15 @@ class BridgeCore:
         if tq.shape != (3,) or not (np.all(np.isfinite(tq)) and math.isfinite(thrust_n)):
             self.counts["rejected_setpoints"] += 1
             return None
+        lim, k = self.limits, SETPOINT_MARGIN
+        if abs(thrust_n) > k * lim.thrust_n or float(np.max(np.abs(tq))) > k * lim.torque_nm:
+            self.counts["rejected_setpoints"] += 1
+            self.counts["implausible_setpoints"] += 1
+            self._report(t, "wrench", f"wrench setpoint refused: thrust {thrust_n:.4g} N, torque "
+                         f"[{', '.join(f'{v:.4g}' for v in tq)}] N m is more than {k:g} x what the rotors can "
+                         f"produce (|T| <= {lim.thrust_n:.1f} N, |tau| <= {lim.torque_nm:.2f} N m): not a "
+                         "saturation, a broken controller; nothing forwarded")
+            return None
         if t - stamp_t > self.cfg.setpoint_max_age_s:
             self.counts["stale_setpoints"] += 1
             return None
@@ -300,6 +347,15 @@ class BridgeCore:
         f = np.asarray(f_over_m_ned, dtype=float).reshape(-1)
         if R.shape != (3, 3) or f.shape != (3,) or not (np.all(np.isfinite(R)) and np.all(np.isfinite(f))):
             self.counts["rejected_setpoints"] += 1
+            return None
+        f_mag = float(np.max(np.abs(f)))                # (no overflow in a norm of 1e308s)
+        f_mag = f_mag if f_mag > SETPOINT_MARGIN * self.limits.accel_mps2 else float(np.linalg.norm(f))
+        if f_mag > SETPOINT_MARGIN * self.limits.accel_mps2:
+            self.counts["rejected_setpoints"] += 1
+            self.counts["implausible_setpoints"] += 1
+            self._report(t, "attitude_sp", f"attitude setpoint refused: f_des/m {f_mag:.4g} m/s^2 "
+                         f"is more than {SETPOINT_MARGIN:g} x the rotors' {self.limits.accel_mps2:.1f} m/s^2; "
+                         "nothing forwarded")
             return None
         if t - stamp_t > self.cfg.setpoint_max_age_s:
             self.counts["stale_setpoints"] += 1
@@ -536,10 +592,13 @@ class BridgeCore:
             elif mtype == "ATTITUDE_QUATERNION":
                 q = np.array([msg.q2, msg.q3, msg.q4, msg.q1], dtype=float)
                 w = np.array([msg.rollspeed, msg.pitchspeed, msg.yawspeed], dtype=float)
-                if np.all(np.isfinite(q)) and np.all(np.isfinite(w)) and 0.5 < np.linalg.norm(q) < 1.5:
-                    self.att_fc = (t, quat_xyzw_to_R(q), w)
-                else:
+                if not (np.all(np.isfinite(q)) and np.all(np.isfinite(w)) and 0.5 < np.linalg.norm(q) < 1.5):
                     self.counts["bad_mavlink"] += 1
+                elif float(np.max(np.abs(w))) > GYRO_MAX_RAD_S:
+                    self._implausible(t, "ATTITUDE_QUATERNION", f"body rates {w.tolist()} rad/s beyond "
+                                      f"{GYRO_MAX_RAD_S:.1f} rad/s (4000 deg/s)")
+                else:
+                    self.att_fc = (t, quat_xyzw_to_R(q), w)
             elif mtype == "HIGHRES_IMU":
                 if self.att_fc is None or t - self.att_fc[0] > self.cfg.attitude_max_age_s:
                     return []
@@ -548,10 +607,24 @@ class BridgeCore:
                 if not (np.all(np.isfinite(gyro)) and np.all(np.isfinite(acc))):
                     self.counts["bad_mavlink"] += 1
                     return []
+                if float(np.max(np.abs(gyro))) > GYRO_MAX_RAD_S or float(np.max(np.abs(acc))) > ACCEL_MAX_MPS2:
+                    self._implausible(t, "HIGHRES_IMU", f"gyro {gyro.tolist()} rad/s, accel {acc.tolist()} m/s^2 "
+                                      f"beyond {GYRO_MAX_RAD_S:.1f} rad/s / {ACCEL_MAX_MPS2:.0f} m/s^2 (no IMU "
+                                      "measures that): not on /morpho/imu")
+                    return []
                 stamp = msg.time_usec * 1e-6 if self.cfg.fcu_clock_is_ros_time else t
                 return [("imu", (R_to_quat_xyzw(self.att_fc[1]), gyro, acc, stamp))]
             elif mtype == "BATTERY_STATUS":
-                return [("battery", battery_fields(msg))]
+                b = battery_fields(msg)
+                why = []
+                if math.isfinite(b["voltage"]) and not 0.0 <= b["voltage"] <= BATTERY_VOLTAGE_MAX_V:
+                    why.append(f"{b['voltage']:.1f} V (no pack above {BATTERY_VOLTAGE_MAX_V:.0f} V)")
+                if math.isfinite(b["percentage"]) and not 0.0 <= b["percentage"] <= BATTERY_REMAINING_MAX:
+                    why.append(f"{b['percentage'] * 100:.0f} % remaining")
+                if why:
+                    self._implausible(t, "BATTERY_STATUS", " and ".join(why) + ": not on /morpho/battery")
+                    return []
+                return [("battery", b)]
             elif mtype in ("SERVO_OUTPUT_RAW", "ACTUATOR_OUTPUT_STATUS"):
                 self._on_fold_output(t, mtype, msg)
         except (AttributeError, TypeError, ValueError) as exc:   # malformed content
@@ -648,6 +721,11 @@ class BridgeCore:
         more = f" ({last[1]} more since the last report)" if last is not None and last[1] else ""
         self._reported[key] = [t, 0]
         (self.errors if level == "error" else self.warnings).append(text + more)
+
+    def _implausible(self, t: float, mtype: str, why: str) -> None:
+        """A well-formed message whose values no vehicle produces: dropped, counted, logged (rate limited)."""
+        self.counts["implausible_mavlink"] += 1
+        self._report(t, f"implausible:{mtype}", f"PX4's {mtype} implausible, dropped: {why}", level="warn")
 
     def _drain_param_rejections(self, t: float) -> None:
         for sync in (self.sync, self._prearm_param):

@@ -514,10 +514,12 @@ class Px4BridgeNode(Node):
             self.get_logger().warn(f"wrench setpoint rejected: {exc}", throttle_duration_sec=1.0)
             return
         with self.lock:
+            stale = self.core.counts["stale_setpoints"]
             out = self.core.on_wrench(self.now_s(), stamp, thrust, torque)
             if out:
                 self._send(out)
-        if out is None:
+            stale = self.core.counts["stale_setpoints"] > stale
+        if out is None and stale:          # (an implausible one is logged by the core)
             self.get_logger().warn("stale wrench setpoint dropped", throttle_duration_sec=1.0)
 
     def on_attitude(self, msg: MultiDOFJointTrajectory) -> None:
@@ -528,10 +530,12 @@ class Px4BridgeNode(Node):
             self.get_logger().warn(f"attitude setpoint rejected: {exc}", throttle_duration_sec=1.0)
             return
         with self.lock:
+            stale = self.core.counts["stale_setpoints"]
             out = self.core.on_attitude_setpoint(self.now_s(), sp.t, sp.R_des, sp.f_des_over_m_ned)
             if out:
                 self._send(out)
-        if out is None:
+            stale = self.core.counts["stale_setpoints"] > stale
+        if out is None and stale:
             self.get_logger().warn("stale attitude setpoint dropped", throttle_duration_sec=1.0)
 
     def on_fold(self, msg: JointState) -> None:

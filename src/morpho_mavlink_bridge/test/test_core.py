@@ -430,3 +430,69 @@ def test_invert_yaw_control_for_the_stock_quad_x_mixer(vehicle):
     expected, _ = ActuatorScaling(vehicle).controls(vehicle.weight_n, [0.1, 0.0, 0.05])
     (_, m), = px4.of_type("SET_ACTUATOR_CONTROL_TARGET")[-1:]
     np.testing.assert_allclose(m.controls[:4], [expected[0], expected[1], -expected[2], expected[3]], atol=1e-6)
+
+
+# --- finite but absurd (issue 26, item 3) -------------------------------------------------------------
+
+def _fc_attitude(px4):
+    px4.feed(px4.enc.attitude_quaternion_encode(1, 1.0, 0.0, 0.0, 0.0, 0.1, 0.2, 0.3, [0] * 4))
+
+
+@pytest.mark.parametrize("gyro, acc", [((3.4e38, 0.0, 0.0), (0.0, 0.0, -9.8)),
+                                       ((0.0, 0.0, 0.0), (0.0, 1e6, -9.8)),
+                                       ((0.0, -1e30, 0.0), (0.0, 0.0, -9.8))])
+def test_an_absurd_imu_sample_is_dropped_counted_and_logged_once(vehicle, gyro, acc):
+    core, px4 = make(vehicle)
+    px4.run(0.1)
+    _fc_attitude(px4)
+    for k in range(500):                                        # a flood of them
+        assert px4.feed(px4.enc.highres_imu_encode(2 + k, *acc, *gyro, 0, 0, 0, 0, 0, 0, 0, 0, 0)) == []
+    assert core.counts["implausible_mavlink"] == 500
+    lines = [w for w in core.warnings if "HIGHRES_IMU" in w]
+    assert len(lines) == 1 and "dropped" in lines[0]
+    # a hard manoeuvre is still a measurement: 30 rad/s (1720 deg/s), 15 g
+    (kind, (_, g, a, _)), = px4.feed(px4.enc.highres_imu_encode(9, 0.0, 147.0, -9.8, 30.0, 0, 0,
+                                                               0, 0, 0, 0, 0, 0, 0, 0, 0))
+    assert kind == "imu" and g[0] == pytest.approx(30.0) and a[1] == pytest.approx(147.0)
+
+
+def test_absurd_fc_rates_are_not_taken_as_the_fc_attitude(vehicle):
+    core, px4 = make(vehicle)
+    px4.run(0.1)
+    px4.feed(px4.enc.attitude_quaternion_encode(1, 1.0, 0.0, 0.0, 0.0, 3.4e38, 0.0, 0.0, [0] * 4))
+    assert core.att_fc is None and core.counts["implausible_mavlink"] == 1
+
+
+def test_a_1e30_wrench_is_refused_with_a_log_line_not_saturated(vehicle):
+    core, px4 = make(vehicle)
+    px4.run(0.2)
+    for thrust, torque in ((1e30, [0, 0, 0]), (vehicle.weight_n, [1e30, 0, 0]), (vehicle.weight_n, [0, 0, -1e30])):
+        assert px4.wrench(px4.t, thrust, torque) is None
+    assert core.counts["implausible_setpoints"] == 3 and core.counts["rejected_setpoints"] == 3
+    assert core.counts["saturated"] == 0 and core.wrench is None
+    assert len(core.errors) == 1 and "1e+30" in core.errors[0] and "refused" in core.errors[0]
+    # a wrench the rotors cannot quite give (1.3 x the four rotors' thrust) is a saturation:
+    # forwarded, clipped and counted, as before
+    sat = []
+    px4.run(1.5, each=lambda t: sat.append(px4.wrench(t, 1.3 * 4 * vehicle.rotors.thrust_max_n, [0, 0, 0])))
+    assert px4.of_type("SET_ACTUATOR_CONTROL_TARGET") and core.counts["saturated"] > 0
+
+
+def test_an_absurd_attitude_setpoint_acceleration_is_refused(vehicle):
+    core, px4 = make(vehicle, setpoint_mode="attitude")
+    px4.run(0.2)
+    assert px4.attitude(px4.t, np.eye(3), [0.0, 0.0, -1e308]) is None
+    assert core.counts["implausible_setpoints"] == 1 and core.attitude_sp is None
+    assert any("attitude setpoint refused" in e for e in core.errors)
+
+
+@pytest.mark.parametrize("cells, remaining, what", [([65534] * 10, 127, "655.3 V"),
+                                                     ([65534] * 10, 50, "655.3 V"),
+                                                     ([4000] * 4 + [0xFFFF] * 6, 127, "127 %")])
+def test_an_implausible_battery_is_rejected(vehicle, cells, remaining, what):
+    core, px4 = make(vehicle)
+    px4.run(0.1)
+    assert px4.feed(px4.enc.battery_status_encode(0, 0, 1, 2500, cells, 1500, 800, -1, remaining, 0, 0,
+                                                  [0] * 4, 0, 0)) == []
+    assert core.counts["implausible_mavlink"] == 1
+    assert any("BATTERY_STATUS" in w and what in w for w in core.warnings), core.warnings

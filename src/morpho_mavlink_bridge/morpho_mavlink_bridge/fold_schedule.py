@@ -3,11 +3,11 @@
 Pure (no rclpy). Eq. (25)'s adaptation done inside PX4: ``MC_ROLLRATE_K`` and
 ``MC_PITCHRATE_K`` (global gains on P, I and D of PX4's rate controller) become
 K0 * k(alpha), and the control allocator's ``CA_ROTOR*`` geometry the vehicle's at alpha
-(:mod:`morpho_model.px4_airframe`). Stock PX4 v1.14-1.16 applies a geometry change only
-while disarmed (ControlAllocator::Run), so by default (``prearm``) the geometry follows the
-fold on the ground and stays where the vehicle armed; ``inflight`` keeps it moving (PX4
-v1.16+, which applies it armed); ``auto`` picks one by the version; ``off`` leaves the
-allocator alone. PX4 reads parameter updates at most once a second (its modules poll
+(:mod:`morpho_model.px4_airframe`). Stock PX4 v1.14 and v1.15 apply a geometry change only
+while disarmed (ControlAllocator::Run reads parameter updates only ``!_armed``); v1.16 dropped
+that guard and applies it armed (:data:`V1_16`). So ``prearm`` (``auto`` on v1.14/v1.15) lets
+the geometry follow the fold on the ground and stay where the vehicle armed; ``inflight``
+(``auto`` on v1.16+) keeps it moving in flight; ``off`` leaves the allocator alone. PX4 reads parameter updates at most once a second (its modules poll
 ``parameter_update`` with a 1 s interval), so a schedule takes effect up to 1 s late. The gain factors
 always account for the geometry PX4 holds.
 

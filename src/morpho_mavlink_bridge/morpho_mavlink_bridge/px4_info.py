@@ -83,7 +83,8 @@ def usable_modes(info: AutopilotInfo | None) -> list[str]:
 
 
 def default_mode(info: AutopilotInfo) -> str:
-    """``auto``: the paper's path where PX4 still takes it, else the scheduled rate mode."""
+    """``auto``: torque and thrust through PX4's mixer (the paper's control structure) where PX4
+    still takes them over MAVLink (up to v1.13), else the scheduled rate mode."""
     return "actuator_control" if info.version < V1_14 else "rates_scheduled"
 
 

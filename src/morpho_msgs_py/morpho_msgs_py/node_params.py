@@ -7,6 +7,7 @@ into a fatal log line and exit code 2, so a node never starts with a bad configu
 """
 from __future__ import annotations
 
+import re
 import sys
 import warnings
 from typing import Any, Callable, Iterable
@@ -35,7 +36,8 @@ def declare(node: Node, name: str, default: Any, description: str, *, lo=None, h
         value = node.declare_parameter(name, default, desc).value
     except Exception as exc:  # rclpy rejects out-of-range values or wrong types itself
         given = getattr(node, "_parameter_overrides", {}).get(name)
-        raise ParameterError(node.get_name(), name, None if given is None else given.value, str(exc)) from None
+        given = None if given is None else given.value
+        raise ParameterError(node.get_name(), name, given, _rclpy_reason(exc, name, given)) from None
     return check_value(node.get_name(), name, value, default, lo=lo, hi=hi, choices=choices,
                        namespace=node.get_namespace())
 
@@ -116,6 +118,33 @@ def _node_name(node: Node | None, factory) -> str:
 
 _TYPE_WORDS = {"BOOL": "must be true or false", "INTEGER": "must be an integer", "DOUBLE": "must be a number",
                "STRING": "must be a string"}
+_TYPE_MESSAGE = re.compile(r"Trying to set parameter '(.+?)' to '(.*)' of type '(?:Type\.)?(\w+)', "
+                           r"expecting type '(?:Type\.)?(\w+)'", re.S)
+
+
+_RANGE_MESSAGE = re.compile(r"out of range\.? Min: ([^,]+), Max: ([^,]+), value")
+
+
+def _type_reason(expected: str, name: str, given) -> str:
+    """The words for a value of the wrong type; a number or boolean for a string parameter
+    gets the quoting that makes it one (``-p px4_version:=1.15`` is a double to ROS)."""
+    reason = _TYPE_WORDS.get(expected, f"must be of type {expected.lower()}")
+    if expected == "STRING" and isinstance(given, (bool, int, float)):
+        text = str(given).lower() if isinstance(given, bool) else str(given)
+        kind = "a boolean" if isinstance(given, bool) else "an integer" if isinstance(given, int) else "a double"
+        reason += f" (ROS reads {text} as {kind}: quote it, -p {name}:=\"'{text}'\")"
+    return reason
+
+
+def _rclpy_reason(exc: Exception, name: str, given) -> str:
+    """rclpy's refusal of a declared parameter's value in our words (type), else its own text."""
+    m = _TYPE_MESSAGE.match(str(exc))
+    if m:
+        return _type_reason(m.group(4), name, given)
+    m = _RANGE_MESSAGE.search(str(exc))       # the descriptor's range (declare() sets it from lo, hi)
+    if m:
+        return f"must be in [{m.group(1)}, {m.group(2)}]"
+    return str(exc)
 
 
 def startup_parameter_error(exc: Exception, factory=None) -> ParameterError | None:
@@ -127,8 +156,6 @@ def startup_parameter_error(exc: Exception, factory=None) -> ParameterError | No
     checked by rclpy in Node.__init__), a value a descriptor rejects, a topic name rclpy
     rejects, a QoS override rclpy cannot map (``reliability:=sometimes``) or our QoS check
     refuses (``depth:=-1``)."""
-    import re
-
     from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                                   NameValidationException)
     from rclpy.qos_overriding_options import InvalidQosOverridesError
@@ -140,12 +167,11 @@ def startup_parameter_error(exc: Exception, factory=None) -> ParameterError | No
         overrides = {k: p.value for k, p in getattr(node, "_parameter_overrides", {}).items()}
     text = str(exc)
     if isinstance(exc, InvalidParameterTypeException):
-        m = re.match(r"Trying to set parameter '(.+?)' to '(.*)' of type '(\w+)', expecting type '(?:Type\.)?(\w+)'",
-                     text, re.S)
+        m = _TYPE_MESSAGE.match(text)
         if m:
             param, expected = m.group(1), m.group(4)
-            return ParameterError(name, param, overrides.get(param, m.group(2)),
-                                  _TYPE_WORDS.get(expected, f"must be of type {expected.lower()}"))
+            given = overrides.get(param, m.group(2))
+            return ParameterError(name, param, given, _type_reason(expected, param, given))
         return ParameterError(name, text.rsplit(": ", 1)[-1], None, text)
     if isinstance(exc, InvalidParameterValueException):
         param = text.rsplit(": ", 1)[-1]

@@ -125,3 +125,26 @@ def test_qos_override_problems():
     assert qos_override_problem(QoSProfile(depth=MAX_DEPTH + 1)).startswith(f"depth = {MAX_DEPTH + 1}:")
     assert qos_override_problem(QoSProfile(depth=5, reliability=ReliabilityPolicy.UNKNOWN)).startswith(
         "reliability = unknown:")
+
+
+# --------------------------------------------------------------------------- rclpy's words in ours
+
+# rclpy refuses these in declare_parameter (a descriptor's range, the default's type); the line
+# used to carry rclpy's own text ("Trying to set parameter 'px4_version' to '1.15' of type
+# 'DOUBLE', expecting type 'STRING': px4_version", "Invalid parameter value (0) for parameter.
+# Reason: ... out of range. Min: 1, Max: 255, value: 0: system_id")
+WORDS = [
+    ("sim", "px4_version:=1.15", "px4_version",
+     "= 1.15: must be a string (ROS reads 1.15 as a double: quote it, -p px4_version:=\"'1.15'\")"),
+    ("px4_bridge", "system_id:=0", "system_id", "= 0: must be in [1, 255]"),
+    ("state_estimator", "gate_sigma:=1000.0", "gate_sigma", "= 1000.0: must be in [1.0, 100.0]"),
+]
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("script,arg,param,tail", WORDS, ids=[w[1] for w in WORDS])
+def test_rclpy_refusal_in_declare_is_said_in_our_words(processes, script, arg, param, tail):
+    proc = processes.start([str(BIN / script), "--ros-args", "-p", arg], "node")
+    assert proc.wait(timeout=30) == 2
+    lines = [line for line in processes.log_text(proc).splitlines() if line.strip()]
+    assert lines == [f"[FATAL] {script}: parameter '{param}' {tail}"], lines

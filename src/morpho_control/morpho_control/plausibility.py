@@ -8,8 +8,11 @@ the one entry of each edge, reject what is outside (the value is not used), coun
 field, log the first of a burst (:class:`Rejections`) and report a non-OK status while
 rejections go on.
 
-The checks are scalar comparisons (no objects per sample): ~1-3 us per sample, see
-``src/morpho_control/README.md``.
+The checks are mostly scalar comparisons (no objects per sample); their cost, measured, is
+in ``src/morpho_control/README.md`` (a few us against rclpy's ~0.5-1 ms per callback).
+
+``python -m morpho_control.plausibility`` prints :func:`ranges` as the table of
+``docs/bad-input.md``.
 """
 from __future__ import annotations
 

@@ -78,6 +78,15 @@ def test_without_a_clock_a_future_stamp_taken_is_given_up_after_a_run_behind_it(
     assert est.t == pytest.approx((60 + p.reinit_after + 4) / 120)
 
 
+def test_before_the_node_has_a_clock_poses_are_judged_on_their_own():
+    """use_sim_time before the first /clock: the node's time reads 0 and it passes no clock;
+    every sim-stamped pose would otherwise be 'ahead of the clock'."""
+    loop = EstimatorLoop(EstimatorParams())
+    outs = [loop.on_pose(None, 100.0 + k / 120, [0.0, 0.0, -1.0 + 1e-4 * k], Q0) for k in range(5)]
+    assert all(e is not None for e, _ in outs), outs
+    assert loop.est.counts["future_stamp"] == 0 and loop.rejections.total == 0
+
+
 @pytest.mark.parametrize("far", [5000.0, 1e300])
 def test_outliers_beyond_the_volume_never_reinitialise(far):
     loop = EstimatorLoop(EstimatorParams())
@@ -147,7 +156,7 @@ def test_a_gyro_of_1e300_is_rejected_not_turned_into_torque():
     assert loop.rejections.counts["imu.omega_fc_frd"] == 1
     assert any("imu.omega_fc_frd" in e and "1e+300" in e for e in loop.events)
     level, text, _ = loop.status(t)
-    assert level == "warn" and "imu.omega_fc_frd" in text
+    assert level == "warn" and "imu.omega_fc_frd" in text and "tracking" not in text
     t, outs = _fly_attitude(loop, t + 1 / 250, 10)
     assert all(o is not None and np.all(np.abs(o.torque_frd) < 0.1) for o in outs)
 
@@ -251,6 +260,7 @@ def test_the_position_loop_rejects_an_absurd_trajectory_acceleration_and_keeps_o
     assert loop.rejections.counts["trajectory.acc_ned"] == 40
     level, text, values = loop.status(0.59)
     assert level == "warn" and "trajectory.acc_ned" in text and values["rejected.trajectory.acc_ned"] == "40"
+    assert "tracking" not in text
 
 
 def test_the_position_loop_holds_when_the_controller_fails_on_a_setpoint(monkeypatch):

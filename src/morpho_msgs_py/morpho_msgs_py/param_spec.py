@@ -15,12 +15,25 @@ from dataclasses import dataclass
 from typing import Any, Iterable
 
 
+INT64_MIN, INT64_MAX = -(2 ** 63), 2 ** 63 - 1
+
+
 class ParameterError(ValueError):
     """A node parameter has an unusable value."""
 
     def __init__(self, node_name: str, name: str, value: Any, reason: str):
         self.name, self.value = name, value
-        super().__init__(f"{node_name}: parameter '{name}' = {value!r}: {reason}")
+        super().__init__(f"{node_name}: parameter '{name}' = {_short(value)}: {reason}")
+
+
+def _short(value: Any, limit: int = 60) -> str:
+    """repr(value), shortened past ``limit`` characters (a 400-digit integer stays one line)."""
+    text = repr(value)
+    if len(text) <= limit:
+        return text
+    if isinstance(value, int) and not isinstance(value, bool):
+        return f"{text[:40]}... ({len(text.lstrip('-'))} digits)"
+    return f"{text[:40]}... ({len(text)} characters)"
 
 
 @dataclass(frozen=True)
@@ -46,6 +59,9 @@ def check_value(node_name: str, name: str, value: Any, default: Any, *, lo=None,
     elif isinstance(default, (int, float)):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ParameterError(node_name, name, value, "must be a number")
+        if isinstance(value, int) and not INT64_MIN <= value <= INT64_MAX:
+            # a ROS integer parameter is 64-bit; a 400-digit one would not even become a float
+            raise ParameterError(node_name, name, value, "must fit in 64 bits (a ROS integer parameter)")
         if isinstance(default, float):
             value = float(value)
         if isinstance(value, float) and not math.isfinite(value):

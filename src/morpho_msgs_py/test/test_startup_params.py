@@ -148,3 +148,13 @@ def test_rclpy_refusal_in_declare_is_said_in_our_words(processes, script, arg, p
     assert proc.wait(timeout=30) == 2
     lines = [line for line in processes.log_text(proc).splitlines() if line.strip()]
     assert lines == [f"[FATAL] {script}: parameter '{param}' {tail}"], lines
+
+
+def test_a_huge_integer_is_refused_in_one_short_line():
+    # a 400-digit integer for a float parameter (a params file read by the replay harness)
+    # raised OverflowError in float(); ROS integers are 64-bit anyway
+    with pytest.raises(ParameterError, match=r"= 9{40}\.\.\. \(400 digits\): must fit in 64 bits"):
+        check_value("position_controller", "gains.z.kp", int("9" * 400), 1.0)
+    with pytest.raises(ParameterError, match="must fit in 64 bits"):
+        check_value("px4_bridge", "system_id", 2 ** 63, 1, lo=1, hi=255)
+    assert check_value("px4_bridge", "system_id", 1, 1, lo=1, hi=255) == 1

@@ -193,7 +193,10 @@ def test_px4_bridge_process_survives_5000_fuzzed_datagrams(processes, ros_probe)
 
     port = _free_port()
     proc = processes.start([str(BIN / "px4_bridge"), "--ros-args", "-p", f"fcu_url:=udpin:127.0.0.1:{port}",
-                            "-p", "link_timeout_s:=1.5"], "px4_bridge")
+                            "-p", "link_timeout_s:=1.5",
+                            # the fuzz peer never answers AUTOPILOT_VERSION: 'auto' would wait for it
+                            # and stop the bridge (exit 2), so the mode is given
+                            "-p", "setpoint_mode:=attitude_rates"], "px4_bridge")
     status = []
     ros_probe.node.create_subscription(DiagnosticArray, "/morpho/px4/status",
                                        lambda m: status.append((time.monotonic(), status_values(m))),

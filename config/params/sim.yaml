@@ -20,8 +20,10 @@
     component_id: 1
     px4_version: "1.13"                   # 1.13: legacy mixer, actuator-control offboard + DO_SET_SERVO;
                                           # 1.14 / 1.15: PX4's rate controller + control allocator, neither
+    strict_px4: false                     # the strict simulated PX4 (docs/strict-px4.md; px4_version 1.14-1.16)
     ca_apply_armed: false                 # 1.14/1.15: CA_* changes while armed apply at once (modified PX4)
     px4_params_file: ""                   # 1.14/1.15: '' = config/px4/morphocopter_4_2.params
+    px4_params: ""                        # PX4 parameters after that file: "NAME=VALUE; ..." ('' = none)
     com_of_loss_t_s: 1.0                  # COM_OF_LOSS_T
     offboard_loss_action: "land"          # land | hold
     disarm_land_s: 2.0                    # COM_DISARM_LAND

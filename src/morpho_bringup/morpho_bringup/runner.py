@@ -157,6 +157,24 @@ class Process:
                 continue
 
 
+def strict_bench_params(sim_params_file: str | None) -> str:
+    """The strict simulated PX4 set up as docs/first-flight.md sets up the real one (the sim's
+    ``px4_params``): vision height and no magnetometer (EKF2_HGT_REF 3, EKF2_MAG_TYPE 5),
+    EKF2_EV_DELAY = the mocap latency, prearm Always (COM_PREARM_MODE 2: the fold follows on
+    the ground) and the fold output's disarmed PWM at alpha = 0 (PWM_MAIN/AUX_DISn)."""
+    import yaml
+
+    sim = {}
+    if sim_params_file:
+        sim = (yaml.safe_load(Path(sim_params_file).read_text()) or {}).get("/**", {}).get("ros__parameters", {})
+    out = int(sim.get("fold_servo_output", 9))
+    dis = f"PWM_MAIN_DIS{out}" if out <= 8 else f"PWM_AUX_DIS{out - 8}"
+    pwm0 = float(sim.get("fold_pwm_at_alpha_min_us", 1000.0))
+    delay_ms = 1000.0 * float(sim.get("mocap_latency_s", 0.01))
+    return (f"EKF2_HGT_REF=3; EKF2_MAG_TYPE=5; EKF2_EV_DELAY={delay_ms:g}; COM_PREARM_MODE=2; "
+            f"{dis}={pwm0:g}")
+
+
 def build_specs(args, run_dir: Path, cfg: Path, mission_path: Path, ports: dict) -> list[NodeSpec]:
     p = lambda name: str(cfg / "params" / f"{name}.yaml") if (cfg / "params" / f"{name}.yaml").exists() else None
     vehicle = {"vehicle_file": str(args.vehicle)} if args.vehicle else {}
@@ -168,19 +186,24 @@ def build_specs(args, run_dir: Path, cfg: Path, mission_path: Path, ports: dict)
             vehicle, listen_port=ports["px4"], remote_port=ports["onboard"], speed=args.speed,
             seed=args.seed, initial_pos_ned=list(args.start_ned), use_sim_time=False,
             px4_version=args.px4_version, mocap_convention=args.mocap_convention, link=args.link,
-            stats_file=str((run_dir / "sim_stats.json").resolve())),
+            strict_px4=bool(args.strict_px4), stats_file=str((run_dir / "sim_stats.json").resolve())),
             ready_topic="/clock", watch_topic="/mocap/pose", sim_only=True, host="onboard"))
+        if getattr(args, "strict_px4", False):
+            specs[-1].overrides.update(px4_params=strict_bench_params(p("sim")))
         if getattr(args, "faults_file", None):          # fault injection: <run>/faults.yaml
             specs[-1].overrides.update(fault_file=str(args.faults_file), fault_clock=args.fault_clock)
     bridge = dict(vehicle, setpoint_mode=args.setpoint_mode)
     if args.bench:
         bridge.update(fcu_url=args.fcu_url, auto_arm=False)
     else:
-        # the simulated PX4 has no EKF2 (its hold and land use the true state): no ODOMETRY.
+        # the kind simulated PX4 has no EKF2 (its hold and land use the true state): no ODOMETRY;
+        # the strict one estimates from the bridge's vision ODOMETRY as PX4 does (docs/strict-px4.md).
         # Its parameters start from the airframe file every run: a backup of them belongs to
         # this run, not to the bench's persistent one
-        bridge.update(fcu_url=f"udpin:127.0.0.1:{ports['onboard']}", auto_arm=True, odometry_rate_hz=0.0,
+        bridge.update(fcu_url=f"udpin:127.0.0.1:{ports['onboard']}", auto_arm=True,
                       param_backup_file=str((run_dir / "px4_param_backup.yaml").resolve()))
+        if not getattr(args, "strict_px4", False):
+            bridge.update(odometry_rate_hz=0.0)
     # The bridge starts last: in simulation it arms by itself once the link is up and the
     # setpoints flow, and the mission (fault times count from arming) must be ready by then;
     # on a loaded machine a node can take 10 s to come up.
@@ -263,8 +286,13 @@ def build_parser() -> argparse.ArgumentParser:
                     help="how the bridge commands PX4 (docs/px4_bridge.md); auto: by the connected PX4's "
                          "AUTOPILOT_VERSION, actuator_control up to v1.13, rates_scheduled from v1.14. A mode "
                          "the PX4 does not have exits 2 naming the version and the modes that work")
-    ap.add_argument("--px4-version", default="1.13", choices=("1.13", "1.14", "1.15", "1.16"),
-                    help="the simulated PX4's version (simulation only; with --bench the real one answers)")
+    ap.add_argument("--px4-version", default=None, choices=("1.13", "1.14", "1.15", "1.16"),
+                    help="the simulated PX4's version (simulation only; with --bench the real one answers); "
+                         "default 1.13, with --strict-px4 1.15")
+    ap.add_argument("--strict-px4", action="store_true",
+                    help="simulation only: the strict simulated PX4 (docs/strict-px4.md): EKF2 fed by the "
+                         "bridge's vision ODOMETRY, PX4's arming checks, outputs disarmed unless armed or "
+                         "prearmed, PX4 v1.15's failsafe modes, the Onboard-mode streams (PX4 1.14-1.16)")
     ap.add_argument("--link", default="udp", metavar="udp|serial:BAUD[:RATE]",
                     help="the simulated PX4's MAVLink link (simulation only): udp (loopback, no link model) or "
                          "serial:BAUD, a UART on simulated time with its byte budget, serialization latency, "
@@ -350,6 +378,14 @@ def _validate(args) -> tuple:
         args.link = parse_link_spec(args.link).text
     except ValueError as exc:
         raise ConfigError("<command line>", "--link", args.link, str(exc)) from None
+    if args.px4_version is None:
+        args.px4_version = "1.15" if args.strict_px4 else "1.13"
+    if args.strict_px4 and args.bench:
+        raise ConfigError("<command line>", "--strict-px4", True, "simulation only: with --bench the real PX4 "
+                          "answers (rehearse the bench against `sim` with strict_px4:=true)")
+    if args.strict_px4 and args.px4_version == "1.13":
+        raise ConfigError("<command line>", "--px4-version", args.px4_version, "--strict-px4 follows PX4 "
+                          "v1.14+'s commander: use 1.14, 1.15 or 1.16")
     if args.bench and args.link != "udp":
         raise ConfigError("<command line>", "--link", args.link, "simulation only: on the bench the link is "
                           "the real one (--fcu-url, e.g. serial:/dev/ttyAMA0:921600)")

@@ -323,7 +323,14 @@ class VisionEkf:
         vel_var = s.vel_var if (p.ev_noise_md == 0 and np.all(np.isfinite(s.vel_var))) else np.full(3, math.nan)
         vel_var = np.maximum(np.nan_to_num(vel_var, nan=0.0), p.evv_noise_mps ** 2)
         if np.all(np.isfinite(s.vel_ned)) and ctrl & EvCtrl.VEL and quality_ok and f["yaw_align"]:
-            if f["ev_vel"] or starting:
+            if not f["ev_vel"] and starting and not (f["ev_pos"] or self._t_last_hor_fuse > t - p.noaid_tout_s):
+                # ev_vel_control.cpp: starting without other horizontal aiding resets the velocity
+                # to the EV velocity (no fusion against a dead-reckoned state and its covariance)
+                f["ev_vel"] = True
+                self._reset_vel(s, vel_var)
+                self._t_last_hor_fuse = t
+                self.events.append((t, "EKF2: starting EV velocity fusion, resetting velocity"))
+            elif f["ev_vel"] or starting:
                 if not f["ev_vel"]:
                     f["ev_vel"] = True
                     self.events.append((t, "EKF2: starting EV velocity fusion"))
@@ -393,12 +400,23 @@ class VisionEkf:
         return True
 
     def _reset_axes(self, axes, s: _EvSample, pos_var: np.ndarray, t: float) -> None:
-        p_h, _ = self._hist_at(s.t_s)
+        """ev_pos_control.cpp / ev_height_control.cpp reset: the position at the sample's time is
+        the EV position (carried to now with the current velocity); its covariance the EV
+        variance, uncorrelated. The stored history moves with it."""
+        lag = max(t - s.t_s, 0.0)
+        delta = np.zeros(3)
         for i in axes:
-            self.pos_ned[i] += s.pos_ned[i] - p_h[i]
+            new = float(s.pos_ned[i] + self.vel_ned[i] * lag)
+            delta[i] = new - self.pos_ned[i]
+            self.pos_ned[i] = new
             self.P[i] = np.diag([pos_var[i], self.P[i][1, 1]])
-        self._hist = deque((th, ph + np.array([s.pos_ned[i] - p_h[i] if i in axes else 0.0 for i in range(3)]), vh)
-                           for th, ph, vh in self._hist)
+        self._hist = deque((th, ph + delta, vh) for th, ph, vh in self._hist)
+
+    def _reset_vel(self, s: _EvSample, vel_var: np.ndarray) -> None:
+        for i in range(3):
+            self.vel_ned[i] = float(s.vel_ned[i])
+            self.P[i] = np.diag([self.P[i][0, 0], vel_var[i]])
+        self._hist = deque((th, ph, self.vel_ned.copy()) for th, ph, _ in self._hist)
 
     def _fuse_yaw(self, t: float, obs: float, r: float, gate: float | None, active: bool = True) -> bool:
         """Scalar yaw update. Only the heading source in use (``active``) is what EKF2 reports as

@@ -131,6 +131,9 @@ class SitlConfig(FoldWiringConfig):   # + the fold servo's wiring (fold_*)
     strict: bool = False
     mag_yaw_error_rad: float = 0.0       # strict: the magnetometer's heading minus the mocap/NED heading
     safety_button: str = "none"          # strict: 'none' (PX4 SITL), 'on' (safety engaged) or 'off'
+    #: PX4 parameters set after the airframe file, ((name, value), ...): a bench set-up (e.g.
+    #: COM_PREARM_MODE 2) without writing a .params file; an unknown name is refused
+    param_overrides: tuple = ()
 
     def __post_init__(self):
         if self.px4_version not in PX4_VERSIONS:
@@ -149,6 +152,12 @@ class SitlConfig(FoldWiringConfig):   # + the fold servo's wiring (fold_*)
             raise ValueError("param_interval_s must be >= 0")
         if not 500.0 <= self.fold_output_pwm_min_us < self.fold_output_pwm_max_us <= 2500.0:
             raise ValueError("fold_output_pwm_min_us < fold_output_pwm_max_us, both in [500, 2500]")
+        for item in self.param_overrides:
+            if len(item) != 2 or not isinstance(item[0], str) or not math.isfinite(float(item[1])):
+                raise ValueError(f"param_overrides: {item!r} is not (NAME, finite number)")
+        if self.strict and self.px4_version == "1.13":
+            raise ValueError("strict needs px4_version 1.14, 1.15 or 1.16 (it follows v1.14+'s commander "
+                             "failsafe framework and HealthAndArmingChecks)")
         if self.safety_button not in ("none", "on", "off"):
             raise ValueError("safety_button must be 'none', 'on' or 'off'")
         if not math.isfinite(self.mag_yaw_error_rad):
@@ -320,8 +329,13 @@ class Px4Sitl:
         overrides = {"COM_OF_LOSS_T": cfg.com_of_loss_t_s, "MPC_LAND_SPEED": cfg.land_speed_mps}
         if cfg.strict:   # offboard_loss_action is the bench set-up's COM_OBL_RC_ACT: 4 Land, 5 Hold
             overrides["COM_OBL_RC_ACT"] = 4 if cfg.offboard_loss_action == "land" else 5
+        overrides.update({str(k): float(v) for k, v in cfg.param_overrides})
         self.params, self.param_notes = store_for(cfg.px4_version, vehicle, cfg.airframe_file, overrides,
                                                   strict=cfg.strict)
+        unknown = [k for k, _ in cfg.param_overrides if k not in self.params.defs]
+        if unknown:
+            raise ValueError(f"param_overrides: PX4 {cfg.px4_version}{' (strict)' if cfg.strict else ''} of the "
+                             f"stand-in has no parameter {', '.join(unknown)}")
         self._param_subs = {m: ParamSubscription(self.params, cfg.param_interval_s)
                             for m in ("nav", "rate", "att", "sensors", "alloc")}
         if self.legacy:

@@ -10,6 +10,9 @@ Thin shell over :class:`morpho_sim.px4_sitl.Px4Sitl` (simulated PX4 flying the p
   simulated time (:class:`morpho_sim.mavlink_link.SerialMavlinkLink`, docs/serial-link.md):
   the wire's byte budget and serialization latency both ways, PX4's stream-rate scaling,
   transmit-buffer drops; the link load is in the figures (``stats_file``, ``link``);
+* ``strict_px4`` (default false): the strict simulated PX4 (``SitlConfig.strict``,
+  docs/strict-px4.md) -- EKF2 from the bridge's vision ODOMETRY, PX4's arming checks, outputs
+  disarmed unless armed/prearmed, PX4 v1.15's failsafe modes, the Onboard-mode streams;
 * ``/mocap/pose`` (geometry_msgs/PoseStamped) at ``mocap_rate_hz`` with noise, latency and
   dropouts, in the convention a mocap driver would use (``mocap_convention``: ENU z-up by
   default, NED, Y-up); the rigid body is on the lower arm with the flight controller;
@@ -79,6 +82,24 @@ from .uart_link import LINK_HELP, MAVLINK2_NON_PAYLOAD_BYTES, UartLink, parse_li
 CLOCK_MODES = ("sim", "wall")
 
 
+def parse_param_overrides(text: str) -> tuple:
+    """'NAME=VALUE; NAME=VALUE' -> ((NAME, float), ...); '' -> ()."""
+    out = []
+    for part in (p.strip() for p in text.split(";")):
+        if not part:
+            continue
+        name, sep, value = part.partition("=")
+        name = name.strip()
+        try:
+            v = float(value)
+        except ValueError:
+            v = math.nan
+        if not sep or not name or not math.isfinite(v):
+            raise ValueError(f"{part!r} is not NAME=NUMBER")
+        out.append((name, v))
+    return tuple(out)
+
+
 class SimNode(Node):
     def __init__(self):
         super().__init__("sim")
@@ -101,8 +122,21 @@ class SimNode(Node):
             self.link_spec = parse_link_spec(link_text)
         except ValueError as exc:
             raise ParameterError(self.get_name(), "link", link_text, str(exc)) from None
+        strict = declare(self, "strict_px4", d.strict,
+                         "the strict simulated PX4 (docs/strict-px4.md): EKF2 from the bridge's vision "
+                         "ODOMETRY (no position before it), PX4's arming checks and STATUSTEXTs, outputs "
+                         "disarmed unless armed/prearmed, PX4's failsafe modes, Onboard-mode streams; "
+                         "needs px4_version 1.14-1.16")
+        px4_params_text = declare(self, "px4_params", "",
+                                  "PX4 parameters set after px4_params_file, 'NAME=VALUE; ...' (e.g. the bench "
+                                  "set-up 'COM_PREARM_MODE=2; PWM_AUX_DIS1=1000'); '' = none")
+        try:
+            overrides = parse_param_overrides(px4_params_text)
+        except ValueError as exc:
+            raise ParameterError(self.get_name(), "px4_params", px4_params_text, str(exc)) from None
         try:
             cfg = SitlConfig(
+                strict=strict, param_overrides=overrides,
                 system_id=declare(self, "system_id", d.system_id, "PX4's MAVLink system id", lo=1, hi=255),
                 component_id=declare(self, "component_id", d.component_id, "PX4's component id", lo=1, hi=255),
                 px4_version=declare(self, "px4_version", d.px4_version,
@@ -163,6 +197,10 @@ class SimNode(Node):
         except ParameterError:
             raise
         except ValueError as exc:                     # a combination SitlConfig refuses
+            if strict and self.get_parameter("px4_version").value == "1.13":
+                raise ParameterError(self.get_name(), "strict_px4", True, str(exc)) from None
+            if str(exc).startswith("param_overrides"):
+                raise ParameterError(self.get_name(), "px4_params", px4_params_text, str(exc)) from None
             raise ParameterError(self.get_name(), "(sim parameters)", None, str(exc)) from None
         if len(cfg.initial_pos_ned) != 3 or cfg.initial_pos_ned[2] > 0.0:
             raise ParameterError(self.get_name(), "initial_pos_ned", list(cfg.initial_pos_ned),
@@ -217,7 +255,9 @@ class SimNode(Node):
 
         try:
             self.sitl = Px4Sitl(vehicle, cfg, seed=seed, faults=self.faults)
-        except (FileNotFoundError, ValueError) as exc:    # the airframe .params file
+        except (FileNotFoundError, ValueError) as exc:    # the airframe .params file, or px4_params
+            if str(exc).startswith("param_overrides"):
+                raise ParameterError(self.get_name(), "px4_params", px4_params_text, str(exc)) from None
             raise ParameterError(self.get_name(), "px4_params_file", cfg.airframe_file, str(exc)) from None
         impair = None
         if any(f.kind in ("mavlink_loss", "mavlink_cut") for f in self.faults.schedule):
@@ -246,7 +286,7 @@ class SimNode(Node):
         self._crash: tuple[float, str] | None = None
         self._armed_at: tuple[float, float] | None = None      # (wall, sim) at the first arming
         link_text = "UDP" if self.serial is None else f"{self.link_spec.text} (UART model) over UDP"
-        self.get_logger().info(f"simulated PX4 {cfg.px4_version}: {link_text} {host}:{listen_port} -> {remote_port}, "
+        self.get_logger().info(f"simulated PX4 {cfg.px4_version}{' (strict)' if cfg.strict else ''}: {link_text} {host}:{listen_port} -> {remote_port}, "
                                f"speed {self.speed} (upper bound), lockstep {'on' if use_lockstep else 'off'}, "
                                f"mocap {mocap_topic} ({self.convention}), clock {self.clock_mode}")
 

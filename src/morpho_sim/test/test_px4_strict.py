@@ -218,6 +218,29 @@ def test_position_validity_after_vision_stops_follows_ekf2_timeouts(vehicle):
         assert len(c.of_type("LOCAL_POSITION_NED")) == n      # the stream stops with the position
 
 
+def test_vision_after_a_long_dead_reckoning_resets_to_the_mocap(vehicle):
+    """The bridge starts sending ODOMETRY long after boot: EKF2 has dead-reckoned (IMU noise and
+    bias) with a covariance of metres; starting EV fusion resets velocity and position to the
+    vision data (ev_vel_control.cpp / ev_pos_control.cpp) instead of fusing against the drifted
+    state, so no sample is rejected and the estimate is the mocap's at once."""
+    s = Px4Sitl(vehicle, SitlConfig(strict=True, px4_version="1.15", sensor_noise=True), seed=0)
+    c = Companion(s, latency_s=0.01)
+    s.params.set("EKF2_EV_DELAY", 10)
+    s.ekf.p.ev_delay_s = 0.01
+    c.vision = False
+    c.run(12.0)
+    assert s.ekf.pos_std_m()[0] > 1.0                      # dead-reckoned: metres of uncertainty
+    c.vision = True
+    c.run(0.5)
+    assert s.ekf.local_position_valid and s.ekf.counts["rejected"] == 0
+    err = np.abs(s.ekf.pos_ned - s.plant.state.pos_ned)
+    assert np.all(err < 3.0 * float(s.params["EKF2_EVP_NOISE"])), err
+    n = len(c.rx)
+    c.run(0.5)
+    m = [m for _, m in c.rx[n:] if m.get_type() == "LOCAL_POSITION_NED"][-1]
+    assert np.hypot(m.x - s.plant.state.pos_ned[0], m.y - s.plant.state.pos_ned[1]) < 0.05
+
+
 def test_heading_from_the_magnetometer_when_ev_yaw_is_not_fused(vehicle):
     err = 0.6
     s, c = strict(vehicle, mag_yaw_error_rad=err)

@@ -265,11 +265,13 @@ class VisionEkf:
         acc = R_est @ np.asarray(accel_frd, dtype=float) + np.array([0.0, 0.0, G])
         self.pos_ned += self.vel_ned * dt + 0.5 * acc * dt * dt
         self.vel_ned += acc * dt
-        F = np.array([[1.0, dt], [0.0, 1.0]])
+        # P <- F P F^T + Q for F = [[1, dt], [0, 1]], all three axes at once (written out)
         q = self.p.acc_noise ** 2
-        Q = q * np.array([[dt ** 3 / 3.0, dt ** 2 / 2.0], [dt ** 2 / 2.0, dt]])
-        for i in range(3):
-            self.P[i] = F @ self.P[i] @ F.T + Q
+        P = self.P
+        p00, p01, p11 = P[:, 0, 0].copy(), P[:, 0, 1].copy(), P[:, 1, 1].copy()
+        P[:, 0, 0] = p00 + 2.0 * dt * p01 + dt * dt * p11 + q * dt ** 3 / 3.0
+        P[:, 0, 1] = P[:, 1, 0] = p01 + dt * p11 + q * dt * dt / 2.0
+        P[:, 1, 1] = p11 + q * dt
         self.yaw_var += (self.p.gyr_noise * dt) ** 2
         self._hist.append((t, self.pos_ned.copy(), self.vel_ned.copy()))
         while self._hist and self._hist[0][0] < t - 2.0:

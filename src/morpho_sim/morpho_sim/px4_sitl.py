@@ -836,6 +836,7 @@ class Px4Sitl:
         self.servo_output_us = self._disarmed_us()
         self._servo_applied_us: float | None = None
         self._ekf_cfg_seen = -1
+        self._ekf_events_seen = 0
         # Onboard-mode default streams; HIGHRES_IMU at most IMU_INTEG_RATE
         self._intervals = {k: 1.0 / v for k, v in ONBOARD_RATES_HZ.items()}
         if not self.cfg.servo_output_telemetry:
@@ -866,6 +867,9 @@ class Px4Sitl:
         alt = -float(pl.state.pos_ned[2])
         e.flags["in_air"] = self.took_off and not pl.on_ground
         e.update(t, pl.R_fc, imu.accel_frd, alt, yaw_true + self.cfg.mag_yaw_error_rad, yaw_true)
+        if len(e.events) > self._ekf_events_seen:        # EKF2's console notes (ECL_INFO/WARN): logged
+            self.events.extend(e.events[self._ekf_events_seen:])   # by the sim, not sent over MAVLink
+            self._ekf_events_seen = len(e.events)
         f = self.flags
         f.attitude_invalid = False
         f.local_position_invalid = not self._lpos_validity.update(t, e.local_position_valid, e.eph,
@@ -955,6 +959,8 @@ class Px4Sitl:
         if not _cmdr.mode_can_run(self.flags, target):
             name = "Offboard" if target == _cmdr.OFFBOARD else target
             self._event(f"Switching to {name} is currently not available", mavlink2.MAV_SEVERITY_CRITICAL)
+            failing = sorted(_cmdr.REQUIREMENTS[target] & self.flags.failing())
+            self.events.append((self.t, f"(sim) {target} needs {', '.join(failing)}"))   # the sim's log only
             return mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
         self.user_mode = target
         self._failsafe.selected = _cmdr.Action.NONE      # a mode change clears OnModeChange actions

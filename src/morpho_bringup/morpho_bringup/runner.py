@@ -186,7 +186,7 @@ def build_specs(args, run_dir: Path, cfg: Path, mission_path: Path, ports: dict)
             vehicle, listen_port=ports["px4"], remote_port=ports["onboard"], speed=args.speed,
             seed=args.seed, initial_pos_ned=list(args.start_ned), use_sim_time=False,
             px4_version=args.px4_version, mocap_convention=args.mocap_convention, link=args.link,
-            strict_px4=bool(args.strict_px4), stats_file=str((run_dir / "sim_stats.json").resolve())),
+            strict_px4=bool(getattr(args, "strict_px4", False)), stats_file=str((run_dir / "sim_stats.json").resolve())),
             ready_topic="/clock", watch_topic="/mocap/pose", sim_only=True, host="onboard"))
         if getattr(args, "strict_px4", False):
             specs[-1].overrides.update(px4_params=strict_bench_params(p("sim")))

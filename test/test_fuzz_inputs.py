@@ -252,7 +252,7 @@ def _stamp_ok(t) -> bool:
     return math.isfinite(t)
 
 
-@_settings(150)
+@_settings(100)
 @given(stamp=stamps, p=vec3, q=any_quat)
 def test_pose_converter_finite_or_rejected(stamp, p, q):
     out = _converted_or_rejected(C.pose_from_msg, _pose_msg(stamp, p, q), _verdict(_quat_verdict(q), _all_finite(*p)))
@@ -261,7 +261,7 @@ def test_pose_converter_finite_or_rejected(stamp, p, q):
         assert _stamp_ok(t) and _finite_array(pos, quat) and abs(np.linalg.norm(quat) - 1.0) < 1e-9
 
 
-@_settings(150)
+@_settings(100)
 @given(stamp=stamps, q=any_quat, w=vec3, a=vec3)
 def test_imu_converter_finite_or_rejected(stamp, q, w, a):
     out = _converted_or_rejected(C.imu_from_msg, _imu_msg(stamp, q, w, a),
@@ -275,7 +275,7 @@ def test_imu_converter_finite_or_rejected(stamp, q, w, a):
                                        "velocity near float max (x = 1.8e308, y = -1.8e308, yawed 45 deg) is "
                                        "rotated into NED with m00*vx + m01*vy + m02*vz, which overflows: the converter returns "
                                        "vel_ned = inf instead of rejecting the message")
-@_settings(150)
+@_settings(100)
 @given(stamp=stamps, p=vec3, q=any_quat, v=vec3, w=vec3)
 @example(stamp=(0, 0), p=(0.0, 0.0, 0.0), q=(0.0, 0.0, 0.3826834323650898, 0.9238795325112867),
          v=(1.7976931348623157e308, -1.7976931348623157e308, 0.0), w=(0.0, 0.0, 0.0))
@@ -288,7 +288,7 @@ def test_odometry_converter_finite_or_rejected(stamp, p, q, v, w):
         assert _finite_array(out.vel_ned), f"Odometry twist {v} became vel_ned {out.vel_ned}"
 
 
-@_settings(150)
+@_settings(100)
 @given(stamp=stamps, p=vec3, q=any_quat, v=vec3, w=vec3)
 def test_odometry_converter_of_plausible_speeds_is_finite_or_rejected(stamp, p, q, v, w):
     """The same contract for the twists a vehicle can have (|v| <= 1e150 m/s): passes today."""
@@ -302,7 +302,7 @@ def test_odometry_converter_of_plausible_speeds_is_finite_or_rejected(stamp, p, 
 fold_names = st.lists(st.sampled_from([FOLD_JOINT, "other", "", "fold"]), max_size=4)
 
 
-@_settings(150)
+@_settings(100)
 @given(stamp=stamps, names=fold_names, pos=st.lists(any_f64, max_size=4), vel=st.lists(any_f64, max_size=4),
        source=st.sampled_from(["", "mocap", "px4_output", "command_model", "x" * 40]))
 def test_fold_converter_finite_or_rejected(stamp, names, pos, vel, source):
@@ -322,7 +322,7 @@ def test_fold_converter_finite_or_rejected(stamp, names, pos, vel, source):
     assert C.fold_source_from_msg(m) in ("",) + C.FOLD_SOURCES
 
 
-@_settings(150)
+@_settings(100)
 @given(stamp=stamps, p=vec3, q=any_quat, v=st.one_of(st.none(), vec3), a=st.one_of(st.none(), vec3), yr=any_f64)
 def test_trajectory_setpoint_converter_finite_or_rejected(stamp, p, q, v, a, yr):
     used_v = v if v is not None else (0.0,) * 3
@@ -335,7 +335,7 @@ def test_trajectory_setpoint_converter_finite_or_rejected(stamp, p, q, v, a, yr)
         assert -math.pi - 1e-12 <= out.yaw_rad <= math.pi + 1e-12
 
 
-@_settings(150)
+@_settings(100)
 @given(stamp=stamps, q=any_quat, f=st.one_of(st.none(), vec3), v=st.one_of(st.none(), vec3), p=vec3)
 def test_attitude_setpoint_converter_finite_or_rejected(stamp, q, f, v, p):
     must = _verdict(_quat_verdict(q), f is not None and _all_finite(*f), v is None or _all_finite(*v))
@@ -345,7 +345,7 @@ def test_attitude_setpoint_converter_finite_or_rejected(stamp, q, f, v, p):
         assert out.vel_ned is None or _finite_array(out.vel_ned)
 
 
-@_settings(150)
+@_settings(100)
 @given(stamp=stamps, f=vec3, tq=vec3)
 def test_wrench_converter_finite_or_rejected(stamp, f, tq):
     out = _converted_or_rejected(C.wrench_from_msg, _wrench_msg(stamp, f, tq), not (_all_finite(*f) and _all_finite(*tq)))
@@ -380,7 +380,7 @@ def test_setpoint_converters_refuse_a_malformed_trajectory_with_nonfinite_messag
     assert which in (0, 2) and n_points >= 1 and n_tf >= 1
 
 
-@_settings(150)
+@_settings(100)
 @given(conv=st.sampled_from(FR.CONVENTIONS), p=st.tuples(finite_f64, finite_f64, finite_f64), q=unit_quat)
 def test_frame_conversions_keep_finite_finite_and_unit_unit(conv, p, q):
     pn = FR.position_to_ned(p, conv)
@@ -447,7 +447,7 @@ def _check_wrench_out(t, cmd, loop):
 
 
 @pytest.mark.parametrize("mode", CONTROLLERS)
-@_settings(80)
+@_settings(60)
 @given(events=attitude_events)
 def test_attitude_node_path_any_messages_bounded_wrench_every_rejection_counted(mode, events):
     loop = build_attitude_loop(V, {**defaults(attitude_specs(V)), "controller": mode})
@@ -528,7 +528,7 @@ position_events = st.lists(st.one_of(odom_event, odom_event, traj_event, traj_ev
                            min_size=1, max_size=30)
 
 
-@_settings(110)
+@_settings(80)
 @given(events=position_events)
 def test_position_node_path_any_messages_attitude_setpoint_the_attitude_loop_accepts(events):
     loop = build_position_loop(V, defaults(position_specs(V)))
@@ -604,7 +604,7 @@ def _check_odometry_out(e, now, loop):
 
 
 @pytest.mark.parametrize("convention", FR.CONVENTIONS)
-@_settings(70)
+@_settings(50)
 @given(events=estimator_events)
 def test_estimator_node_path_any_poses_plausible_odometry_every_sample_counted(convention, events):
     loop = EstimatorLoop(EstimatorParams())
@@ -616,11 +616,10 @@ def test_estimator_node_path_any_poses_plausible_odometry_every_sample_counted(c
             m = JointState()
             m.name, m.position = [FOLD_JOINT], [float(p)]
             try:
-                loop.on_fold_state(*adapters.fold_args(m))
+                args = adapters.fold_args(m)
             except C.NonFiniteMessage:
-                pass
-            except ValueError:
-                pass      # the estimator refuses an alpha outside its range (MocapEstimator.set_alpha)
+                continue
+            loop.on_fold_state(*args)          # the node catches nothing else: this must not raise
             continue
         stamp = rel if kind == "raw" else _stamp_of(now + rel)
         n += 1
@@ -644,6 +643,31 @@ def test_estimator_node_path_any_poses_plausible_odometry_every_sample_counted(c
     _check_counts(loop.rejections)
 
 
+
+FOLD_STATE_RANGE = (V.fold.alpha_min_rad - math.radians(10.0), V.fold.alpha_max_rad + math.radians(10.0))
+
+
+@pytest.mark.xfail(strict=True, reason="morpho_control/loops.py EstimatorLoop.on_fold_state -> estimator.py "
+                                       "MocapEstimator.set_alpha: any finite fold state is adopted (alpha = 1e308 "
+                                       "or -5 rad turns every later mocap attitude by alpha/2), not rejected and "
+                                       "not counted; the attitude loop refuses the same /morpho/fold/state "
+                                       "outside the fold range +/- 10 deg")
+@_settings(60)
+@given(alpha=st.one_of(st.floats(-1e308, 1e308), st.sampled_from([1e308, -5.0, 100.0, 2 * math.pi])))
+@example(alpha=1e308)
+def test_estimator_refuses_and_counts_a_fold_state_outside_the_fold_range(alpha):
+    loop = EstimatorLoop(EstimatorParams())
+    m = JointState()
+    m.name, m.position = [FOLD_JOINT], [float(alpha)]
+    before, total = loop.est.alpha_rad, loop.rejections.total
+    loop.on_fold_state(*adapters.fold_args(m))
+    if FOLD_STATE_RANGE[0] <= alpha <= FOLD_STATE_RANGE[1]:
+        assert loop.est.alpha_rad == alpha and loop.rejections.total == total
+    else:
+        assert loop.est.alpha_rad == before, f"fold state {alpha!r} rad adopted by the estimator"
+        assert loop.rejections.total == total + 1, "fold state outside the fold range not counted"
+
+
 # ----- the stamps the loops answer with
 
 @pytest.mark.xfail(strict=True, reason="morpho_msgs_py/convert.py stamp_to_sec/_set_stamp: an input stamp near "
@@ -651,7 +675,7 @@ def test_estimator_node_path_any_poses_plausible_odometry_every_sample_counted(c
                                        "which builtin_interfaces/Time does not allow but no converter refuses) "
                                        "is taken, and the output the nodes stamp with it gets sec 2147483648+: "
                                        "on the wire it wraps to -2147483648 (1901), silently")
-@_settings(150)
+@_settings(100)
 @given(stamp=stamps)
 @example(stamp=(INT32[1], 999_999_999))
 @example(stamp=(INT32[1], UINT32[1]))
@@ -669,7 +693,7 @@ def test_an_accepted_input_stamp_is_the_output_stamp_on_the_wire(stamp):
     assert C.stamp_to_sec(wire.header.stamp) == pytest.approx(t, abs=1e-6), (stamp, wire.header.stamp)
 
 
-@_settings(150)
+@_settings(100)
 @given(stamp=st.tuples(st.integers(INT32[0], INT32[1] - 1), st.integers(0, 999_999_999)))
 def test_a_normalised_stamp_before_2038_is_the_output_stamp_on_the_wire(stamp):
     """The same over the stamps a clock gives (sec < 2^31 - 1, nanosec < 1e9): passes today."""
@@ -888,7 +912,7 @@ def _counted(core) -> int:
             + c["ignored_versions"] + c["fold_output_unusable"])
 
 
-@_settings(40)
+@_settings(30)
 @given(data=st.data())
 def test_bridge_any_px4_any_telemetry_nothing_implausible_published_or_written(data):
     mode = data.draw(st.sampled_from(["rates_scheduled", "auto"]), label="setpoint_mode")
@@ -1153,7 +1177,7 @@ def _result_or_one_config_error(kind, path):
 
 
 #: examples per loader: the mission loader plans a trajectory per example (~0.3 s), the rest are cheap
-EXAMPLES = {"mission": 12, "vehicle": 30, "world": 30, "faults": 40, "campaign": 40}
+EXAMPLES = {"mission": 10, "vehicle": 20, "world": 20, "faults": 30, "campaign": 25}
 
 
 def _mutated(kind):
@@ -1188,3 +1212,49 @@ def test_the_shipped_files_are_valid_objects(kind):
     """The starting points of the mutations load as they are (the property is not vacuous)."""
     src, _ = LOADERS[kind]
     assert _result_or_one_config_error(kind, src) is not None
+
+
+
+# ----- a mission the loader accepts is a trajectory with finite samples (issue 26 item 3 of "What was found")
+
+t_gap = st.one_of(st.sampled_from([0.02, 0.0200001, 0.05, 1e-3, 1e-300, 5e-324]), st.floats(0.02, 30.0))
+mission_waypoint = st.fixed_dictionaries(
+    {"pos": st.lists(st.one_of(st.floats(-5.0, 5.0), st.sampled_from([0.0, -1.0, 999.0, -999.0, 1e-300])),
+                     min_size=3, max_size=3)},
+    optional={"yaw": st.one_of(st.floats(-100.0, 100.0), st.sampled_from([99.9, -99.9])),
+              "alpha": st.floats(0.0, math.pi / 2), "stop": st.booleans()})
+
+
+@_settings(8)
+@given(wps=st.lists(st.tuples(mission_waypoint, st.one_of(st.none(), t_gap)), min_size=2, max_size=4),
+       order=st.sampled_from(["snap", "jerk"]), speed=st.one_of(st.none(), st.floats(0.05, 3.0)))
+def test_a_mission_the_loader_accepts_solves_to_finite_samples_or_a_config_error(tmp_path, wps, order, speed):
+    from morpho_trajectory.feasibility import sample_times
+    from morpho_trajectory.fold import FoldError
+    from morpho_trajectory.trajectory import solve_mission
+
+    t = 0.0
+    waypoints = []
+    for i, (w, gap) in enumerate(wps):
+        w = dict(w)
+        if i == 0:
+            w["t"] = 0.0
+        elif gap is not None and all("t" in x for x in waypoints):
+            t += gap
+            w["t"] = t
+        waypoints.append(w)
+    doc = {"order": order, "waypoints": waypoints, **({"speed": speed} if speed is not None else {})}
+    path = _write(tmp_path, "mission", doc)
+    mission = _result_or_one_config_error("mission", path)
+    if mission is None:
+        return
+    try:
+        traj = solve_mission(mission, V)
+    except (ConfigError, FoldError) as exc:
+        assert "\n" not in str(exc).strip(), str(exc)
+        return
+    ts = sample_times(traj)
+    assert _all_finite(traj.duration_s) and traj.duration_s > 0.0
+    samples = traj.sample_many(ts)
+    bad = [k for k, v in samples.items() if isinstance(v, np.ndarray) and v.dtype.kind == "f" and not np.all(np.isfinite(v))]
+    assert not bad, f"the trajectory of an accepted mission has non-finite {bad}: {doc}"

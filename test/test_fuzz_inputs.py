@@ -42,7 +42,6 @@ socket: message classes only.
 from __future__ import annotations
 
 import dataclasses
-import warnings
 import math
 import os
 import struct
@@ -51,12 +50,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from hypothesis import HealthCheck, Phase, example, given, settings
+from hypothesis import HealthCheck, Phase, assume, example, given, settings
 from hypothesis import strategies as st
 
 os.environ.setdefault("MAVLINK20", "1")
 
-from builtin_interfaces.msg import Time  # noqa: E402
 from geometry_msgs.msg import PoseStamped, Transform, Twist, WrenchStamped  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from sensor_msgs.msg import Imu, JointState  # noqa: E402

@@ -247,10 +247,6 @@ number_texts = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True).map(repr), st.integers().map(str))
 
 
-@pytest.mark.xfail(strict=True, reason="morpho_sim.px4_params (not this suite's to fix): a REAL32 value of "
-                                       "nan or inf in the airframe .params file is taken as PX4's value, and "
-                                       "1e308 / 1e39 raise OverflowError from the float32 packing (a traceback "
-                                       "of `sim`)")
 @settings(max_examples=60, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=st.data())

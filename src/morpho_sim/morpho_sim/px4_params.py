@@ -37,7 +37,9 @@ Regenerate the shipped airframe file (tune table below + ``ca_rotor_params(0.0, 
 """
 from __future__ import annotations
 
+import math
 import os
+import re
 import struct
 import sys
 import zlib
@@ -58,6 +60,14 @@ UINT32 = mavlink2.MAV_PARAM_TYPE_UINT32       # 5 (the _HASH_CHECK value)
 FLT_EPSILON = 1.1920929e-07
 AIRFRAME_FILE = "px4/morphocopter_4_2.params"
 HASH_CHECK = "_HASH_CHECK"
+
+
+#: the largest finite float32 (PX4's REAL32 parameters)
+FLOAT32_MAX = 3.4028234663852886e38
+#: a number as QGroundControl writes it: decimal, optional sign, fraction and exponent; the
+#: special words (nan, inf) and Python's extras (1_0, hexadecimal) are not
+_PLAIN_NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
+_PLAIN_INT = re.compile(r"[+-]?\d{1,12}")
 
 
 def f32(x: float) -> float:
@@ -435,9 +445,18 @@ def read_params_file(path) -> list[tuple[int, tuple[str, float, int]]]:
         _, _, name, value, ptype = cols
         try:
             t = int(ptype)
+            if not _PLAIN_NUMBER.fullmatch(value) or (t == INT32 and not _PLAIN_INT.fullmatch(value)):
+                raise ValueError
             v = int(value) if t == INT32 else float(value)
         except ValueError:
             raise ValueError(f"{path}:{lineno}: bad value or type in {raw!r}") from None
+        # PX4 stores REAL32 / INT32: what does not fit (nan, inf, 1e39, a 400-digit integer) is
+        # not a parameter value PX4 could hold; QGroundControl writes neither
+        if t == INT32 and not -2**31 <= v < 2**31:
+            raise ValueError(f"{path}:{lineno}: {name} = {value[:40]}: outside INT32")
+        if t != INT32 and not (math.isfinite(v) and abs(v) <= FLOAT32_MAX):
+            raise ValueError(f"{path}:{lineno}: {name} = {value[:40]}: not a finite REAL32 "
+                             f"(|value| <= {FLOAT32_MAX:.7g})")
         out.append((lineno, (name, v, t)))
     return out
 

@@ -229,7 +229,12 @@ def _wrench_msg(stamp, f, tq) -> WrenchStamped:
 
 def _converted_or_rejected(convert, msg, must_reject: bool | None):
     """The converter's result, or None after NonFiniteMessage; any other exception fails.
-    ``must_reject``: the documented verdict (None: either is allowed)."""
+    ``must_reject``: the documented verdict (None: either is allowed). A stamp that is no
+    normalised time an answer could carry again (nanosec >= 1e9, or sec at int32's end) is
+    refused too."""
+    stamp = getattr(getattr(msg, "header", None), "stamp", None)
+    if stamp is not None and (stamp.nanosec >= 1_000_000_000 or stamp.sec > INT32[1] - 1):
+        must_reject = True
     try:
         out = convert(msg)
     except C.NonFiniteMessage:
@@ -244,6 +249,12 @@ def _verdict(quat_ok: bool | None, *fields_finite: bool) -> bool | None:
     if not all(fields_finite) or quat_ok is False:
         return True
     return None if quat_ok is None else False
+
+
+def _stamp_refused(stamp) -> bool:
+    """The converters refuse a stamp that is no normalised time an answer could carry again."""
+    sec, nanosec = stamp
+    return nanosec >= 1_000_000_000 or sec > INT32[1] - 1
 
 
 def _stamp_ok(t) -> bool:
@@ -269,17 +280,26 @@ def test_imu_converter_finite_or_rejected(stamp, q, w, a):
         assert _stamp_ok(t) and _finite_array(quat, omega, acc) and abs(np.linalg.norm(quat) - 1.0) < 1e-9
 
 
-@pytest.mark.xfail(strict=True, reason="morpho_msgs_py/convert.py odometry_from_msg: a finite body-frame "
-                                       "velocity near float max (x = 1.8e308, y = -1.8e308, yawed 45 deg) is "
-                                       "rotated into NED with m00*vx + m01*vy + m02*vz, which overflows: the converter returns "
-                                       "vel_ned = inf instead of rejecting the message")
+def _ned_velocity_overflows(q, v) -> bool:
+    """The oracle: does the body velocity ``v`` rotated by ``q`` (normalised) leave the float
+    range? Computed scaled by 2^-1000, so the oracle itself cannot overflow."""
+    from scipy.spatial.transform import Rotation
+
+    R = Rotation.from_quat(np.asarray(q, dtype=float) / _qnorm(q)).as_matrix()
+    scale = 2.0 ** -1000
+    r = R @ (np.asarray(v, dtype=float) * scale)
+    return bool(np.any(np.abs(r) > np.finfo(float).max * scale * (1 - 1e-12)))
+
+
 @_settings(100)
 @given(stamp=stamps, p=vec3, q=any_quat, v=vec3, w=vec3)
 @example(stamp=(0, 0), p=(0.0, 0.0, 0.0), q=(0.0, 0.0, 0.3826834323650898, 0.9238795325112867),
          v=(1.7976931348623157e308, -1.7976931348623157e308, 0.0), w=(0.0, 0.0, 0.0))
 def test_odometry_converter_finite_or_rejected(stamp, p, q, v, w):
-    out = _converted_or_rejected(C.odometry_from_msg, _odom_msg(stamp, p, q, v, w),
-                                 _verdict(_quat_verdict(q), _all_finite(*p), _all_finite(*v), _all_finite(*w)))
+    verdict = _verdict(_quat_verdict(q), _all_finite(*p), _all_finite(*v), _all_finite(*w))
+    if verdict is False and _ned_velocity_overflows(q, v):
+        verdict = True          # finite in the body frame, but no float in NED
+    out = _converted_or_rejected(C.odometry_from_msg, _odom_msg(stamp, p, q, v, w), verdict)
     if out is not None:
         assert _stamp_ok(out.t) and abs(np.linalg.norm(out.quat_xyzw) - 1.0) < 1e-9
         assert _finite_array(out.pos_ned, out.quat_xyzw, out.omega_frd), out
@@ -465,7 +485,7 @@ def test_attitude_node_path_any_messages_bounded_wrench_every_rejection_counted(
             try:
                 args = adapters.imu_args(_imu_msg(stamp, a, b, c))
             except C.NonFiniteMessage:
-                assert _verdict(_quat_verdict(a), _all_finite(*b), _all_finite(*c)) is not False
+                assert _verdict(_quat_verdict(a), _all_finite(*b), _all_finite(*c)) is not False or _stamp_refused(stamp)
                 continue
             t, q, w, acc = args
             plausible = (abs(np.linalg.norm(q) - 1.0) <= PL.QUAT_NORM_TOL and np.all(np.abs(w) <= PL.GYRO_MAX_RAD_S)
@@ -502,7 +522,7 @@ def test_attitude_node_path_any_messages_bounded_wrench_every_rejection_counted(
             try:
                 (alpha,) = adapters.fold_args(m)
             except C.NonFiniteMessage:
-                assert not math.isfinite(a)
+                assert not math.isfinite(a) or _stamp_refused(stamp)
                 continue
             loop.on_fold(alpha)
             lo, hi = V.fold.alpha_min_rad - math.radians(10), V.fold.alpha_max_rad + math.radians(10)
@@ -645,11 +665,6 @@ def test_estimator_node_path_any_poses_plausible_odometry_every_sample_counted(c
 FOLD_STATE_RANGE = (V.fold.alpha_min_rad - math.radians(10.0), V.fold.alpha_max_rad + math.radians(10.0))
 
 
-@pytest.mark.xfail(strict=True, reason="morpho_control/loops.py EstimatorLoop.on_fold_state -> estimator.py "
-                                       "MocapEstimator.set_alpha: any finite fold state is adopted (alpha = 1e308 "
-                                       "or -5 rad turns every later mocap attitude by alpha/2), not rejected and "
-                                       "not counted; the attitude loop refuses the same /morpho/fold/state "
-                                       "outside the fold range +/- 10 deg")
 @_settings(60)
 @given(alpha=st.one_of(st.floats(-1e308, 1e308), st.sampled_from([1e308, -5.0, 100.0, 2 * math.pi])))
 @example(alpha=1e308)
@@ -668,11 +683,6 @@ def test_estimator_refuses_and_counts_a_fold_state_outside_the_fold_range(alpha)
 
 # ----- the stamps the loops answer with
 
-@pytest.mark.xfail(strict=True, reason="morpho_msgs_py/convert.py stamp_to_sec/_set_stamp: an input stamp near "
-                                       "int32's end (sec 2147483647, nanosec 999999999; or any nanosec >= 1e9, "
-                                       "which builtin_interfaces/Time does not allow but no converter refuses) "
-                                       "is taken, and the output the nodes stamp with it gets sec 2147483648+: "
-                                       "on the wire it wraps to -2147483648 (1901), silently")
 @_settings(100)
 @given(stamp=stamps)
 @example(stamp=(INT32[1], 999_999_999))

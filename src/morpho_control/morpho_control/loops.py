@@ -20,6 +20,7 @@ from .attitude import AttitudeController
 from morpho_model.frames import R_body_from_imu, quat_xyzw_to_R
 from .landing import GROUND_CONTACT, LANDED, MAYBE_LANDED, ImuVelocity, TouchdownDetector
 from .plausibility import (ACCEL_MAX_MPS2, FUTURE_STAMP_MAX_S, GYRO_MAX_RAD_S, POSITION_MAX_M, QUAT_NORM_TOL,
+                           fold_state_range_rad,
                            ROTATION_TOL, YAW_MAX_RAD, Rejections, max_abs3, norm3, speed_max_mps,
                            thrust_accel_max_mps2, trajectory_accel_max_mps2)
 from .position import PositionController, desired_rotation
@@ -368,8 +369,7 @@ class AttitudeLoop:
         # rotors can give on each axis through PX4's alpha = 0 mixer
         lim = np.abs(self.B0).sum(axis=1) * t_max
         self.thrust_max_n, self.torque_max_frd = float(lim[0]), lim[1:].copy()
-        margin = math.radians(10.0)
-        self.alpha_range_rad = (vehicle.fold.alpha_min_rad - margin, vehicle.fold.alpha_max_rad + margin)
+        self.alpha_range_rad = fold_state_range_rad(vehicle.fold)
         self.rejections = Rejections()
         self.fault: str | None = None      # why the newest setpoint (or every output) is unusable
         self._sp_bad = False
@@ -643,9 +643,15 @@ class EstimatorLoop:
     with the same staleness rule.
     """
 
-    def __init__(self, params, marker_on_lower_arm: bool = True, fold_meter=None):
+    def __init__(self, params, marker_on_lower_arm: bool = True, fold_meter=None, fold=None):
+        """``fold``: the vehicle's ``Fold`` whose range bounds a plausible fold state (None: the
+        shipped vehicle's; the estimator is otherwise vehicle-agnostic)."""
         from .estimator import MocapEstimator, StatusLog
 
+        if fold is None:
+            from morpho_model.vehicle import load_vehicle
+            fold = load_vehicle().fold
+        self.alpha_range_rad = fold_state_range_rad(fold)
         self.est = MocapEstimator(params)
         self.marker_on_lower_arm = bool(marker_on_lower_arm)
         self.fold_meter = fold_meter
@@ -658,8 +664,17 @@ class EstimatorLoop:
         return self.est.params.stale_s
 
     def on_fold_state(self, alpha_rad: float) -> None:
-        if self.marker_on_lower_arm:
-            self.est.set_alpha(alpha_rad)
+        if not self.marker_on_lower_arm:
+            return
+        lo, hi = self.alpha_range_rad
+        a = float(alpha_rad)
+        if not lo <= a <= hi:      # a wrong alpha/2 would turn every later mocap attitude
+            line = self.rejections.reject(self.est.t, "fold_state", a,
+                                          f"outside the fold range [{lo:.3f}, {hi:.3f}] rad")
+            if line is not None:
+                self.events.append(line)
+            return
+        self.est.set_alpha(a)
 
     def on_non_finite(self) -> None:
         self.est.counts["non_finite"] += 1

@@ -51,6 +51,17 @@ YAW_MAX_RAD = 1000.0
 ROTATION_TOL = 1e-3
 
 
+#: A reported fold angle may lie this far outside the vehicle's fold range (servo calibration,
+#: the linkage's end play); beyond it the report is no fold angle of this vehicle.
+FOLD_STATE_MARGIN_RAD = math.radians(10.0)
+
+
+def fold_state_range_rad(fold) -> tuple[float, float]:
+    """The fold angles a `/morpho/fold/state` may report [rad]: the vehicle's fold range
+    (``vehicle.fold``) widened by :data:`FOLD_STATE_MARGIN_RAD` on each side."""
+    return (float(fold.alpha_min_rad) - FOLD_STATE_MARGIN_RAD, float(fold.alpha_max_rad) + FOLD_STATE_MARGIN_RAD)
+
+
 def speed_max_mps(vehicle) -> float:
     """The fastest the vehicle can plausibly move [m/s]: its position loop's speed limit
     (1.25 x ``limits.max_speed_mps``) plus a free fall from :data:`FALL_HEIGHT_M`
@@ -181,6 +192,8 @@ def ranges(vehicle) -> list[tuple[str, str, str, str]]:
          f"> {est.gate_sigma:g} sigma and > {est.jump_m:g} m: outlier; restart only after {est.reinit_after} outliers "
          f"forming one track (<= {est.max_speed_mps:g} m/s x interval + {est.jump_m:g} m)",
          "an isolated jump or scattered outliers are the tracker's, not the body's"),
+        ("`/morpho/fold/state` -> state_estimator", "fold_joint position",
+         f"[{lo:.3f}, {hi:.3f}] rad", "the fold range +/- 10 deg (it turns the lower-arm marker's attitude)"),
         ("`/morpho/imu` -> attitude_controller", "angular_velocity",
          f"per axis <= {GYRO_MAX_RAD_S:.4g} rad/s ({math.degrees(GYRO_MAX_RAD_S):.0f} deg/s)",
          "full scale of the gyros PX4 boards carry"),

@@ -46,6 +46,19 @@ def stamp_to_sec(stamp: Time) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
 
+#: the last second an output stamp can carry: builtin_interfaces/Time.sec is int32, and an
+#: answer is stamped with the sample it answers (an input at 2^31 - 1 s would wrap to 1901)
+_STAMP_SEC_MAX = 2**31 - 2
+
+
+def _input_stamp(stamp: Time, name: str) -> float:
+    """An input message's stamp in seconds, refused when it is not a normalised time an output
+    can carry again (nanosec < 1e9, as builtin_interfaces/Time requires; sec below int32's end)."""
+    if stamp.nanosec >= 1_000_000_000 or stamp.sec > _STAMP_SEC_MAX:
+        raise NonFiniteMessage(f"{name}.header.stamp: not a usable time (sec {stamp.sec}, nanosec {stamp.nanosec})")
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
 def _set_stamp(stamp: Time, t: float) -> None:
     """Write time ``t`` (s) into ``stamp``. A fraction that rounds to 1e9 ns carries into sec."""
     sec = math.floor(t)
@@ -110,7 +123,7 @@ def pose_from_msg(msg: PoseStamped):
     pose = msg.pose
     p = _xyz(pose.position, "PoseStamped.pose.position")
     q = _unit_quat(pose.orientation, "PoseStamped.pose.orientation")
-    return stamp_to_sec(msg.header.stamp), np.array(p, dtype=float), np.array(q)
+    return _input_stamp(msg.header.stamp, "PoseStamped"), np.array(p, dtype=float), np.array(q)
 
 
 def rigid_body_pose_from_msg(msg, name: str):
@@ -121,7 +134,7 @@ def rigid_body_pose_from_msg(msg, name: str):
         if rb.rigid_body_name == name:
             p = _xyz(rb.pose.position, f"RigidBodies[{name}].pose.position")
             q = _unit_quat(rb.pose.orientation, f"RigidBodies[{name}].pose.orientation")
-            return stamp_to_sec(msg.header.stamp), np.array(p, dtype=float), np.array(q)
+            return _input_stamp(msg.header.stamp, "RigidBodies"), np.array(p, dtype=float), np.array(q)
     return None
 
 
@@ -199,10 +212,11 @@ def odometry_from_msg(msg: Odometry) -> OdometryData:
             if not all(map(_isfinite, group)):
                 raise _non_finite("Odometry", *group)
     m00, m01, m02, m10, m11, m12, m20, m21, m22 = _matrix9(*q)
-    v_ned = np.array([m00 * vx + m01 * vy + m02 * vz,
-                      m10 * vx + m11 * vy + m12 * vz,
-                      m20 * vx + m21 * vy + m22 * vz])
-    return OdometryData(stamp_to_sec(msg.header.stamp), np.array([px, py, pz], dtype=float), np.array(q),
+    vn, ve, vd = (m00 * vx + m01 * vy + m02 * vz, m10 * vx + m11 * vy + m12 * vz, m20 * vx + m21 * vy + m22 * vz)
+    if not (_isfinite(vn) and _isfinite(ve) and _isfinite(vd)):    # finite, but overflows when rotated
+        raise _non_finite("Odometry.twist in NED", vn, ve, vd)
+    v_ned = np.array([vn, ve, vd])
+    return OdometryData(_input_stamp(msg.header.stamp, "Odometry"), np.array([px, py, pz], dtype=float), np.array(q),
                         v_ned, np.array([wx, wy, wz], dtype=float),
                         float(pwc.covariance[0]), float(twc.covariance[0]))
 
@@ -225,7 +239,7 @@ def imu_from_msg(msg: Imu):
     q = _unit_quat(msg.orientation, "Imu.orientation")
     w = _xyz(msg.angular_velocity, "Imu")
     a = _xyz(msg.linear_acceleration, "Imu")
-    return stamp_to_sec(msg.header.stamp), np.array(q), np.array(w, dtype=float), np.array(a, dtype=float)
+    return _input_stamp(msg.header.stamp, "Imu"), np.array(q), np.array(w, dtype=float), np.array(a, dtype=float)
 
 
 # --- fold: /morpho/fold/state and /morpho/fold/setpoint ----------------------------------------
@@ -267,7 +281,7 @@ def fold_from_msg(msg: JointState):
     rate = float(velocity[i]) if i < len(velocity) else 0.0
     if not (_isfinite(alpha) and _isfinite(rate)):
         raise _non_finite("JointState.fold_joint", alpha, rate)
-    return stamp_to_sec(msg.header.stamp), alpha, rate
+    return _input_stamp(msg.header.stamp, "JointState"), alpha, rate
 
 
 # --- /morpho/trajectory/setpoint ---------------------------------------------------------------
@@ -338,7 +352,7 @@ def trajectory_setpoint_from_msg(msg: MultiDOFJointTrajectory) -> TrajectorySetp
         for group in ((px, py, pz), (vx, vy, vz), (ax, ay, az), (yaw_rate,)):
             if not all(map(_isfinite, group)):
                 raise _non_finite("trajectory setpoint", *group)
-    return TrajectorySetpoint(stamp_to_sec(msg.header.stamp), np.array([px, py, pz], dtype=float),
+    return TrajectorySetpoint(_input_stamp(msg.header.stamp, "trajectory setpoint"), np.array([px, py, pz], dtype=float),
                               np.array([vx, vy, vz], dtype=float), np.array([ax, ay, az], dtype=float),
                               _yaw4(*q), yaw_rate)
 
@@ -374,7 +388,7 @@ def attitude_setpoint_from_msg(msg: MultiDOFJointTrajectory) -> AttitudeSetpoint
         raise NonFiniteMessage("attitude setpoint: accelerations[0].linear (f_des / m) missing")
     f = _xyz(pt.accelerations[0].linear, "attitude setpoint f_des/m")
     vel = np.array(_xyz(pt.velocities[0].linear, "attitude setpoint velocity"), dtype=float) if pt.velocities else None
-    return AttitudeSetpoint(stamp_to_sec(msg.header.stamp), np.array(_matrix9(*q)).reshape(3, 3),
+    return AttitudeSetpoint(_input_stamp(msg.header.stamp, "attitude setpoint"), np.array(_matrix9(*q)).reshape(3, 3),
                             np.array(f, dtype=float), vel)
 
 
@@ -403,4 +417,4 @@ def wrench_from_msg(msg: WrenchStamped):
         for group in ((fx, fy, fz), (tx, ty, tz)):
             if not all(map(_isfinite, group)):
                 raise _non_finite("WrenchStamped", *group)
-    return stamp_to_sec(msg.header.stamp), float(-fz), np.array([tx, ty, tz], dtype=float)
+    return _input_stamp(msg.header.stamp, "WrenchStamped"), float(-fz), np.array([tx, ty, tz], dtype=float)

@@ -224,22 +224,31 @@ def test_link_cut_px4_lands_the_bridge_reports_and_does_not_re_enter_offboard(mo
     # nobody switched PX4 back to OFFBOARD when the link returned
     assert len(s.sim_events("mode OFFBOARD")) == 1
     assert all(nav != NAV_OFFBOARD for t, nav, *_ in s.log if t > t_fs)
-    # the stream resumed with fresh setpoints only (never one older than setpoint_max_age_s)
+    # never a stale setpoint (none older than setpoint_max_age_s); the link was lost while PX4 was
+    # armed in OFFBOARD, so after the return no setpoint at all (PX4 v1.14+ would go back to OFFBOARD
+    # on a resumed stream) until the operator asks, and the bridge says why
     assert max(age for _, age in s.sent_setpoint_ages) <= cfg_bridge.setpoint_max_age_s
-    assert any(t > t_cut + cut_len for t, _ in s.sent_setpoint_ages)
+    assert not any(t > back[0] for t, _ in s.sent_setpoint_ages)
+    assert "armed in OFFBOARD" in (s.core.offboard.failsafe or "")
+    assert s.core.status(s.t)[0] == "error"
 
 
 def test_uplink_cut_px4_lands_bridge_sees_it_and_stays_out_of_offboard():
-    s = fly(["mavlink_cut@5:2,direction=up"], 16.0)
+    # COM_OF_LOSS_T 0.5 s: with v1.13's actuator_control PX4 holds the last thrust and torque open
+    # loop until it (PX4's default 1 s tilts the vehicle away: the xfail below; seed 0 crashes)
+    s = fly(["mavlink_cut@5:2,direction=up"], 16.0, sitl_cfg=SitlConfig(com_of_loss_t_s=0.5))
     t_cut = s.armed_at() + 5.0
     (t_fs,) = s.sim_events("Failsafe: no offboard signal")
-    assert t_fs == pytest.approx(t_cut + 1.0, abs=0.03)
+    assert t_fs == pytest.approx(t_cut + 0.5, abs=0.03)
     # the telemetry kept flowing: the link never looked lost, the bridge saw the mode change
     assert all(link == "up" for t, _, _, link, _ in s.log if t > s.armed_at())
     assert not s.core.offboard.offboard_believed and s.core.link.vehicle.main_mode != 6
     assert len(s.sim_events("mode OFFBOARD")) == 1
     assert all(nav == NAV_LAND for t, nav, *_ in s.log if t > t_fs + 0.01)
     assert s.sim_events("Disarmed (landed)") and not s.sitl.plant.crashed
+    # PX4 left OFFBOARD unasked: the bridge holds its stream off until the operator asks
+    assert "without the bridge asking" in (s.core.offboard.failsafe or "")
+    assert not any(t > t_fs + 1.1 for t, _ in s.sent_setpoint_ages)
 
 
 @pytest.mark.xfail(strict=True, reason=(

@@ -41,7 +41,7 @@ from test_failsafe_mavlink import LockstepStack  # noqa: E402  (the lockstep har
 from morpho_control.estimator import STATUS_PREDICTING  # noqa: E402
 from morpho_control.loops import PositionTargets  # noqa: E402
 from morpho_mavlink_bridge.core import BridgeConfig  # noqa: E402
-from morpho_sim.px4_sitl import SitlConfig  # noqa: E402
+from morpho_sim.px4_sitl import NAV_OFFBOARD, SitlConfig  # noqa: E402
 
 MPC_LAND_SPEED = 0.7           # PX4's default landing speed [m/s] (the stand-in's land_speed_mps)
 SOFT_MPS = 1.0                 # the simulated landing gear's limit (Plant crash_speed_mps): above is a crash
@@ -282,14 +282,6 @@ def test_com_posctl_navl_1_turns_the_position_fallback_into_a_descent():
     assert descend_problems(o) + switch_problems(o) == []
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "bridge, not PX4: the bridge streams whenever the link is up and a setpoint is fresh, whatever PX4's mode. "
-    "On PX4 v1.14+ the offboard-loss mode fallback clears when the signal returns (failsafe.h ActionOptions: "
-    "ClearCondition::WhenConditionClears; checkModeFallback is re-evaluated each cycle, the user intended mode "
-    "is still OFFBOARD), so the resumed stream puts PX4 back in OFFBOARD by itself: measured, a 4 s cut at 1 m "
-    "-> DESCEND, touchdown 0.74 m/s at +2.6 s, link back at +4.0 s, PX4 in OFFBOARD at +4.46 s, the vehicle "
-    "takes off again to the 1 m hover before COM_DISARM_LAND (2 s) disarms it. Fix in the bridge: no stream "
-    "after PX4 left OFFBOARD without being asked, until the operator asks for OFFBOARD again"))
 def test_a_link_that_returns_after_the_failsafe_does_not_put_px4_back_in_offboard():
     s = StrictStack(["mavlink_cut@8.5:4"], 0, alt_m=1.0)
     s.run_until(3.0)
@@ -297,8 +289,14 @@ def test_a_link_that_returns_after_the_failsafe_does_not_put_px4_back_in_offboar
     s.run_until(t_cut + 6.0)
     modes = [e for t, e in s.sitl.events if t > t_cut and e.startswith("mode ")]
     assert modes[0] == "mode DESCEND"
-    assert "mode OFFBOARD" not in modes[1:], modes      # re-entered while armed: the stack flies again
+    # Armed in OFFBOARD again after the failsafe would be the stack flying again (PX4 v1.14+ clears
+    # the offboard-loss fallback when the stream resumes). PX4 itself shows OFFBOARD again at the
+    # landing disarm, disarmed (UserModeIntention::onDisarm restores the intended mode): harmless.
+    rearmed = [t - t_cut for t, nav, armed, *_ in s.log if t > t_cut + 1.0 and nav == NAV_OFFBOARD and armed]
+    assert rearmed == [], f"PX4 armed in OFFBOARD again {rearmed[0]:.2f} s after the cut; modes {modes}"
     assert s.sitl.plant.on_ground
+    assert not s.sitl.armed
+    assert s.core.offboard.failsafe is not None    # the bridge still holds the stream off, and says so
 
 
 if __name__ == "__main__":            # the table of docs/failure-modes.md

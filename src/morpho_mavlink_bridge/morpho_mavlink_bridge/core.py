@@ -12,7 +12,10 @@ non-finite one never. Per watchdog tick (:meth:`BridgeCore.tick`, ``watchdog_rat
    rates are requested with SET_MESSAGE_INTERVAL; on 'lost' the stream stops and pending
    commands are abandoned;
 2. offboard manager -> stream on/off, commands (mode, arm, land, the LAND on setpoint loss)
-   -> command tracker -> COMMAND_LONGs with retries.
+   -> command tracker -> COMMAND_LONGs with retries. Once PX4 has left OFFBOARD unasked while
+   armed (a failsafe) or the link was lost while PX4 was armed in OFFBOARD, the stream stays
+   off until the operator asks for OFFBOARD again (status ERROR, ``offboard_failsafe``): PX4
+   v1.14+ would otherwise return to OFFBOARD by itself on the resumed stream.
 
 The fold (:meth:`BridgeCore.fold_tick`): the commanded alpha is rate limited and turned into
 a servo value (DO_SET_ACTUATOR or DO_SET_SERVO). What the arm does is estimated from what
@@ -298,6 +301,7 @@ class BridgeCore:
         self.sync: ParamSync | None = None
         self._was_armed = False
         self._landed_latch = False
+        self._failsafe_reported: str | None = None    # the offboard manager's stop last logged
         if self.mode == "rates_scheduled":
             self._start_schedule()
 
@@ -776,6 +780,7 @@ class BridgeCore:
         elif ev == "lost":
             self.log.append(f"link lost: no HEARTBEAT for {self.link.silence_s(t):.1f} s")
             self.offboard.on_link_lost(t)
+            self._report_failsafe()
             self.tracker.cancel_all("link lost")
             self.att_fc = None
             self.est_status = self.local_pos = self.att_yaw = None
@@ -785,6 +790,13 @@ class BridgeCore:
                 self.sync.on_link_lost()
 
     # --- setpoints ----------------------------------------------------------------------------------
+    def _report_failsafe(self) -> None:
+        """The offboard manager stopped the stream after PX4 left OFFBOARD unasked: one ERROR line."""
+        why = self.offboard.failsafe
+        if why is not None and why != self._failsafe_reported:
+            self.errors.append("offboard failsafe: " + why)
+        self._failsafe_reported = why
+
     def _attitude_fresh(self, t: float) -> bool:
         return self.att_fc is not None and t - self.att_fc[0] <= self.cfg.attitude_max_age_s
 
@@ -849,6 +861,7 @@ class BridgeCore:
             if cmd.label == "KILL":                 # not behind an arm or disarm still retrying
                 self.tracker.preempt(P.MAV_CMD_COMPONENT_ARM_DISARM, "superseded by KILL")
             self.tracker.submit(cmd, t)
+        self._report_failsafe()
         return self._commands(t) + self._param_messages(t) + self._prearm_param_messages(t)
 
     def _prearm_param_messages(self, t: float) -> list:
@@ -1113,7 +1126,9 @@ class BridgeCore:
         if not self.link.up:
             # never heard PX4: nothing to judge yet (STALE); a link that was up and is lost: ERROR
             level = "stale" if self.link.state == P.LINK_NEVER else "error"
-            text = f"link {self.link.state}"
+            text = f"link {self.link.state}" + (f"; {self.offboard.failsafe}" if self.offboard.failsafe else "")
+        elif self.offboard.failsafe is not None:
+            level, text = "error", f"{v.mode_name}, {'armed' if v.armed else 'disarmed'}: {self.offboard.failsafe}"
         elif self.offboard.offboard_believed and not self.offboard.streaming:
             level, text = "error", f"{v.mode_name} without a fresh setpoint"
         elif not self.offboard.streaming:
@@ -1152,6 +1167,7 @@ class BridgeCore:
             prearm="; ".join(self.prearm_failures) if self.prearm_failures else "pass",
             com_prearm_mode="unknown" if self.prearm_mode is None else self.prearm_mode,
             fold_hold=self.fold_hold or "", killed=str(self.offboard.killed).lower(),
+            offboard_failsafe=self.offboard.failsafe or "",
             **self.counts)
         return level, text, values
 

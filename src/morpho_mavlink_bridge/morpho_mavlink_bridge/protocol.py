@@ -595,7 +595,18 @@ class OffboardManager:
     * in OFFBOARD, setpoints missing for ``setpoint_timeout_s`` -> NAV_LAND, once per
       OFFBOARD episode (PX4's COM_OF_LOSS_T failsafe is the backstop);
     * link lost -> stop streaming, abandon pending requests; link back -> nothing automatic:
-      never re-enter OFFBOARD by itself.
+      never re-enter OFFBOARD by itself;
+    * PX4 leaves OFFBOARD unasked after having been armed in it (its HEARTBEAT shows another
+      mode and no LAND, DISARM or KILL of the bridge was accepted or is awaiting its ACK:
+      a failsafe, or an RC/GCS mode switch), or the link is lost while PX4 was armed in
+      OFFBOARD -> :attr:`failsafe` names why and the stream stays off until the operator asks
+      for OFFBOARD again (a failed request puts the stop back). On PX4 v1.14+ the offboard-loss
+      fallback clears as soon as the offboard signal is back (``failsafe.cpp``
+      ``checkModeFallback`` registers it with the default ``ClearCondition::WhenConditionClears``
+      and the user intended mode stays OFFBOARD, ``framework.cpp``), so a resumed stream would
+      put PX4 back in OFFBOARD by itself -- after a touchdown, into a take-off. Disarmed there is
+      no failsafe to keep (``getSelectedAction``: no action while disarmed): the stream before
+      arming, which PX4 needs before it accepts OFFBOARD, is untouched.
     """
 
     def __init__(self, config: OffboardConfig):
@@ -617,6 +628,12 @@ class OffboardManager:
         self.reason_for: Callable[[CommandRequest], str | None] | None = None
         #: after a kill the stream stays off until the operator asks for OFFBOARD or arming again
         self.killed = False
+        #: why the stream is stopped after PX4 left OFFBOARD unasked (None: it is not); only an
+        #: operator's OFFBOARD request lifts it
+        self.failsafe: str | None = None
+        self._armed_in_offboard = False           # PX4 armed in OFFBOARD at the newest belief
+        self._leave_cmds: list[CommandRequest] = []   # LAND / DISARM / KILL sent since entering OFFBOARD
+        self._lifted: tuple[OperatorRequest, str] | None = None   # (the OFFBOARD request, the stop it lifted)
         self._submit: list[CommandRequest] = []
 
     # operator ----------------------------------------------------------------------------------
@@ -642,7 +659,7 @@ class OffboardManager:
     def update(self, t: float, link_up: bool, vehicle: VehicleState, heartbeat_t: float | None,
                setpoint_fresh: bool, setpoint_age_s: float) -> list[CommandRequest]:
         self._submit = []
-        streaming = bool(link_up and setpoint_fresh and not self.killed)
+        streaming = bool(link_up and setpoint_fresh and not self.killed and self.failsafe is None)
         if streaming and self.stream_since is None:
             self.stream_since = float(t)
         elif not streaming:
@@ -658,11 +675,13 @@ class OffboardManager:
             self.offboard_believed = False
         if not self.offboard_believed:
             self.land_sent = False
+        self._watch_offboard_exit(t, link_up, vehicle)
 
         for req in list(self.requests):
             if not req.done:
                 self._advance(req, t, link_up)
         self.requests = [r for r in self.requests if not r.done]
+        self._check_lifted(t)
 
         if (self.cfg.auto_arm and not self.auto_done and link_up and self.arm_blocker is None
                 and self.stream_duration(t) >= self.cfg.pre_stream_s):
@@ -672,20 +691,71 @@ class OffboardManager:
             self._advance(self.requests[-1], t, link_up)
 
         if (self.offboard_believed and vehicle.armed and not self.land_sent
-                and setpoint_age_s > self.cfg.setpoint_timeout_s):
+                and (setpoint_age_s > self.cfg.setpoint_timeout_s or self.failsafe is not None)):
             self.land_sent = True
-            self._log(t, f"setpoints missing for {setpoint_age_s:.2f} s in OFFBOARD: commanding LAND")
-            self._submit.append(CommandRequest(MAV_CMD_NAV_LAND, nav_land(), label="LAND (setpoint loss)"))
+            why = (f"setpoints missing for {setpoint_age_s:.2f} s" if self.failsafe is None
+                   else "no setpoint stream (stopped after a failsafe)")
+            self._log(t, f"{why} in OFFBOARD: commanding LAND")
+            cmd = CommandRequest(MAV_CMD_NAV_LAND, nav_land(), label="LAND (setpoint loss)")
+            self._leave_cmds.append(cmd)
+            self._submit.append(cmd)
         return self._submit
 
     def on_link_lost(self, t: float) -> None:
         self.stream_since = None
         self.streaming = False
+        if self._armed_in_offboard and not self._leave_accepted():
+            self._stop(t, "the link to PX4 was lost while it was armed in OFFBOARD (PX4 flies its "
+                          "offboard-loss failsafe)")
+        self._armed_in_offboard = False
         self.offboard_believed = False
         for req in self.requests:
             req.finish(False, "link to the flight controller lost")
         self.requests = []
         self._log(t, "link lost: setpoint stream stopped, requests abandoned")
+
+    # PX4 leaving OFFBOARD ---------------------------------------------------------------------------
+    def _leave_accepted(self) -> bool:
+        return any(c.outcome == "accepted" for c in self._leave_cmds)
+
+    def _watch_offboard_exit(self, t: float, link_up: bool, vehicle: VehicleState) -> None:
+        """PX4 left OFFBOARD while armed: asked (a LAND, DISARM or KILL of the bridge accepted),
+        still open (one awaiting its ACK: decide at the ACK) or unasked (stop the stream)."""
+        if self.offboard_believed:
+            if not self._armed_in_offboard and vehicle.armed:
+                self._leave_cmds = [c for c in self._leave_cmds if c.state != "done"]   # a new episode
+            self._armed_in_offboard = vehicle.armed
+            return
+        if not (self._armed_in_offboard and link_up):
+            return
+        if self._leave_accepted():
+            self._armed_in_offboard = False
+            self._leave_cmds = []
+        elif not any(c.state != "done" for c in self._leave_cmds):
+            self._armed_in_offboard = False
+            self._stop(t, f"PX4 left OFFBOARD for {vehicle.mode_name} ({'armed' if vehicle.armed else 'disarmed'}) "
+                          "without the bridge asking (a failsafe, or an RC/GCS mode switch)")
+
+    def _stop(self, t: float, why: str) -> None:
+        self.failsafe = (f"{why}: setpoint stream stopped so that PX4 keeps its failsafe (v1.14+ would "
+                         "return to OFFBOARD on the resumed stream); it resumes only when the operator "
+                         "asks for OFFBOARD (/morpho/px4/offboard)")
+        self.streaming = False
+        self.stream_since = None
+        self._log(t, f"offboard failsafe: {why}: setpoint stream stopped until the operator asks for OFFBOARD")
+
+    def _check_lifted(self, t: float) -> None:
+        """An OFFBOARD request that lifted the stop has ended: a failed one puts the stop back
+        (unless PX4 is in OFFBOARD anyway)."""
+        if self._lifted is None or not self._lifted[0].done:
+            return
+        req, why = self._lifted
+        self._lifted = None
+        if not req.success and not self.offboard_believed:
+            self.failsafe = why
+            self.streaming = False
+            self.stream_since = None
+            self._log(t, f"OFFBOARD request failed ({req.message}): setpoint stream stopped again")
 
     # internals -----------------------------------------------------------------------------------
     def _auto_arm_after_offboard(self, req: OperatorRequest) -> None:
@@ -699,6 +769,11 @@ class OffboardManager:
             req.finish(False, "no link to the flight controller")
             return
         if req.kind == "offboard":
+            if self.failsafe is not None:
+                # the operator asks for OFFBOARD again: the stream may resume (pre-stream, DO_SET_MODE)
+                self._lifted = (req, self.failsafe)
+                self.failsafe = None
+                self._log(t, "offboard: operator request: setpoint stream allowed again after the failsafe")
             if self.stream_duration(t) >= self.cfg.pre_stream_s:
                 self._command(req, MAV_CMD_DO_SET_MODE, set_mode_offboard(), t)
             elif t - req.t > self.cfg.request_timeout_s:
@@ -743,6 +818,8 @@ class OffboardManager:
         # only a kill keeps insisting, since nothing is lost by resending it
         req.command = CommandRequest(command, params, label=req.kind.upper(), on_done=done,
                                      retry_rejected=req.kind == "kill")
+        if req.kind in ("land", "disarm", "kill"):      # commands that take PX4 out of OFFBOARD
+            self._leave_cmds.append(req.command)
         self._submit.append(req.command)
 
     def _log(self, t: float, text: str) -> None:

@@ -276,8 +276,12 @@ def test_link_loss_and_return(vehicle):
     assert core.link.state == P.LINK_LOST
     status = core.status(px4.t)
     assert status[0] == "error" and status[2]["link"] == "lost"
-    # heard again: telemetry rates re-requested, stream resumes with the *fresh* setpoints only,
-    # no DO_SET_MODE / arming by itself (PX4 has left OFFBOARD meanwhile)
+    # lost while PX4 was armed in OFFBOARD: the stream stays off after the return (PX4 v1.14+
+    # would go back to OFFBOARD on it), named in the status and logged as an error
+    assert "lost while it was armed in OFFBOARD" in status[2]["offboard_failsafe"]
+    assert [e for e in core.errors if "offboard failsafe" in e]
+    # heard again (PX4 has left OFFBOARD meanwhile): telemetry rates re-requested, no
+    # DO_SET_MODE / arming by itself, and no setpoint, fresh or not
     px4.main, px4.sub = 4, 6
     t_back = px4.t
     px4.run(0.05)
@@ -286,7 +290,97 @@ def test_link_loss_and_return(vehicle):
     cmds = [m.command for _, m in px4.of_type("COMMAND_LONG", t_back)]
     assert P.MAV_CMD_SET_MESSAGE_INTERVAL in cmds
     assert P.MAV_CMD_DO_SET_MODE not in cmds and P.MAV_CMD_COMPONENT_ARM_DISARM not in cmds
-    assert len(px4.of_type("SET_ACTUATOR_CONTROL_TARGET", t_back)) > 250
+    assert px4.of_type("SET_ACTUATOR_CONTROL_TARGET", t_back) == []
+    level, text, values = core.status(px4.t)
+    assert level == "error" and "armed in OFFBOARD" in text and values["streaming"] == "false"
+    # the operator asks for OFFBOARD: the stream resumes with fresh setpoints, DO_SET_MODE after pre_stream_s
+    t_ask = px4.t
+    core.request("offboard", px4.t)
+    px4.run(1.5, each=wrench)
+    assert len(px4.of_type("SET_ACTUATOR_CONTROL_TARGET", t_ask)) > 100
+    modes = [t for t, m in px4.of_type("COMMAND_LONG", t_ask) if m.command == P.MAV_CMD_DO_SET_MODE]
+    assert modes and modes[0] - t_ask >= 1.0 - 1e-9
+    assert core.offboard.failsafe is None and core.status(px4.t)[2]["offboard_failsafe"] == ""
+
+
+def _armed_in_offboard(core, px4, vehicle):
+    """PX4 armed in OFFBOARD with the bridge streaming wrenches; returns the wrench feeder."""
+    wrench = lambda t: px4.wrench(t, vehicle.weight_n, [0.0, 0.0, 0.0])  # noqa: E731
+    px4.main, px4.sub, px4.armed = 6, 0, True
+    px4.run(1.0, each=wrench)
+    assert core.offboard.streaming and core.offboard.offboard_believed
+    return wrench
+
+
+def test_px4_leaving_offboard_unasked_stops_the_stream_until_the_operator_asks(vehicle):
+    """PX4 v1.14+ clears its offboard-loss failsafe when the offboard signal is back (the user
+    intended mode is still OFFBOARD): a stream going on after PX4 left OFFBOARD by itself would put
+    it back in OFFBOARD. The bridge stops it, says why, and waits for the operator."""
+    core, px4 = make(vehicle)
+    wrench = _armed_in_offboard(core, px4, vehicle)
+    px4.main, px4.sub = 4, 6                                       # AUTO.LAND: PX4's failsafe, not asked
+    t_fs = px4.t
+    px4.run(2.0, each=wrench)                                      # fresh setpoints keep coming
+    sent = [t for t, _ in px4.of_type("SET_ACTUATOR_CONTROL_TARGET", t_fs)]
+    assert sent and max(sent) <= t_fs + DT + 1e-9                  # stopped at the heartbeat showing it
+    level, text, values = core.status(px4.t)
+    assert level == "error" and "left OFFBOARD for AUTO.LAND" in text and "without the bridge asking" in text
+    assert values["streaming"] == "false" and "operator asks for OFFBOARD" in values["offboard_failsafe"]
+    assert len([e for e in core.errors if "left OFFBOARD for AUTO.LAND" in e]) == 1
+    cmds = [m.command for _, m in px4.of_type("COMMAND_LONG", t_fs)]
+    assert P.MAV_CMD_DO_SET_MODE not in cmds and P.MAV_CMD_NAV_LAND not in cmds
+    # touchdown and disarm do not lift it: only the operator's OFFBOARD request does
+    px4.armed = False
+    px4.run(2.0, each=wrench)
+    assert px4.of_type("SET_ACTUATOR_CONTROL_TARGET", t_fs + DT + 1e-6) == []
+    core.request("arm", px4.t)
+    px4.run(0.5, each=wrench)
+    assert px4.of_type("SET_ACTUATOR_CONTROL_TARGET", t_fs + DT + 1e-6) == []
+    # an OFFBOARD request that fails (no ACK) puts the stop back
+    t_ask = px4.t
+    answers = []
+    core.request("offboard", px4.t, on_done=answers.append)
+    px4.run(4.0, each=wrench, ack=False)
+    assert answers and not answers[0].success
+    assert core.offboard.failsafe is not None and not core.offboard.streaming
+    n = len(px4.of_type("SET_ACTUATOR_CONTROL_TARGET", t_ask))
+    assert n > 0
+    px4.run(1.0, each=wrench)
+    assert len(px4.of_type("SET_ACTUATOR_CONTROL_TARGET", t_ask)) == n
+    # ... one that PX4 accepts lifts it
+    core.request("offboard", px4.t, on_done=answers.append)
+    px4.run(1.5, each=wrench)
+    assert answers[-1].success and core.offboard.failsafe is None and core.offboard.streaming
+
+
+def test_a_land_the_bridge_asked_for_keeps_the_stream(vehicle):
+    """The operator's LAND (accepted) takes PX4 out of OFFBOARD: asked, so no failsafe stop
+    (PX4's user intended mode is AUTO.LAND now: a stream cannot bring OFFBOARD back)."""
+    core, px4 = make(vehicle)
+    wrench = _armed_in_offboard(core, px4, vehicle)
+    core.request("land", px4.t)
+    px4.run(0.1, each=wrench)
+    px4.main, px4.sub = 4, 6
+    t_land = px4.t
+    px4.run(1.0, each=wrench)
+    assert core.offboard.failsafe is None and core.offboard.streaming
+    assert len(px4.of_type("SET_ACTUATOR_CONTROL_TARGET", t_land)) > 50
+    assert core.status(px4.t)[0] != "error"
+
+
+def test_a_link_loss_while_disarmed_keeps_the_stream_px4_needs_before_offboard(vehicle):
+    """Disarmed there is no failsafe to keep: after the link returns the stream resumes (PX4
+    accepts OFFBOARD only after it), in OFFBOARD or not."""
+    for main in (4, 6):
+        core, px4 = make(vehicle, link_timeout_s=1.5)
+        wrench = lambda t: px4.wrench(t, vehicle.weight_n, [0.0, 0.0, 0.0])  # noqa: E731
+        px4.main, px4.sub, px4.armed = main, 0, False
+        px4.run(1.0, each=wrench)
+        px4.run(2.0, heartbeat=False)
+        assert core.link.state == P.LINK_LOST and core.offboard.failsafe is None
+        t_back = px4.t
+        px4.run(1.0, each=wrench)
+        assert len(px4.of_type("SET_ACTUATOR_CONTROL_TARGET", t_back)) > 50, main
 
 
 def test_garbage_unknown_and_malformed_messages_do_not_break_the_core(vehicle):

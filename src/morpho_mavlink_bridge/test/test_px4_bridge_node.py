@@ -370,6 +370,10 @@ def test_link_loss_return_and_garbage(processes, ros):
         assert len(peer.of_type("SET_ACTUATOR_CONTROL_TARGET", t_g)) > 50       # still streaming
         assert int(status[-1]["bad_mavlink"]) > 0 and status[-1]["link"] == "up"
 
+        # PX4 in OFFBOARD and armed with the stream on (again: its OFFBOARD before the first setpoint
+        # may have drawn the bridge's setpoint-loss LAND, which PX4 took)
+        peer.main, peer.sub, peer.armed = 6, 0, True
+        ros.spin(0.6, each=stream)
         # --- PX4 goes silent: link lost after 1.5 s, stream stops although setpoints keep coming
         peer.heartbeats = False
         t_silent = time.monotonic()
@@ -377,16 +381,33 @@ def test_link_loss_return_and_garbage(processes, ros):
         sp = [t for t, _ in peer.of_type("SET_ACTUATOR_CONTROL_TARGET", t_silent)]
         assert sp and 1.2 <= max(sp) - t_silent <= 1.9
         assert status[-1]["link"] == "lost" and status[-1]["level"] == 2
-        # --- back, without PX4 in OFFBOARD any more: no automatic re-entry, no arming
+        # lost while PX4 was armed in OFFBOARD: PX4 flies its failsafe, the stream stays off
+        assert "armed in OFFBOARD" in status[-1]["offboard_failsafe"]
+        # --- back, without PX4 in OFFBOARD any more: no automatic re-entry, no arming, and no
+        # setpoint (PX4 v1.14+ would return to OFFBOARD on it) until the operator asks
         peer.main, peer.sub, peer.armed = 4, 3, False
         peer.heartbeats = True
         t_back = time.monotonic()
         ros.spin(3.0, each=stream)
-        assert status[-1]["link"] == "up"
+        assert status[-1]["link"] == "up" and status[-1]["level"] == 2
+        assert "operator asks for OFFBOARD" in status[-1]["offboard_failsafe"]
         cmds = [m.command for _, m in peer.of_type("COMMAND_LONG", t_back)]
         assert P.MAV_CMD_SET_MESSAGE_INTERVAL in cmds
         assert P.MAV_CMD_DO_SET_MODE not in cmds and P.MAV_CMD_COMPONENT_ARM_DISARM not in cmds
-        assert len(peer.of_type("SET_ACTUATOR_CONTROL_TARGET", t_back)) > 100   # fresh setpoints only
+        assert peer.of_type("SET_ACTUATOR_CONTROL_TARGET", t_back) == []
+        assert "offboard failsafe: the link to PX4 was lost" in processes.log_text(proc)
+        # --- the operator asks for OFFBOARD: fresh setpoints, then DO_SET_MODE
+        from std_srvs.srv import Trigger
+        cli = node.create_client(Trigger, "/morpho/px4/offboard")
+        assert cli.wait_for_service(timeout_sec=10.0)
+        t_ask = time.monotonic()
+        fut = cli.call_async(Trigger.Request())
+        while not fut.done() and time.monotonic() - t_ask < 10.0:
+            ros.spin(0.01, each=stream)                       # the pre-stream PX4 needs
+        assert fut.done() and fut.result().success, fut.result() if fut.done() else "no answer"
+        ros.spin(1.0, each=stream)
+        assert len(peer.of_type("SET_ACTUATOR_CONTROL_TARGET", t_ask)) > 100   # fresh setpoints only
+        assert status[-1]["offboard_failsafe"] == "" and status[-1]["level"] == 0
     finally:
         peer.stop()
 

@@ -81,19 +81,21 @@ class AttitudeControllerNode(Node):
         try:
             self.loop.on_setpoint(*adapters.attitude_setpoint_args(msg))
         except adapters.NonFiniteMessage as exc:
-            self.get_logger().warn(f"attitude setpoint rejected: {exc}", throttle_duration_sec=1.0)
+            self.loop.on_unusable_message("attitude_setpoint", str(exc))
         self._log_events()
 
     def on_imu(self, msg) -> None:
         try:
             args = adapters.imu_args(msg)
         except adapters.NonFiniteMessage as exc:
-            self.get_logger().warn(f"IMU rejected: {exc}", throttle_duration_sec=1.0)
+            self.loop.on_unusable_message("imu", str(exc))
+            self._log_events()
             return
         try:
             cmd = self.loop.on_imu(*args)
         except ValueError as exc:
             self.get_logger().error(f"attitude controller rejected its input: {exc}", throttle_duration_sec=1.0)
+            self.loop.on_unusable_message("imu", str(exc))
             return
         self._log_events()
         if cmd is not None:
@@ -106,7 +108,7 @@ class AttitudeControllerNode(Node):
         try:
             self.loop.on_fold(*adapters.fold_args(msg))
         except adapters.NonFiniteMessage as exc:
-            self.get_logger().warn(f"fold state rejected: {exc}", throttle_duration_sec=1.0)
+            self.loop.on_unusable_message("fold_state", str(exc))
         self._log_events()
 
     def on_status(self, msg) -> None:

@@ -154,6 +154,11 @@ class PositionLoop:
         if line is not None:
             self.events.append(line)
 
+    def on_unusable_message(self, field: str, why: str) -> None:
+        """A message its converter refused (NaN/inf, no rotation, a bad stamp): counted with
+        the loop's other rejections, so the node's status says it is rejecting input."""
+        self._reject((field, "", why))
+
     def on_odometry(self, t: float, pos_ned, vel_ned, quat_xyzw) -> AttitudeCommand | None:
         """One odometry sample stamped ``t``: the attitude command for it (see :meth:`tick`);
         None when it is rejected (implausible)."""
@@ -397,6 +402,11 @@ class AttitudeLoop:
         line = self.rejections.reject(self._t_loop(), *bad)
         if line is not None:
             self.events.append(line)
+
+    def on_unusable_message(self, field: str, why: str) -> None:
+        """A message its converter refused (NaN/inf, no rotation, a bad stamp): counted with
+        the loop's other rejections, so the node's status says it is rejecting input."""
+        self._reject((field, "", why))
 
     def on_imu(self, t: float, quat_fc_xyzw, omega_fc_frd, accel_fc_frd=None) -> WrenchCommand | None:
         """One IMU sample stamped ``t``: the wrench for it (see :meth:`tick`); None when it is

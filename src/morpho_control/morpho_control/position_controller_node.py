@@ -84,12 +84,14 @@ class PositionControllerNode(Node):
         try:
             args = adapters.odometry_args(msg)
         except adapters.NonFiniteMessage as exc:
-            self.get_logger().warn(f"odometry rejected: {exc}", throttle_duration_sec=1.0)
+            self.loop.on_unusable_message("odometry", str(exc))
+            self._log_events()
             return
         try:
             cmd = self.loop.on_odometry(*args)
         except ValueError as exc:
             self.get_logger().error(f"position controller rejected its input: {exc}", throttle_duration_sec=1.0)
+            self.loop.on_unusable_message("odometry", str(exc))
             return
         self._log_events()
         if cmd is not None:
@@ -112,7 +114,7 @@ class PositionControllerNode(Node):
         try:
             self.loop.on_setpoint(*adapters.trajectory_setpoint_args(msg))
         except adapters.NonFiniteMessage as exc:
-            self.get_logger().warn(f"trajectory setpoint rejected: {exc}", throttle_duration_sec=1.0)
+            self.loop.on_unusable_message("trajectory_setpoint", str(exc))
         self._log_events()
 
     def on_status(self, msg: DiagnosticArray) -> None:

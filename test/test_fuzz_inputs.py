@@ -464,6 +464,23 @@ def _check_wrench_out(t, cmd, loop):
         assert level == "error", text
 
 
+class _StampJumpModel:
+    """The trigger stamp rule, written from its spec (loops.StampJump's docstring), not imported:
+    a stamp more than FUTURE_STAMP_MAX_S after the newest accepted one is refused unless it
+    comes within FUTURE_STAMP_MAX_S after the refused one just before it."""
+
+    def __init__(self):
+        self.pending = None
+
+    def accepts(self, t, newest):
+        if newest is None or t - newest <= PL.FUTURE_STAMP_MAX_S:
+            self.pending = None
+            return True
+        ok = self.pending is not None and 0.0 < t - self.pending <= PL.FUTURE_STAMP_MAX_S
+        self.pending = None if ok else t
+        return ok
+
+
 @pytest.mark.parametrize("mode", CONTROLLERS)
 @_settings(60)
 @given(events=attitude_events)
@@ -471,6 +488,7 @@ def test_attitude_node_path_any_messages_bounded_wrench_every_rejection_counted(
     loop = build_attitude_loop(V, {**defaults(attitude_specs(V)), "controller": mode})
     clock = 1000.0
     imu_t = None                         # the loop's time: the newest accepted IMU stamp
+    jump = _StampJumpModel()
     for kind, rel, a, b, c in events:
         clock += 0.004
         if kind == "raw":                # a stamp from anywhere in the int32 range
@@ -490,6 +508,7 @@ def test_attitude_node_path_any_messages_bounded_wrench_every_rejection_counted(
             t, q, w, acc = args
             plausible = (abs(np.linalg.norm(q) - 1.0) <= PL.QUAT_NORM_TOL and np.all(np.abs(w) <= PL.GYRO_MAX_RAD_S)
                          and np.all(np.abs(acc) <= PL.ACCEL_MAX_MPS2))
+            plausible = plausible and jump.accepts(t, imu_t)
             cmd = loop.on_imu(*args)
             assert loop.rejections.total == before + (0 if plausible else 1), (w, acc, loop.rejections.last)
             if plausible:
@@ -553,6 +572,7 @@ def test_position_node_path_any_messages_attitude_setpoint_the_attitude_loop_acc
     downstream = build_attitude_loop(V, defaults(attitude_specs(V)))      # the next node's checks
     speed_max = PL.speed_max_mps(V)
     clock = 500.0
+    jump = _StampJumpModel()
     for kind, rel, a, b, c in events:
         clock += 0.01
         stamp = _stamp_of(clock + rel)
@@ -568,6 +588,7 @@ def test_position_node_path_any_messages_attitude_setpoint_the_attitude_loop_acc
             t, pos, vel, q = args
             plausible = (PL.max_abs3(pos) <= PL.POSITION_MAX_M and PL.norm3(vel) <= speed_max
                          and abs(np.linalg.norm(q) - 1.0) <= PL.QUAT_NORM_TOL)
+            plausible = plausible and jump.accepts(t, loop.odom[0] if loop.odom else None)
             cmd = loop.on_odometry(*args)
             assert loop.rejections.total == before + (0 if plausible else 1)
             if cmd is None:
@@ -1002,11 +1023,6 @@ implausible_telemetry = st.one_of(
               st.sampled_from([NAN, INF, 1e30, 0.0, -500.0])))
 
 
-@pytest.mark.xfail(strict=True, reason="morpho_mavlink_bridge/core.py BridgeCore.status: PX4 input the bridge "
-                                       "refuses as implausible (a HIGHRES_IMU gyro of 3.4e38, BATTERY_STATUS at "
-                                       "127 %, a PARAM_VALUE of NaN for MC_ROLLRATE_K) is dropped and counted "
-                                       "(implausible_mavlink / rejected_params) but /morpho/px4/status stays OK "
-                                       "('streaming'): issue 26 asks that a node rejecting its inputs is not OK")
 @_settings(20)
 @given(bad=st.lists(implausible_telemetry, min_size=1, max_size=5))
 @example(bad=[("HIGHRES_IMU", "xgyro", 3.4028234663852886e38)])

@@ -75,6 +75,32 @@ def _stamp_bad(field: str, t, newest: float | None):
     return None
 
 
+class StampJump:
+    """A trigger stream's stamp that leaps ahead of its previous sample by more than
+    FUTURE_STAMP_MAX_S is taken only once the next sample confirms it (stamped after it, within
+    FUTURE_STAMP_MAX_S): after a real gap (a link that returns) the stream goes on from the new
+    time, while one sample stamped in the future does not move the loop's clock, which would
+    make the fresh setpoints look stale (one safe-output sample, or a position hold)."""
+
+    __slots__ = ("field", "_pending")
+
+    def __init__(self, field: str):
+        self.field = field
+        self._pending: float | None = None
+
+    def check(self, t: float, prev: float | None):
+        """(field, value, reason) to reject ``t`` for, or None to take it."""
+        if prev is None or t - prev <= FUTURE_STAMP_MAX_S:
+            self._pending = None
+            return None
+        pending, self._pending = self._pending, t
+        if pending is not None and 0.0 < t - pending <= FUTURE_STAMP_MAX_S:
+            self._pending = None
+            return None
+        return (self.field, t, f"{t - prev:.3f} s after the previous sample (> {FUTURE_STAMP_MAX_S:g} s): "
+                               "taken once the next sample confirms it")
+
+
 def _abs_bad(field: str, a, limit: float, unit: str):
     m = max_abs3(a)
     return None if m <= limit else (field, a, f"|component| {m:.4g} {unit} beyond {limit:.4g}")
@@ -134,6 +160,7 @@ class PositionLoop:
         self.odometry_timeout_s = odometry_timeout_s
         self.setpoint_timeout_s = setpoint_timeout_s
         self.odom = None            # (rx_t, pos_ned, vel_ned, quat_xyzw)
+        self._odom_jump = StampJump("odometry.stamp")
         self.setpoint = None        # (rx_t, PositionTargets)
         self.hold: PositionTargets | None = None
         self.armed: bool | None = None
@@ -167,7 +194,8 @@ class PositionLoop:
             pos, vel, quat = np.asarray(pos_ned, float), np.asarray(vel_ned, float), np.asarray(quat_xyzw, float)
             bad = (_stamp_bad("odometry.stamp", t, None) or _abs_bad("odometry.pos_ned", pos, POSITION_MAX_M, "m")
                    or _norm_bad("odometry.vel_ned", vel, self.speed_max_mps, "m/s")
-                   or _quat_bad("odometry.quat_xyzw", quat))
+                   or _quat_bad("odometry.quat_xyzw", quat)
+                   or self._odom_jump.check(t, None if self.odom is None else self.odom[0]))
         except (TypeError, ValueError) as exc:
             bad = ("odometry", "", f"malformed: {exc}")
         if bad is not None:
@@ -389,6 +417,7 @@ class AttitudeLoop:
         self._fs_t: float | None = None
         self._a_ned = np.zeros(3)
         self.imu = None         # (rx_t, quat_fc_xyzw, omega_fc_frd, accel_fc_frd or None)
+        self._imu_jump = StampJump("imu.stamp")
         self.setpoint = None    # (rx_t, R_des, f_des_over_m)
         self.alpha_rad = 0.0
         self.armed: bool | None = None
@@ -418,7 +447,8 @@ class AttitudeLoop:
             w = np.asarray(omega_fc_frd, float)
             bad = (_stamp_bad("imu.stamp", t, None) or _quat_bad("imu.quat_fc_xyzw", q)
                    or _abs_bad("imu.omega_fc_frd", w, GYRO_MAX_RAD_S, "rad/s")
-                   or (None if accel is None else _abs_bad("imu.accel_fc_frd", accel, ACCEL_MAX_MPS2, "m/s^2")))
+                   or (None if accel is None else _abs_bad("imu.accel_fc_frd", accel, ACCEL_MAX_MPS2, "m/s^2"))
+                   or self._imu_jump.check(t, None if self.imu is None else self.imu[0]))
         except (TypeError, ValueError) as exc:
             bad = ("imu", "", f"malformed: {exc}")
         if bad is not None:

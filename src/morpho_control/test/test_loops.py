@@ -143,3 +143,38 @@ def test_estimator_loop_marker_rule_and_fold_meter_status():
     loop.on_pose(0.4, 0.4, np.zeros(3), Q0)
     level, text, values = loop.status(0.4)                    # odometry fine, fold measurement stale
     assert (level, values["fold_mocap"]) == ("warn", "stale") and "fold mocap stale" in text
+
+
+def test_one_future_trigger_stamp_does_not_move_the_loops_clock_but_a_real_gap_does():
+    """A single IMU / odometry sample stamped 60 s ahead is refused (the fresh setpoints would
+    otherwise look stale: a safe-output sample, a position hold); a gap the next sample confirms
+    (a link that returns after 3 s) is taken from that next sample on."""
+    att = make_att()
+    sp_force = np.array([0.0, 0.0, -V.gravity_mps2])
+    outs = []
+    for k in range(200):
+        t = k * 0.004
+        att.on_setpoint(t, np.eye(3), sp_force)
+        outs.append(att.on_imu(t + 60.0 if k == 100 else t, LEVEL, np.zeros(3)))
+    assert outs[100] is None
+    assert all(c is not None and not c.failsafe for i, c in enumerate(outs) if i != 100)
+    assert att.rejections.counts == {"imu.stamp": 1}
+    assert "taken once the next sample confirms it" in att.rejections.last
+    # a real gap: the first sample after it is refused, the second (4 ms later) taken
+    t0 = 200 * 0.004 + 3.0
+    att.on_setpoint(t0, np.eye(3), sp_force)
+    assert att.on_imu(t0, LEVEL, np.zeros(3)) is None
+    assert att.on_imu(t0 + 0.004, LEVEL, np.zeros(3)) is not None and att.imu[0] == t0 + 0.004
+    att.on_setpoint(t0 + 0.008, np.eye(3), sp_force)      # the setpoints go on from the new time too
+    cmd = att.on_imu(t0 + 0.008, LEVEL, np.zeros(3))
+    assert cmd is not None and not cmd.failsafe
+
+    pos = PositionLoop(PositionController(V), 100.0, odometry_timeout_s=0.1, setpoint_timeout_s=0.2)
+    hold = PositionTargets(np.array([0.0, 0.0, -1.0]), np.zeros(3), np.zeros(3), 0.0)
+    for k in range(100):
+        t = k * 0.01
+        pos.on_setpoint(t, hold)
+        cmd = pos.on_odometry(t + 60.0 if k == 50 else t, hold.pos_ned, np.zeros(3), LEVEL)
+        assert (cmd is None) == (k == 50), k
+    assert pos.rejections.counts == {"odometry.stamp": 1}
+    assert not any("holding" in e for e in pos.events), pos.events

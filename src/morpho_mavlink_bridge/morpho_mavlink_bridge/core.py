@@ -220,6 +220,12 @@ class Setpoint:
         return t - min(self.rx_t, self.stamp_t)
 
 
+#: a node refusing its inputs is not OK: /morpho/px4/status is WARN for this long after the
+#: last refused PX4 message (implausible telemetry, a PARAM_VALUE it cannot hold), as the
+#: control loops' ``Rejections`` quiet time
+REFUSING_QUIET_S = 1.0
+
+
 class BridgeCore:
     """All of px4_bridge except ROS and the socket."""
 
@@ -273,6 +279,7 @@ class BridgeCore:
         self.warnings: list[str] = []
         self.errors: list[str] = []
         self._reported: dict[str, list] = {}        # key -> [last t, suppressed since]
+        self._refused: tuple[float, str] | None = None   # (t, what) of the newest refused PX4 input
         # PX4's STATUSTEXT: reassembled, relayed (px4_log, drained by the node), kept for the
         # reason of a refusal (texts) and counted by severity
         self.statustext = P.StatusTextAssembler()
@@ -729,6 +736,7 @@ class BridgeCore:
     def _implausible(self, t: float, mtype: str, why: str) -> None:
         """A well-formed message whose values no vehicle produces: dropped, counted, logged (rate limited)."""
         self.counts["implausible_mavlink"] += 1
+        self._refused = (t, f"{mtype}: {why}")
         self._report(t, f"implausible:{mtype}", f"PX4's {mtype} implausible, dropped: {why}", level="warn")
 
     def _drain_param_rejections(self, t: float) -> None:
@@ -737,6 +745,7 @@ class BridgeCore:
                 continue
             for name, value, why in sync.rejections:
                 self.counts["rejected_params"] += 1
+                self._refused = (t, f"PARAM_VALUE {name}: {why}")
                 self._report(t, f"param:{name}", f"PX4 parameter {name}: {why}")
             sync.rejections.clear()
 
@@ -1143,6 +1152,10 @@ class BridgeCore:
             level, text = "warn", text + "; PX4 gains lag the fold"
         if self.fold_mismatch is not None and not self.fatal:
             level, text = "error", "fold output mismatch: " + self._mismatch_text() + "; " + text
+        if self._refused is not None and t - self._refused[0] <= REFUSING_QUIET_S:
+            text += f"; refusing PX4 input: {self._refused[1]}"
+            if level == "ok":
+                level = "warn"
         acks = ", ".join(f"{P.command_name(c)}={P.result_name(r)}@{t - ta:.1f}s"
                          for c, (r, ta) in self.tracker.last_acks.items())
         finished = [r for r in self.tracker.history if r.reliable][-4:]

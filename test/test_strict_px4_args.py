@@ -53,3 +53,15 @@ def test_morpho_run_strict_px4_sets_up_the_sim_and_the_bridge_as_the_bench(tmp_p
     for extra in (("--strict-px4", "--bench"), ("--strict-px4", "--px4-version", "1.13")):
         with pytest.raises(ConfigError):
             specs(*extra)
+
+
+def test_px4_params_text_is_refused_where_px4_could_not_hold_a_value():
+    from morpho_sim.sim_node import parse_param_overrides
+
+    assert parse_param_overrides("COM_PREARM_MODE=2; PWM_AUX_DIS1=1000") == (("COM_PREARM_MODE", 2.0),
+                                                                            ("PWM_AUX_DIS1", 1000.0))
+    assert parse_param_overrides(" ; ") == ()
+    for bad in ("COM_OF_LOSS_T=1e39", "COM_OF_LOSS_T=-1e300", "COM_OF_LOSS_T=nan", "COM_OF_LOSS_T=inf",
+                "COM_OF_LOSS_T", "=1", "COM_OF_LOSS_T=0x10"):
+        with pytest.raises(ValueError, match="COM_OF_LOSS_T|=1"):
+            parse_param_overrides(bad)

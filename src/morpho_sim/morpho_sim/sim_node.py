@@ -75,6 +75,7 @@ from morpho_msgs_py.status_pub import StatusPublisher
 from .faults import FaultInjector, FaultSchedule, load_fault_file, parse_fault_spec
 from .lockstep import Lockstep, Pace
 from .mavlink_link import SerialMavlinkLink, UdpMavlinkLink, mavlink2
+from .px4_params import FLOAT32_MAX
 from .px4_sitl import FAULT_CLOCKS, LOSS_ACTIONS, PX4_VERSIONS, Px4Sitl, SitlConfig
 from .sensors import Mocap
 from .uart_link import LINK_HELP, MAVLINK2_NON_PAYLOAD_BYTES, UartLink, parse_link_spec
@@ -96,6 +97,8 @@ def parse_param_overrides(text: str) -> tuple:
             v = math.nan
         if not sep or not name or not math.isfinite(v):
             raise ValueError(f"{part!r} is not NAME=NUMBER")
+        if abs(v) > FLOAT32_MAX:              # PX4 stores float32 / int32: it could not hold it
+            raise ValueError(f"{part!r}: {v:g} is beyond what a PX4 parameter can hold (float32)")
         out.append((name, v))
     return tuple(out)
 

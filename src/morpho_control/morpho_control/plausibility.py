@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import math
 
+from morpho_model.limits import WORLD_COORD_MAX_M
+
 __all__ = ["GYRO_MAX_RAD_S", "ACCEL_MAX_MPS2", "POSITION_MAX_M", "FUTURE_STAMP_MAX_S", "QUAT_NORM_TOL",
            "FALL_HEIGHT_M", "TRACK_SPEED_MAX_MPS", "YAW_MAX_RAD", "ROTATION_TOL", "speed_max_mps", "thrust_accel_max_mps2",
            "trajectory_accel_max_mps2", "max_abs3", "norm3", "Rejections"]
@@ -31,7 +33,7 @@ GYRO_MAX_RAD_S = math.radians(2000.0)
 ACCEL_MAX_MPS2 = 16.0 * 9.80665
 #: 1 km: the mocap/world volume, the same bound the mission loader puts on waypoints
 #: (docs/bad-input.md); per axis.
-POSITION_MAX_M = 1000.0
+POSITION_MAX_M = WORLD_COORD_MAX_M
 #: A stamp ahead of the receiving node's clock by more than this is a clock error, not a
 #: sample: a synchronised mocap host (chrony/PTP) is ms off, a use_sim_time node lags /clock
 #: by a few of its periods; 0.5 s is far beyond both and far below a clock error that matters

@@ -56,6 +56,7 @@ import numpy as np
 from morpho_model.fold_servo import FoldServo, FoldWiringConfig, ServoCalibration
 from morpho_model.px4_airframe import ca_rotor_params
 from morpho_model.frames import R_imu_from_body, R_to_quat_xyzw, quat_xyzw_to_R, yaw_of_R
+from morpho_model.limits import WORLD_COORD_MAX_M
 
 from . import protocol as P
 from .fold_schedule import K_NAMES, FoldSchedule, ScheduleConfig
@@ -97,6 +98,12 @@ BATTERY_REMAINING_MAX = 1.0
 #: fields): a 16S LiHV pack at full charge is 16 x 4.35 = 69.6 V, far above the 4S pack this
 #: vehicle flies (16.8 V); above 70 V (e.g. 655 V = ten fields of 65534 mV) it is no battery
 BATTERY_VOLTAGE_MAX_V = 70.0
+#: /morpho/odometry the bridge forwards to PX4's EKF2 as vision ODOMETRY (EKF2 fuses what it is
+#: given): a position beyond the mocap volume (morpho_model.limits), a speed beyond 100 m/s (four
+#: times the fastest tracked body the estimator allows, 25 m/s), body rates beyond GYRO_MAX_RAD_S
+#: or a quaternion off unit by more than 0.1 (the converters' bound) is no vehicle's state
+ODOMETRY_SPEED_MAX_MPS = 100.0
+ODOMETRY_QUAT_NORM_TOL = 0.1
 #: a wrench or acceleration setpoint beyond this multiple of what the four rotors can produce is
 #: not a saturation (clipped and counted) but a broken controller: refused, with a log line
 SETPOINT_MARGIN = 2.0
@@ -221,7 +228,8 @@ class Setpoint:
 
 
 #: a node refusing its inputs is not OK: /morpho/px4/status is WARN for this long after the
-#: last refused PX4 message (implausible telemetry, a PARAM_VALUE it cannot hold), as the
+#: last refused input (PX4's implausible telemetry or a PARAM_VALUE it cannot hold, an
+#: implausible /morpho/odometry), as the
 #: control loops' ``Rejections`` quiet time
 REFUSING_QUIET_S = 1.0
 
@@ -271,7 +279,7 @@ class BridgeCore:
         self.counts = dict(rejected_setpoints=0, stale_setpoints=0, saturated=0, sent_setpoints=0,
                            bad_mavlink=0, unknown_mavlink=0, ignored_mavlink=0, sent_odometry=0,
                            fold_commands=0, fold_output_reports=0, fold_output_unusable=0, rejected_params=0,
-                           ignored_versions=0, implausible_mavlink=0, implausible_setpoints=0)
+                           ignored_versions=0, implausible_mavlink=0, implausible_setpoints=0, rejected_odometry=0)
         self.last_controls: list[float] | None = None
         self.log: list[str] = []
         #: lines for the node's log at WARN and ERROR level (implausible input, refusals),
@@ -390,8 +398,27 @@ class BridgeCore:
 
     def on_odometry(self, t: float, stamp_t: float, pos_ned, quat_xyzw, vel_ned, omega_frd,
                     pose_cov6=None, twist_cov6=None) -> bool:
+        """The estimator's odometry, forwarded as vision ODOMETRY by :meth:`odometry_tick`; an
+        implausible one (non-finite, or beyond the bounds above) is refused: False, counted in
+        ``rejected_odometry``, logged, and the status names it."""
         vals = [np.asarray(v, dtype=float) for v in (pos_ned, quat_xyzw, vel_ned, omega_frd)]
         if not all(np.all(np.isfinite(v)) for v in vals):
+            return False
+        pos, q, vel, w = vals
+        why = None
+        if float(np.max(np.abs(pos))) > WORLD_COORD_MAX_M:
+            why = f"position {pos.tolist()} m beyond the {WORLD_COORD_MAX_M:g} m volume"
+        elif float(np.linalg.norm(vel)) > ODOMETRY_SPEED_MAX_MPS:
+            why = f"speed {float(np.linalg.norm(vel)):.4g} m/s beyond {ODOMETRY_SPEED_MAX_MPS:g} m/s"
+        elif abs(float(np.linalg.norm(q)) - 1.0) > ODOMETRY_QUAT_NORM_TOL:
+            why = f"quaternion norm {float(np.linalg.norm(q)):.4g} (not a rotation)"
+        elif float(np.max(np.abs(w))) > GYRO_MAX_RAD_S:
+            why = f"body rates {w.tolist()} rad/s beyond {math.degrees(GYRO_MAX_RAD_S):.0f} deg/s"
+        if why is not None:
+            self.counts["rejected_odometry"] += 1
+            self._refused = (t, f"/morpho/odometry: {why}")
+            self._report(t, "implausible:odometry", f"/morpho/odometry implausible, not sent to PX4: {why}",
+                         level="warn")
             return False
         self.odom = Setpoint(t, stamp_t, (*vals, pose_cov6, twist_cov6))
         return True
@@ -736,7 +763,7 @@ class BridgeCore:
     def _implausible(self, t: float, mtype: str, why: str) -> None:
         """A well-formed message whose values no vehicle produces: dropped, counted, logged (rate limited)."""
         self.counts["implausible_mavlink"] += 1
-        self._refused = (t, f"{mtype}: {why}")
+        self._refused = (t, f"PX4's {mtype}: {why}")
         self._report(t, f"implausible:{mtype}", f"PX4's {mtype} implausible, dropped: {why}", level="warn")
 
     def _drain_param_rejections(self, t: float) -> None:
@@ -745,7 +772,7 @@ class BridgeCore:
                 continue
             for name, value, why in sync.rejections:
                 self.counts["rejected_params"] += 1
-                self._refused = (t, f"PARAM_VALUE {name}: {why}")
+                self._refused = (t, f"PX4's PARAM_VALUE {name}: {why}")
                 self._report(t, f"param:{name}", f"PX4 parameter {name}: {why}")
             sync.rejections.clear()
 
@@ -1153,7 +1180,7 @@ class BridgeCore:
         if self.fold_mismatch is not None and not self.fatal:
             level, text = "error", "fold output mismatch: " + self._mismatch_text() + "; " + text
         if self._refused is not None and t - self._refused[0] <= REFUSING_QUIET_S:
-            text += f"; refusing PX4 input: {self._refused[1]}"
+            text += f"; refusing input: {self._refused[1]}"
             if level == "ok":
                 level = "warn"
         acks = ", ".join(f"{P.command_name(c)}={P.result_name(r)}@{t - ta:.1f}s"

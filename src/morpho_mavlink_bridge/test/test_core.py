@@ -492,6 +492,30 @@ def test_odometry_frame_type_and_rate(vehicle):
     assert core.odometry_tick(px4.t + 0.04) == []
 
 
+@pytest.mark.parametrize("pos,q,vel,w,why", [
+    ([5000.0, 0.0, -1.0], None, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], "beyond the 1000 m volume"),
+    ([0.0, 0.0, -1e300], None, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], "beyond the 1000 m volume"),
+    ([0.0, 0.0, -1.0], None, [0.0, 1e308, 0.0], [0.0, 0.0, 0.0], "m/s beyond 100 m/s"),
+    ([0.0, 0.0, -1.0], [0.0, 0.0, 0.0, 1.5], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], "not a rotation"),
+    ([0.0, 0.0, -1.0], None, [0.0, 0.0, 0.0], [1e30, 0.0, 0.0], "deg/s"),
+])
+def test_implausible_odometry_never_reaches_px4s_ekf(vehicle, pos, q, vel, w, why):
+    """EKF2 fuses whatever vision ODOMETRY it gets: an odometry no vehicle has is refused,
+    counted, logged, and the status names it; the last plausible one is what goes out."""
+    core, px4 = make(vehicle, odometry_rate_hz=50.0)
+    core.fold.reset(math.pi / 2)
+    px4.run(0.1)
+    core.on_odometry(px4.t, px4.t, [1.0, 2.0, -1.5], [0, 0, 0, 1.0], [0, 0, 0], [0, 0, 0])
+    assert core.on_odometry(px4.t, px4.t, pos, q or [0, 0, 0, 1.0], vel, w) is False
+    assert core.counts["rejected_odometry"] == 1
+    px4.receive(core.odometry_tick(px4.t))
+    (_, m), = px4.of_type("ODOMETRY")
+    assert (m.x, m.y, m.z) == pytest.approx((1.0, 2.0, -1.5))      # the plausible one, not the absurd
+    text = core.status(px4.t)[1]
+    assert "refusing input: /morpho/odometry" in text and why in text, text
+    assert [ln for ln in core.warnings if "not sent to PX4" in ln and why in ln]
+
+
 @pytest.mark.parametrize("mode,mask", [("attitude", 7), ("attitude_rates", 128)])
 def test_attitude_modes_send_set_attitude_target(vehicle, mode, mask):
     core, px4 = make(vehicle, setpoint_mode=mode)

@@ -37,10 +37,11 @@ from typing import Any, Optional
 import yaml
 
 from morpho_model.config import ConfigError, Fields, check_number, check_vector, load_yaml_mapping
+from morpho_model.limits import WORLD_COORD_MAX_M
 
 ORDERS = ("snap", "jerk")
 #: Position coordinates beyond this are rejected as typos (metres).
-MAX_COORD_M = 1000.0
+MAX_COORD_M = WORLD_COORD_MAX_M
 #: Tolerance on fold angles: 1.5708 means pi/2 (values this close to a limit are clipped).
 ALPHA_TOLERANCE_RAD = 1e-4
 #: Largest fold angle a mission may request before the vehicle is known.

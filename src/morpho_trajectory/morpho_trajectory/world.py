@@ -24,9 +24,10 @@ from typing import Any
 import numpy as np
 
 from morpho_model.config import ConfigError, Fields, load_yaml_mapping
+from morpho_model.limits import WORLD_COORD_MAX_M
 
 DEFAULT_BOUNDS_MARGIN_M = 1.0
-MAX_COORD_M = 1000.0
+MAX_COORD_M = WORLD_COORD_MAX_M
 
 
 @dataclass(frozen=True)

@@ -72,7 +72,8 @@ def load_flight(path: str | Path) -> FlightData:
     t_min, t_max = None, None
     with open_bag(path) as reader:
         for c in reader.connections:
-            topics.setdefault(c.topic, {"type": c.msgtype, "count": 0, "bag_t": [], "stamp_t": [], "rejected": 0})
+            topics.setdefault(c.topic, {"type": c.msgtype, "count": 0, "bag_t": [], "stamp_t": [], "rejected": 0,
+                                        "injected": 0})
         for conn, bag_t_ns, raw in bag_messages(reader, path):
             info = topics[conn.topic]
             info["count"] += 1
@@ -85,6 +86,9 @@ def load_flight(path: str | Path) -> FlightData:
             if conn.topic not in (_ODOM, _TRAJ_SP, _FOLD_STATE, _FOLD_SP) and not conn.msgtype.endswith("DiagnosticArray"):
                 continue
             msg = decode(reader, path, conn, raw, bag_t_ns)
+            if msg.header.frame_id == convert.INJECTED_FRAME_ID:     # the fuzz flight's, not the stack's
+                info["injected"] += 1
+                continue
             try:
                 if conn.topic == _ODOM:
                     o = convert.odometry_from_msg(msg)

@@ -93,6 +93,28 @@ def tracking_errors(flight: FlightData, t_start: float | None = None, t_end: flo
             "frac_within_0_1m": float(np.mean(exy < 0.1))}
 
 
+def truth_tracking(truth_rows, trajectory, t_start: float | None = None, t_end: float | None = None) -> dict:
+    """The simulator's true position (rows t, n, e, d at 50 Hz; the fuzz flight's stats) against
+    the trajectory setpoint over the setpoint span, narrowed to [t_start, t_end] as
+    :func:`tracking_errors`: what the vehicle did, whatever the stack was told on its topics."""
+    rows = np.asarray(truth_rows, dtype=float).reshape(-1, 4)
+    if len(rows) == 0 or len(trajectory) < 2:
+        return {"samples": 0, "rmse_xy_m": None, "rmse_z_m": None, "max_err_m": None}
+    s = trajectory
+    lo = s.t[0] if t_start is None else max(s.t[0], t_start)
+    hi = s.t[-1] if t_end is None else min(s.t[-1], t_end)
+    sel = (rows[:, 0] >= lo) & (rows[:, 0] <= hi)
+    t, pos = rows[sel, 0], rows[sel, 1:]
+    if len(t) == 0:
+        return {"samples": 0, "rmse_xy_m": None, "rmse_z_m": None, "max_err_m": None}
+    des = np.stack([np.interp(t, s.t, s.values["pos_ned"][:, k]) for k in range(3)], axis=1)
+    err = pos - des
+    exy = np.hypot(err[:, 0], err[:, 1])
+    return {"samples": int(len(t)), "rmse_xy_m": float(np.sqrt(np.mean(exy ** 2))),
+            "rmse_z_m": float(np.sqrt(np.mean(err[:, 2] ** 2))),
+            "max_err_m": float(np.max(np.linalg.norm(err, axis=1)))}
+
+
 def min_clearance(flight: FlightData, world, vehicle, t_start: float | None = None,
                   t_end: float | None = None) -> dict:
     """Smallest clearance of the real footprint to the world's boxes along the flight."""

@@ -822,7 +822,7 @@ class Runner:
 
     def finish(self) -> dict:
         from .flight_data import load_flight
-        from .metrics import compute_metrics
+        from .metrics import compute_metrics, truth_tracking
 
         counts = self.recorder.close()
         self.executor.shutdown()
@@ -841,6 +841,13 @@ class Runner:
                 metrics["sim"] = json.loads(stats.read_text())
             except ValueError as exc:
                 metrics["sim"] = {"error": f"unreadable {stats}: {exc}"}
+        truth = (metrics.get("sim") or {}).pop("truth_t_pos_ned", None)      # stays in sim_stats.json only
+        if truth is not None:      # the fuzz flight: what was injected, and what the vehicle truly did
+            metrics["absurd"] = {"injected": metrics["sim"].pop("absurd_injected", {}),
+                                 "kept_out_of_analysis": {t: i["injected"] for t, i in flight.topics.items()
+                                                          if i.get("injected")},
+                                 "true_tracking": truth_tracking(truth, flight.trajectory,
+                                                                 *metrics["mission_window_s"])}
         metrics["link"] = link_load(metrics.get("sim"), self.args.link) if not self.args.bench else None
         metrics["controller"] = self.args.controller
         metrics["setpoint_mode"] = self.state["px4"].get("flying_mode") or self.args.setpoint_mode
@@ -940,6 +947,15 @@ class Runner:
                              f"{lock['timeouts']} timeout(s) of {lock['timeout_s']:g} s")
             lines.append(f"real-time factor: {sim.get('rtf_since_arming', float('nan')):.2f} since arming, "
                          f"{sim['rtf']:.2f} overall (speed bound {sim.get('speed', '?')}); {lock_text}")
+        absurd = m.get("absurd")
+        if absurd:
+            kept = sum(absurd["kept_out_of_analysis"].values())
+            lines.append("absurd inputs injected: " + ", ".join(f"{k} {n}" for k, n in sorted(absurd["injected"].items()))
+                         + f" ({kept} marked messages kept out of the tracking figures)")
+            tt = absurd["true_tracking"]
+            if tt.get("samples"):
+                lines.append(f"true tracking (simulator): RMSE xy {tt['rmse_xy_m']:.3f} m, z {tt['rmse_z_m']:.3f} m, "
+                             f"max {tt['max_err_m']:.3f} m")
         load = m.get("link")
         if load and load.get("model") == "serial":
             lines.append(link_load_text(load))

@@ -256,6 +256,12 @@ def fold_to_msg(t: float, alpha_rad: float, alpha_rate_rad_s: float = 0.0, sourc
     return msg
 
 
+#: header.frame_id of a message the simulator injects in the fuzz flight (morpho_sim.absurd): the
+#: receivers judge it by its values like any other; only the flight analysis (flight_data) uses
+#: it, to keep the injected values out of the tracking figures
+INJECTED_FRAME_ID = "fuzz_injected"
+
+
 #: what header.frame_id of a fold JointState says about its alpha: PX4's reported servo output
 #: through the servo model (px4_bridge), the bridge's own command through the same model
 #: (px4_bridge, when PX4 reports no output), or the two arm bodies of the mocap (state_estimator)

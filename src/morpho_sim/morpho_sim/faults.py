@@ -23,6 +23,8 @@ import numpy as np
 
 from morpho_model.config import ConfigError, Fields, check_integer, check_number, check_string, load_yaml_mapping
 
+from .absurd import ABSURD_INPUTS
+
 __all__ = ["FAULT_KINDS", "FaultKind", "ParamSpec", "Fault", "FaultSchedule", "FaultState",
            "FaultInjector", "NOMINAL", "parse_fault_spec", "parse_kill_spec", "fault_from_mapping",
            "parse_fault_list", "load_fault_file", "save_fault_file", "schedule_from_cli",
@@ -91,6 +93,11 @@ FAULT_KINDS: dict[str, FaultKind] = {k.name: k for k in (
               {"prob": ParamSpec("number", "loss probability per datagram", lo=0.0, hi=1.0),
                "direction": _DIRECTION}, where=("graph",)),
     FaultKind("mavlink_cut", "the MAVLink link is cut", {"direction": _DIRECTION}, where=("graph",)),
+    FaultKind("absurd_input", "absurd values (finite but impossible, NaN, a stamp 60 s ahead) injected on one "
+              "input besides its real traffic, cycling through morpho_sim.absurd.VARIANTS",
+              {"input": ParamSpec("choice", "the input: " + ", ".join(ABSURD_INPUTS), choices=ABSURD_INPUTS),
+               "rate_hz": ParamSpec("number", "injections per second", 20.0, lo=0.0, hi=250.0, lo_open=True)},
+              duration="required", where=("graph",)),
     FaultKind("node_kill", "the runner kills a node (SIGKILL)",
               {"node": ParamSpec("name", "runner node name, e.g. position_controller")},
               duration="none", where=("runner",)),
@@ -342,6 +349,7 @@ class FaultState:
     link_cut_down: bool = False
     link_loss_up: float = 0.0
     link_loss_down: float = 0.0
+    absurd: tuple = ()                            # (input, rate_hz) of the active absurd_input faults
     active: tuple = ()                            # specs of the active faults
 
     @property
@@ -421,6 +429,7 @@ class FaultSchedule:
         st = dict(mocap_dropout=False, mocap_freeze=False, mocap_extra_latency_s=0.0, fold_stuck=False,
                   fold_rate_scale=1.0, link_cut_up=False, link_cut_down=False)
         keep_up, keep_down = 1.0, 1.0
+        absurd = []
         for f in act:
             k = f.kind
             if k == "mocap_dropout":
@@ -435,6 +444,8 @@ class FaultSchedule:
                 st["fold_stuck"] = True
             elif k == "fold_slow":
                 st["fold_rate_scale"] *= f.param("rate_scale")
+            elif k == "absurd_input":
+                absurd.append((f.param("input"), f.param("rate_hz")))
             elif k in ("mavlink_loss", "mavlink_cut"):
                 d = f.param("direction")
                 p = 1.0 if k == "mavlink_cut" else f.param("prob")
@@ -445,7 +456,7 @@ class FaultSchedule:
                     keep_down *= 1.0 - p
                     st["link_cut_down"] |= k == "mavlink_cut"
         return FaultState(motor_health=tuple(health), link_loss_up=1.0 - keep_up,
-                          link_loss_down=1.0 - keep_down, active=tuple(f.spec for f in act), **st)
+                          link_loss_down=1.0 - keep_down, absurd=tuple(absurd), active=tuple(f.spec for f in act), **st)
 
     def gust_wind_ned(self, t: float) -> np.ndarray:
         """Air velocity (m/s, NED) of the active gusts at fault time ``t`` (uniform in space).

@@ -28,6 +28,7 @@ from morpho_model.px4_mixer import Px4Mixer  # noqa: E402
 
 from . import px4_allocation as _v115  # noqa: E402
 from . import px4_commander as _cmdr  # noqa: E402
+from .absurd import PX4_INPUTS, Injector  # noqa: E402
 from .plant import Plant  # noqa: E402
 from .px4_ekf import EkfParams, VisionEkf  # noqa: E402
 from .px4_params import ParamProtocol, ParamSubscription, store_for  # noqa: E402
@@ -309,6 +310,7 @@ class Px4Sitl:
         self.cfg = cfg = cfg or SitlConfig()
         self.vehicle = vehicle
         self.faults = faults
+        self._absurd = Injector(PX4_INPUTS)      # the fuzz flight's extra MAVLink (absurd_input faults)
         if faults is not None and cfg.fault_clock == "sim":
             faults.start(0.0)
         self.plant = plant or Plant(vehicle, rate_hz=cfg.physics_rate_hz, seed=seed, faults=faults)
@@ -1170,6 +1172,30 @@ class Px4Sitl:
             msg = self._telemetry_message(msg_id)
             if msg is not None:
                 self.out.append(msg)
+        if self.faults is not None and self.faults.started:
+            absurd = self.faults.state(self.t).absurd
+            if absurd:
+                for name, variant in self._absurd.due(self.t, absurd):
+                    self.out.append(self._absurd_message(name, variant))
+
+    _ABSURD_IDS = {"px4_imu": mavlink2.MAVLINK_MSG_ID_HIGHRES_IMU,
+                   "px4_attitude": mavlink2.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
+                   "px4_battery": mavlink2.MAVLINK_MSG_ID_BATTERY_STATUS}
+
+    def _absurd_message(self, name: str, variant):
+        """An extra message of the fuzz flight: the real telemetry message with the variant's
+        fields overridden (or an unsolicited PARAM_VALUE), tagged ``absurd_label`` so that the
+        sim node's lockstep does not await an answer to it."""
+        if name == "px4_param":
+            f = variant.fields
+            msg = self.enc.param_value_encode(f["param_id"].encode(), float(f["param_value"]),
+                                              mavlink2.MAV_PARAM_TYPE_REAL32, len(self.params), 65535)
+        else:
+            msg = self._telemetry_message(self._ABSURD_IDS[name])
+            for field_name, value in variant.fields.items():
+                setattr(msg, field_name, value)
+        msg.absurd_label = f"{name}: {variant.label}"
+        return msg
 
     def heartbeat(self):
         base = 1 | 4 | 8 | 16 | (128 if self.armed else 0)   # custom, auto, guided, stabilize, armed

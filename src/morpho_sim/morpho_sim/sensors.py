@@ -64,6 +64,13 @@ def _nonneg(name, v) -> float:
     return x
 
 
+#: the full scale PX4 configures its common IMUs at (ICM-42688-P, ICM-20602: +-2000 deg/s, +-16 g),
+#: as their 16-bit output reaches it (32767 of 32768 LSB): a reading saturates there, as the
+#: sensor's does (a hard touchdown reads 16 g, not 20)
+GYRO_FULL_SCALE_RAD_S = math.radians(2000.0) * 32767.0 / 32768.0
+ACCEL_FULL_SCALE_MPS2 = 16.0 * 9.80665 * 32767.0 / 32768.0
+
+
 @dataclass(frozen=True)
 class ImuSample:
     t: float
@@ -110,15 +117,20 @@ class Imu:
         controllers use attitude and rates only); ``accel_frd`` is then None.
         """
         if not self.noise:
-            return ImuSample(t, np.array(R_fc_true, dtype=float), np.array(omega_fc_true, dtype=float),
-                             None if specific_force_fc is None else np.array(specific_force_fc, dtype=float))
+            return ImuSample(t, np.array(R_fc_true, dtype=float), _clip(omega_fc_true, GYRO_FULL_SCALE_RAD_S),
+                             None if specific_force_fc is None else _clip(specific_force_fc, ACCEL_FULL_SCALE_MPS2))
         n = self._rng.normal(0.0, 1.0, 9)
-        gyro = np.asarray(omega_fc_true) + self.gyro_bias + self.gyro_noise * n[0:3]
+        gyro = _clip(np.asarray(omega_fc_true) + self.gyro_bias + self.gyro_noise * n[0:3], GYRO_FULL_SCALE_RAD_S)
         acc = (None if specific_force_fc is None else
-               np.asarray(specific_force_fc) + self.accel_bias + self.accel_noise * n[3:6])
+               _clip(np.asarray(specific_force_fc) + self.accel_bias + self.accel_noise * n[3:6], ACCEL_FULL_SCALE_MPS2))
         R = self._R_offset @ small_rotation(self.att_noise * n[6:9]) @ np.asarray(R_fc_true)
         # (error expressed in the world frame, like an EKF's tilt error)
         return ImuSample(t, R, gyro, acc)
+
+
+def _clip(v, limit: float) -> np.ndarray:
+    """Per axis at the sensor's full scale (a copy; values inside it unchanged, bit for bit)."""
+    return np.clip(np.asarray(v, dtype=float), -limit, limit)
 
 
 @dataclass(frozen=True)

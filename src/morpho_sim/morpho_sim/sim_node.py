@@ -62,8 +62,11 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import Imu, JointState
+from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from morpho_model.frames import rot_z
+from morpho_model.frames import R_to_quat_xyzw, rot_z
 from morpho_model.config import ConfigError
 from morpho_model.vehicle import load_vehicle
 from morpho_msgs_py import convert, frames
@@ -72,6 +75,7 @@ from morpho_msgs_py.node_params import ParameterError, declare, run_node
 from morpho_msgs_py.qos import publisher, qos_for, subscription
 from morpho_msgs_py.status_pub import StatusPublisher
 
+from .absurd import ROS_INPUTS, Injector
 from .faults import FaultInjector, FaultSchedule, load_fault_file, parse_fault_spec
 from .lockstep import Lockstep, Pace
 from .mavlink_link import SerialMavlinkLink, UdpMavlinkLink, mavlink2
@@ -81,6 +85,13 @@ from .sensors import Mocap
 from .uart_link import LINK_HELP, MAVLINK2_NON_PAYLOAD_BYTES, UartLink, parse_link_spec
 
 CLOCK_MODES = ("sim", "wall")
+
+
+#: the fuzz flight's ROS inputs besides the mocap: the topic the sim node injects on and its type
+ABSURD_TOPICS = {"odometry": ("/morpho/odometry", Odometry), "imu": ("/morpho/imu", Imu),
+                 "fold_state": ("/morpho/fold/state", JointState),
+                 "trajectory_setpoint": ("/morpho/trajectory/setpoint", MultiDOFJointTrajectory),
+                 "attitude_setpoint": ("/morpho/attitude/setpoint", MultiDOFJointTrajectory)}
 
 
 def parse_param_overrides(text: str) -> tuple:
@@ -281,6 +292,17 @@ class SimNode(Node):
         self.upper_pub = (self.create_publisher(PoseStamped, upper_topic, qos_for("/mocap/pose"))
                           if self.mocap_upper is not None else None)
         self.status_pub = StatusPublisher(self, "/morpho/sim/status")
+        # the fuzz flight (absurd_input faults on ROS inputs): a publisher per input in the schedule,
+        # and the true position at 50 Hz of simulated time for the stats file (its yardstick)
+        self._absurd = Injector(ROS_INPUTS)
+        self._absurd_pubs = {}
+        self._truth: list | None = [] if any(f.kind == "absurd_input" for f in self.faults.schedule) else None
+        self._next_truth_t = 0.0
+        for f in self.faults.schedule:
+            if f.kind == "absurd_input" and f.param("input") in ROS_INPUTS and f.param("input") not in self._absurd_pubs:
+                topic = mocap_topic if f.param("input") == "mocap" else ABSURD_TOPICS[f.param("input")][0]
+                msg_type = PoseStamped if f.param("input") == "mocap" else ABSURD_TOPICS[f.param("input")][1]
+                self._absurd_pubs[f.param("input")] = self.create_publisher(msg_type, topic, qos_for(topic))
         if cfg.fault_clock == "mission":
             subscription(self, DiagnosticArray, "/morpho/trajectory/status", self.on_trajectory_status)
         self.pace = Pace(self.speed, self.max_lag_s, time.monotonic())
@@ -405,6 +427,14 @@ class SimNode(Node):
                 self.upper_pub.publish(convert.pose_to_msg(
                     stamp, frames.position_from_ned(s.pos_ned, self.convention),
                     frames.quat_from_ned_frd(s.quat_xyzw, self.convention), self.mocap_frame))
+        if self._truth is not None and sitl.t + 1e-9 >= self._next_truth_t:
+            self._truth.append((round(sitl.t, 4), *(round(float(x), 5) for x in pl.state.pos_ned)))
+            self._next_truth_t = sitl.t + 0.02
+        if self._absurd_pubs:
+            absurd = self.faults.state(sitl.t).absurd
+            if absurd:
+                for name, variant in self._absurd.due(sitl.t, absurd):
+                    self._publish_absurd(name, variant)
         out = sitl.drain()
         if self.serial is not None:
             self.serial.configure_streams(sitl._intervals)   # PX4 rescales when the streams change
@@ -413,8 +443,8 @@ class SimNode(Node):
         elif out:
             self.link.send_many(out)
             wall = time.monotonic()
-            for msg in out:
-                if msg.get_msgId() == mavlink2.MAVLINK_MSG_ID_HIGHRES_IMU:
+            for msg in out:      # the fuzz flight's extra messages are answered by nobody
+                if msg.get_msgId() == mavlink2.MAVLINK_MSG_ID_HIGHRES_IMU and not hasattr(msg, "absurd_label"):
                     self.lockstep.sent("imu", msg.time_usec, wall)
         wall = time.monotonic()
         self.pace.stepped(wall, sitl.t)
@@ -422,6 +452,40 @@ class SimNode(Node):
             self._armed_at = (wall, sitl.t)
         if len(sitl.events) > self._n_events:
             self._log_events()
+
+    def _publish_absurd(self, name: str, variant) -> None:
+        """One extra message of the fuzz flight on a ROS input: the vehicle's true state (or a
+        hover setpoint at it) with the variant's fields overridden; not a lockstep sample."""
+        sitl, pl = self.sitl, self.sitl.plant
+        now = sitl.t if self.clock_pub is not None else self.wall_now()
+        t = now + variant.stamp_ahead_s
+        f = variant.fields
+        st = pl.state
+        pos = np.asarray(f.get("pos_ned", st.pos_ned), float)
+        q_fc = R_to_quat_xyzw(pl.R_fc)
+        if name == "mocap":
+            msg = convert.pose_to_msg(t, frames.position_from_ned(pos, self.convention),
+                                      frames.quat_from_ned_frd(q_fc, self.convention), self.mocap_frame)
+        elif name == "odometry":
+            msg = convert.odometry_to_msg(convert.OdometryData(
+                t, pos, R_to_quat_xyzw(pl.R), np.asarray(f.get("vel_ned", st.vel_ned), float),
+                np.asarray(f.get("omega_frd", (0.0, 0.0, 0.0)), float)))
+        elif name == "imu":
+            msg = convert.imu_to_msg(t, q_fc, f.get("omega_fc_frd", (0.0, 0.0, 0.0)),
+                                     f.get("accel_fc_frd", (0.0, 0.0, -pl.vehicle.gravity_mps2)))
+        elif name == "fold_state":
+            msg = convert.fold_to_msg(t, float(f["alpha_rad"]), 0.0, "sim_absurd")
+        elif name == "trajectory_setpoint":
+            msg = convert.trajectory_setpoint_to_msg(convert.TrajectorySetpoint(
+                t, pos, np.asarray(f.get("vel_ned", (0.0, 0.0, 0.0)), float),
+                np.asarray(f.get("acc_ned", (0.0, 0.0, 0.0)), float), float(f.get("yaw_rad", 0.0))))
+        else:                                   # attitude_setpoint
+            msg = convert.attitude_setpoint_to_msg(convert.AttitudeSetpoint(
+                t, pl.R, np.asarray(f.get("f_des_over_m_ned", (0.0, 0.0, -pl.vehicle.gravity_mps2)), float),
+                np.asarray(f.get("vel_ned", (0.0, 0.0, 0.0)), float)))
+        if name != "mocap":                     # a mocap driver says nothing; the analysis needs no mark there
+            msg.header.frame_id = convert.INJECTED_FRAME_ID
+        self._absurd_pubs[name].publish(msg)
 
     def _log_events(self) -> None:
         sitl = self.sitl
@@ -480,6 +544,9 @@ class SimNode(Node):
                                                  if i in mavlink2.mavlink_map else "BAD_DATA"))}
         if self._crash is not None:
             out["crash_t_s"], out["crash"] = self._crash
+        if self._truth is not None:
+            out["absurd_injected"] = {**self._absurd.sent, **self.sitl._absurd.sent}
+            out["truth_t_pos_ned"] = self._truth
         return out
 
     def publish_status(self) -> None:

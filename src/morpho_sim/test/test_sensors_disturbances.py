@@ -91,3 +91,19 @@ def test_impulse_push():
     assert f == pytest.approx([5, 0, 0]) and m == pytest.approx(np.cross([0, 0.1, 0], [5, 0, 0]))
     with pytest.raises(ValueError):
         ImpulsePush(0.0, -1.0, [1, 0, 0])
+
+
+def test_imu_saturates_at_its_full_scale_as_the_sensor_does():
+    """+-2000 deg/s, +-16 g (32767 of 32768 LSB): a hard touchdown reads 16 g, not 20, and the
+    stack's plausibility bounds (the same full scale) take it."""
+    from morpho_sim.sensors import ACCEL_FULL_SCALE_MPS2, GYRO_FULL_SCALE_RAD_S, Imu
+
+    from morpho_control.plausibility import ACCEL_MAX_MPS2, GYRO_MAX_RAD_S
+
+    for noise in (True, False):
+        s = Imu(noise=noise, seed=1).sample(0.0, np.eye(3), [50.0, -50.0, 0.1], [0.0, 0.0, -20.0 * 9.80665])
+        assert abs(s.gyro_frd[0]) == pytest.approx(GYRO_FULL_SCALE_RAD_S) and s.gyro_frd[1] == -s.gyro_frd[0]
+        assert s.accel_frd[2] == pytest.approx(-ACCEL_FULL_SCALE_MPS2)
+        assert abs(float(np.float32(s.accel_frd[2]))) <= ACCEL_MAX_MPS2        # as on the wire (float32)
+        assert abs(float(np.float32(s.gyro_frd[0]))) <= GYRO_MAX_RAD_S
+        assert abs(s.gyro_frd[2] - 0.1) < 0.1                                   # inside: untouched

@@ -631,6 +631,7 @@ class OffboardManager:
         #: why the stream is stopped after PX4 left OFFBOARD unasked (None: it is not); only an
         #: operator's OFFBOARD request lifts it
         self.failsafe: str | None = None
+        self._auto_wait_logged: tuple[str, float] | None = None   # (blocker kind, t) last logged
         self._armed_in_offboard = False           # PX4 armed in OFFBOARD at the newest belief
         self._leave_cmds: list[CommandRequest] = []   # LAND / DISARM / KILL sent since entering OFFBOARD
         self._lifted: tuple[OperatorRequest, str] | None = None   # (the OFFBOARD request, the stop it lifted)
@@ -683,6 +684,9 @@ class OffboardManager:
         self.requests = [r for r in self.requests if not r.done]
         self._check_lifted(t)
 
+        if (self.cfg.auto_arm and not self.auto_done and link_up and self.arm_blocker is not None
+                and self.stream_duration(t) >= self.cfg.pre_stream_s):
+            self._log_auto_arm_wait(t)
         if (self.cfg.auto_arm and not self.auto_done and link_up and self.arm_blocker is None
                 and self.stream_duration(t) >= self.cfg.pre_stream_s):
             self.auto_done = True
@@ -700,6 +704,18 @@ class OffboardManager:
             self._leave_cmds.append(cmd)
             self._submit.append(cmd)
         return self._submit
+
+    #: auto_arm waiting on a blocker: logged when its kind changes, else at most this often
+    AUTO_ARM_WAIT_LOG_S = 10.0
+
+    def _log_auto_arm_wait(self, t: float) -> None:
+        """auto_arm is ready but arming must wait: say why (the kind of blocker -- the text before
+        its first ':' -- when it changes, the whole reason again every AUTO_ARM_WAIT_LOG_S)."""
+        kind = self.arm_blocker.split(":", 1)[0]
+        last = self._auto_wait_logged
+        if last is None or last[0] != kind or t - last[1] >= self.AUTO_ARM_WAIT_LOG_S:
+            self._auto_wait_logged = (kind, t)
+            self._log(t, f"auto_arm: waiting to arm: {self.arm_blocker}")
 
     def on_link_lost(self, t: float) -> None:
         self.stream_since = None

@@ -305,6 +305,25 @@ def test_auto_arm_enters_offboard_then_arms_exactly_once():
     assert len(arms) == 1 and arms[0][1][0] == 1.0 and arms[0][0] >= modes[0][0]
 
 
+def test_auto_arm_says_why_it_waits_once_per_kind_of_blocker():
+    """auto_arm blocked by the bridge's own checks: the reason is logged (not only in the status),
+    again when its kind changes, the full text again only every AUTO_ARM_WAIT_LOG_S."""
+    h = Harness(auto_arm=True)
+    blockers = [(0.0, "PX4's parameters are still being read"),
+                (3.0, "pre-arm check failed: PX4's yaw is 30.0 deg from the mocap's (> 5.0 deg)"),
+                (4.0, "pre-arm check failed: PX4's yaw is 29.0 deg from the mocap's (> 5.0 deg)"),
+                (20.0, None)]
+    for k in range(2200):
+        t = k * 0.01
+        h.mgr.arm_blocker = [b for t0, b in blockers if t >= t0 - 1e-9][-1]
+        h.step(t)
+    waits = [(round(t, 2), text) for t, text in h.mgr.events if text.startswith("auto_arm: waiting to arm")]
+    assert [w[0] for w in waits] == [1.0, 3.0, 13.0], waits        # after pre_stream_s; kind change; 10 s on
+    assert "still being read" in waits[0][1] and "30.0 deg" in waits[1][1] and "29.0 deg" in waits[2][1]
+    arms = h.commands(P.MAV_CMD_COMPONENT_ARM_DISARM)
+    assert len(arms) == 1 and arms[0][0] >= 20.0 - 1e-9
+
+
 def test_offboard_config_enforces_px4_rules():
     with pytest.raises(ValueError):
         P.OffboardConfig(pre_stream_s=0.5)

@@ -369,6 +369,7 @@ def test_second_power_on_hovers_folds_lands_and_kills(tmp_path):
     # The landing's touchdown speed is printed, NOT asserted: on the wall clock PX4's AUTO.LAND
     # (EKF2 on the bridge's vision ODOMETRY) touched down at 1.18 m/s once (the simulator calls it
     # a crash above 1.0 m/s) and at 0.80 m/s once, against 0.73 m/s in every lockstep run
-    # (docs/strict-px4.md, "First-flight rehearsal": open, cause not found).
+    # (docs/strict-px4.md, "First-flight rehearsal": likely the wall-clock stamps scaling the
+    # vision velocity by the simulator's real-time factor when it falls behind: 0.7 / RTF).
     speed = float(re.search(r"touchdown at ([0-9.]+) m/s", op.touchdown).group(1))
     print(f"touchdown {speed:.2f} m/s (not asserted)")

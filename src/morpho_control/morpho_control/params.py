@@ -148,3 +148,20 @@ ESTIMATOR_SPECS: tuple[ParamSpec, ...] = (
 def estimator_params(values: dict) -> EstimatorParams:
     return EstimatorParams(**{k: values[k] for k in ("pos_noise_m", "accel_noise_mps2", "gate_sigma", "jump_m",
                                                      "reinit_after", "freeze_samples", "predict_s", "stale_s")})
+
+
+def readme_tables(vehicle) -> str:
+    """The three nodes' parameter tables of morpho_control/README.md (``python -m
+    morpho_control.params`` prints them; test_params_readme.py compares)."""
+    from morpho_msgs_py.param_spec import markdown_table
+
+    return ("`state_estimator`:\n\n" + markdown_table(ESTIMATOR_SPECS)
+            + "\n`position_controller`:\n\n" + markdown_table(position_specs(vehicle))
+            + "\n`attitude_controller`:\n\n" + markdown_table(attitude_specs(vehicle)))
+
+
+if __name__ == "__main__":
+    from morpho_model.vehicle import load_vehicle
+
+    print(readme_tables(load_vehicle()), end="")
+

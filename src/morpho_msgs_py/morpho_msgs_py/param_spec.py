@@ -181,3 +181,23 @@ def resolve(node_name: str, specs: Iterable[ParamSpec], *sources: tuple[str, dic
             except ParameterError as exc:
                 raise ParameterError(f"{source}: {node_name}", name, value, str(exc).split(": ", 2)[-1]) from None
     return values, unknown
+
+
+def markdown_table(specs: Iterable[ParamSpec]) -> str:
+    """The specs as a Markdown table (name, default, range or choices, run-time tunable,
+    description): what a package README shows, generated so that it cannot drift."""
+    rows = ["| parameter | default | range | tunable | description |", "|---|---|---|---|---|"]
+    for sp in specs:
+        if sp.choices:
+            rng = " \\| ".join(str(c) for c in sp.choices)
+        elif sp.lo is not None or sp.hi is not None:
+            rng = f"{'' if sp.lo is None else f'{sp.lo:g}'} .. {'' if sp.hi is None else f'{sp.hi:g}'}".strip()
+        else:
+            rng = ""
+        default = f'"{sp.default}"' if isinstance(sp.default, str) else (
+            f"{sp.default:g}" if isinstance(sp.default, float) else str(sp.default).lower()
+            if isinstance(sp.default, bool) else str(sp.default))
+        desc = sp.description.replace("|", "\\|").replace("\n", " ")
+        rows.append(f"| `{sp.name}` | {default} | {rng} | {'yes' if sp.tunable else 'no'} | {desc} |")
+    return "\n".join(rows) + "\n"
+

@@ -22,15 +22,13 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-os.environ["MAVLINK20"] = "1"
-from pymavlink.dialects.v20 import common as mav  # noqa: E402
+from morpho_model.mavlink import mavlink2 as mav  # noqa: E402
 
 CASES = ("alpha 0", "fixed", "gains", "geometry", "gains + geometry")
 

@@ -1,29 +1,16 @@
-"""pymavlink, always MAVLink 2: import pymavlink only through this module.
-
-``MAVLINK20=1`` must be in the environment before ``pymavlink.mavutil`` is first imported
-(mavutil picks its dialect module at import time); setting it here, before the import,
-makes every connection this package opens speak MAVLink 2 (the ODOMETRY extension field
-``quality`` and the 24-bit message ids need it). No rclpy here.
+"""pymavlink for this package: import it only through this module, which takes it from
+:mod:`morpho_model.mavlink` (the one import point, MAVLink 2 always) and adds the bridge's
+link, :class:`PeerLockedUdpin`. No rclpy here.
 """
 from __future__ import annotations
 
 import errno
-import os
 import socket
 import time
 
-os.environ["MAVLINK20"] = "1"
-
-from pymavlink import mavutil  # noqa: E402
-from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
+from morpho_model.mavlink import encoder, mavlink2, mavutil
 
 __all__ = ["mavutil", "mavlink2", "encoder", "PeerLockedUdpin"]
-
-
-def encoder(system_id: int, component_id: int) -> "mavlink2.MAVLink":
-    """A MAVLink 2 encoder without a file: ``enc.<msg>_encode(...)`` builds message objects,
-    ``msg.pack(enc)`` gives the bytes on the wire."""
-    return mavlink2.MAVLink(None, srcSystem=int(system_id), srcComponent=int(component_id))
 
 
 class PeerLockedUdpin(mavutil.mavudp):

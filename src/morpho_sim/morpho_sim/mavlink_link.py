@@ -16,11 +16,9 @@ on simulated time, for ``sim`` parameter ``link`` ``serial:BAUD``.
 from __future__ import annotations
 
 import errno
-import os
 import socket
 
-os.environ["MAVLINK20"] = "1"
-from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
+from morpho_model.mavlink import mavlink2  # noqa: E402
 
 __all__ = ["UdpMavlinkLink", "SerialMavlinkLink", "free_udp_port"]
 

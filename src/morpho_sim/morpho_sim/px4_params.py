@@ -38,7 +38,6 @@ Regenerate the shipped airframe file (tune table below + ``ca_rotor_params(0.0, 
 from __future__ import annotations
 
 import math
-import os
 import re
 import struct
 import sys
@@ -47,8 +46,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
-os.environ["MAVLINK20"] = "1"
-from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
+from morpho_model.mavlink import mavlink2  # noqa: E402
 
 __all__ = ["REAL32", "INT32", "ParamDef", "ParamStore", "ParamSubscription", "ParamProtocol",
            "store_for", "param_defs", "MORPHOCOPTER_TUNE", "AIRFRAME_FILE", "airframe_path",

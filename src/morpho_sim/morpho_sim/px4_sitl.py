@@ -12,15 +12,12 @@ commands, failsafes, telemetry, servo outputs) and what it does not: docs/px4_br
 from __future__ import annotations
 
 import math
-import os
 from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 
-os.environ["MAVLINK20"] = "1"
-from pymavlink import mavutil  # noqa: E402
-from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
+from morpho_model.mavlink import mavlink2, mavutil  # noqa: E402
 
 from morpho_model.fold_servo import FoldServo, FoldWiringConfig, ServoCalibration  # noqa: E402
 from morpho_model.frames import R_to_quat_xyzw, quat_xyzw_to_R, rot_z  # noqa: E402

@@ -1243,6 +1243,56 @@ PX4_IMU_INTEG_RATE_HZ = 200.0
 LINK_BUDGET_FRACTION = 0.8
 
 
+def plausibility_rows(vehicle) -> list[tuple[str, str, str, str]]:
+    """(edge, field, accepted range, what happens otherwise) of every input the bridge judges:
+    the rows of docs/bad-input.md's "Plausibility of MAVLink and bridge inputs" table, built
+    from the constants the checks use (so the page cannot drift)."""
+    from .param_sync import PX4_RANGES
+    from .px4_info import PX4_VERSION_MAX, PX4_VERSION_MIN
+
+    lim = SetpointLimits.of(vehicle)
+    gyro = f"per axis <= {math.degrees(GYRO_MAX_RAD_S):.0f} deg/s"
+    rows = [
+        ("PX4 HIGHRES_IMU -> `/morpho/imu`", "xgyro, ygyro, zgyro", gyro, "dropped, counted (implausible_mavlink)"),
+        ("PX4 HIGHRES_IMU -> `/morpho/imu`", "xacc, yacc, zacc", f"per axis <= {ACCEL_MAX_MPS2 / 9.80665:.0f} g",
+         "dropped, counted (implausible_mavlink)"),
+        ("PX4 ATTITUDE_QUATERNION (FC attitude)", "rollspeed, pitchspeed, yawspeed", gyro,
+         "not taken, counted (implausible_mavlink)"),
+        ("PX4 BATTERY_STATUS -> `/morpho/battery`", "voltages (sum)", f"<= {BATTERY_VOLTAGE_MAX_V:g} V",
+         "dropped, counted (implausible_mavlink)"),
+        ("PX4 BATTERY_STATUS -> `/morpho/battery`", "battery_remaining", f"-1 (unknown) or 0..{100 * BATTERY_REMAINING_MAX:.0f} %",
+         "dropped, counted (implausible_mavlink)"),
+        ("PX4 AUTOPILOT_VERSION", "flight_sw_version",
+         f"a release type dev/alpha/beta/rc/official, v{'.'.join(map(str, PX4_VERSION_MIN))}.."
+         f"v{'.'.join(map(str, PX4_VERSION_MAX))}; once per link-up",
+         "before a mode is chosen: the node exits 2; later: ignored, counted (ignored_versions)"),
+    ]
+    rows += [("PX4 PARAM_VALUE", "`" + pattern.replace("|", "\\|") + "`", f"finite, {lo:g} .. {hi:g}", f"never used or written back, "
+              f"counted (rejected_params); {where}") for pattern, lo, hi, where in PX4_RANGES]
+    rows += [
+        ("`/morpho/odometry` -> PX4 ODOMETRY (vision)", "position", f"per axis <= {WORLD_COORD_MAX_M:g} m",
+         "not sent, counted (rejected_odometry)"),
+        ("`/morpho/odometry` -> PX4 ODOMETRY (vision)", "velocity", f"\\|v\\| <= {ODOMETRY_SPEED_MAX_MPS:g} m/s",
+         "not sent, counted (rejected_odometry)"),
+        ("`/morpho/odometry` -> PX4 ODOMETRY (vision)", "orientation, angular velocity",
+         f"\\|q\\| within 1 +/- {ODOMETRY_QUAT_NORM_TOL:g}; {gyro}", "not sent, counted (rejected_odometry)"),
+        ("`/morpho/wrench/setpoint` -> SET_ACTUATOR_CONTROL_TARGET", "thrust, torque",
+         f"\\|T\\| <= {SETPOINT_MARGIN * lim.thrust_n:.1f} N, \\|tau\\| <= {SETPOINT_MARGIN * lim.torque_nm:.1f} N m "
+         f"({SETPOINT_MARGIN:g} x the rotors' capability)", "refused, counted (implausible_setpoints)"),
+        ("`/morpho/attitude/setpoint` -> SET_ATTITUDE_TARGET", "f_des / m",
+         f"\\|f\\| <= {SETPOINT_MARGIN * lim.accel_mps2:.1f} m/s^2 ({SETPOINT_MARGIN:g} x the rotors' capability)",
+         "refused, counted (implausible_setpoints)"),
+    ]
+    return rows
+
+
+def plausibility_markdown(vehicle) -> str:
+    """:func:`plausibility_rows` as the Markdown table of docs/bad-input.md."""
+    lines = ["| edge | field | accepted | otherwise |", "|---|---|---|---|"]
+    lines += [f"| {e} | {f} | {r} | {o} |" for e, f, r, o in plausibility_rows(vehicle)]
+    return "\n".join(lines) + "\n"
+
+
 def frame_bytes(msg_id: int) -> int:
     """Bytes of one MAVLink 2 frame of ``msg_id`` with its full payload (extensions included;
     MAVLink 2 may trim trailing zeros, so this is the upper bound)."""
@@ -1374,3 +1424,9 @@ def battery_fields(msg) -> dict:
         percentage=(msg.battery_remaining / 100.0) if msg.battery_remaining != -1 else nan,
         temperature=(msg.temperature / 100.0) if msg.temperature != 0x7FFF else nan,
     )
+
+
+if __name__ == "__main__":       # docs/bad-input.md's table
+    from morpho_model.vehicle import load_vehicle
+
+    print(plausibility_markdown(load_vehicle()), end="")

@@ -614,3 +614,15 @@ def test_an_implausible_battery_is_rejected(vehicle, cells, remaining, what):
                                                   [0] * 4, 0, 0)) == []
     assert core.counts["implausible_mavlink"] == 1
     assert any("BATTERY_STATUS" in w and what in w for w in core.warnings), core.warnings
+
+
+def test_the_docs_bridge_table_is_the_generated_one(vehicle):
+    """docs/bad-input.md's "Plausibility of MAVLink and bridge inputs" is what the bridge checks."""
+    from pathlib import Path
+
+    from morpho_mavlink_bridge.core import plausibility_markdown
+
+    doc = (Path(__file__).resolve().parents[3] / "docs" / "bad-input.md").read_text(encoding="utf-8")
+    section = doc.split("## Plausibility of MAVLink and bridge inputs", 1)[1].split("\n## ", 1)[0]
+    table = "".join(line + "\n" for line in section.splitlines() if line.startswith("|"))
+    assert table == plausibility_markdown(vehicle), "regenerate with: python -m morpho_mavlink_bridge.core"

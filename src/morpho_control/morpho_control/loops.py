@@ -716,6 +716,13 @@ class EstimatorLoop:
             return
         self.est.set_alpha(a)
 
+    def on_unusable_message(self, field: str, why: str) -> None:
+        """A fold state its converter refused (NaN/inf, a bad stamp): counted with the loop's
+        rejections (the status is not OK while they last), as in the other loops."""
+        line = self.rejections.reject(self.est.t, field, "", why)
+        if line is not None:
+            self.events.append(line)
+
     def on_non_finite(self) -> None:
         self.est.counts["non_finite"] += 1
         line = self.rejections.reject(self.est.t, "mocap_pose", "", "non-finite or invalid message")

@@ -116,7 +116,7 @@ class StateEstimatorNode(Node):
         try:
             self.loop.on_fold_state(*adapters.fold_args(msg))
         except convert.NonFiniteMessage as exc:
-            self.get_logger().warn(f"fold state rejected: {exc}", throttle_duration_sec=1.0)
+            self.loop.on_unusable_message("fold_state", str(exc))
 
     def on_rigid_bodies(self, msg) -> None:
         try:

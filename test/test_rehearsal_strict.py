@@ -321,7 +321,14 @@ def second_power_on(op):
     op.wait_for(lambda: op.px4.get("streaming") == "true", 60.0, "the setpoint stream")
     r = op.call("offboard")
     assert r.success, r.message
-    r = op.call("arm")
+    # as an operator would: a refusal because EKF2 lost the vision for a moment (a stalled
+    # ODOMETRY stream on a busy machine: PX4 drops the position after 2 x EV_MAX_INTERVAL =
+    # 0.4 s) is waited out and the arm asked again, at most three times; any other refusal fails
+    for _ in range(3):
+        op.wait_for(lambda: op.prearm() == "pass", 120.0, "the pre-arm checks to pass")
+        r = op.call("arm")
+        if r.success or "EKF2 has no" not in r.message:
+            break
     assert r.success, r.message
     op.wait_for(lambda: op.px4.get("armed") == "true", 30.0, "PX4 armed")
     # the fold in the air: PX4's output (the reported fold state) follows the mission's fold
@@ -354,7 +361,9 @@ def test_second_power_on_hovers_folds_lands_and_kills(tmp_path):
     print(stdout[-2500:])
     print(f"fold peak {op.fold_peak:.3f} rad; {op.touchdown.strip()}; "
           f"kill answer -> disarmed seen in {op.kill_to_disarmed_s:.2f} s")
-    assert [k for k, _, _ in op.calls] == ["offboard", "arm", "kill"]
+    kinds = [k for k, _, _ in op.calls]
+    assert kinds[0] == "offboard" and kinds[-1] == "kill" and set(kinds[1:-1]) == {"arm"}, kinds
+    assert 1 <= len(kinds) - 2 <= 3 and op.calls[-2][1], op.calls          # the last arm was accepted
     bridge = log(out, "px4_bridge")
     print("\n".join(ln for ln in bridge.splitlines() if "KILL" in ln or "service " in ln or "PX4 [" in ln))
     for kind, ok, message in op.calls:

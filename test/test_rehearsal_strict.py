@@ -238,7 +238,17 @@ def session(tmp_path, mission_text, px4_params, script, gate_mocap, sim_args=(),
         if op is not None:
             op.close()
         if run.poll() is None:
-            run.kill()
+            # a failed script: Ctrl-C, so that the runner lands and stops its nodes (each in a
+            # session of its own: a SIGKILLed runner leaves them running); kill only after that
+            run.send_signal(signal.SIGINT)
+            try:
+                run.wait(timeout=90)
+            except subprocess.TimeoutExpired:
+                run.terminate()
+                try:
+                    run.wait(timeout=15)
+                except subprocess.TimeoutExpired:
+                    run.kill()
         sim.terminate()
         try:
             sim.wait(timeout=10)

@@ -12,6 +12,7 @@ The link cut is a UDP relay between bridge and simulator that the operator switc
 and on, so it happens exactly between two calls whatever the machine's speed.
 """
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -183,7 +184,17 @@ def rehearse(tmp_path, version, mode_args=(), expect_code=0, operator=True):
         if op is not None:
             op.close()
         if run.poll() is None:
-            run.kill()
+            # a failed script: Ctrl-C, so that the runner lands and stops its nodes (each in a
+            # session of its own: a SIGKILLed runner leaves them running); kill only after that
+            run.send_signal(signal.SIGINT)
+            try:
+                run.wait(timeout=90)
+            except subprocess.TimeoutExpired:
+                run.terminate()
+                try:
+                    run.wait(timeout=15)
+                except subprocess.TimeoutExpired:
+                    run.kill()
         sim.terminate()
         try:
             sim.wait(timeout=10)

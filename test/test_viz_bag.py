@@ -176,7 +176,8 @@ def test_latched_topics_are_transient_local_in_the_metadata(bag):
 
 
 def test_vehicle_markers_follow_the_odometry_in_enu(decoded):
-    for _, msg in decoded["/morpho/viz/vehicle"]:
+    hidden = 0
+    for i, (_, msg) in enumerate(decoded["/morpho/viz/vehicle"]):
         m = by_ns(msg)
         assert all(x.header.frame_id == "map" for x in msg.markers)
         k = k_of(stamp(m[("body", 0)]))
@@ -186,7 +187,14 @@ def test_vehicle_markers_follow_the_odometry_in_enu(decoded):
             assert [pose.position.x, pose.position.y, pose.position.z] == pytest.approx(p, abs=1e-9)
             assert quat_matrix(pose.orientation) == pytest.approx(R, abs=1e-9)
         sp = m[("setpoint", 0)].pose.position                   # 0.1 m above (NED z - 0.1)
-        assert sp.z == pytest.approx(1.3, abs=1e-9) and m[("setpoint", 0)].scale.x > 0
+        if m[("setpoint", 0)].scale.x == 0.0:
+            # hidden until a setpoint has come (viz.VehicleMarkers): the publisher sends each
+            # step's odometry before its setpoint, so the first picture may come without one
+            hidden += 1
+            assert hidden == i + 1, f"setpoint hidden again in vehicle message {i}"
+            continue
+        assert sp.z == pytest.approx(1.3, abs=1e-9)
+    assert hidden <= 5, f"{hidden} vehicle pictures without the setpoint"   # a lost first setpoint or two
 
 
 def test_footprint_and_rotors_at_the_recorded_alpha(decoded):

@@ -154,3 +154,82 @@ def ros_probe(request):
     probe = RosProbe("test_probe_" + str(abs(hash(request.node.nodeid)) % 10**8))
     yield probe
     probe.close()
+
+
+def stop_runner(run: subprocess.Popen, grace_s: float = 90.0) -> None:
+    """Stop a `morpho run` still running: Ctrl-C first, so that it lands and stops its nodes
+    (each in a session of its own: a SIGKILLed runner leaves them running into later tests),
+    then SIGTERM, then SIGKILL."""
+    import signal
+
+    if run.poll() is not None:
+        return
+    for sig, wait in ((signal.SIGINT, grace_s), (signal.SIGTERM, 15.0)):
+        run.send_signal(sig)
+        try:
+            run.wait(timeout=wait)
+            return
+        except subprocess.TimeoutExpired:
+            pass
+    run.kill()
+    run.wait(timeout=15.0)
+
+
+class ServiceOperator:
+    """An rclpy node at the bridge's Trigger services (/morpho/px4/<kind>) reading
+    /morpho/px4/status: the rehearsals' operator. ``procs`` ((name, Popen)) end a wait early
+    when one of them exits; each answer is kept in ``calls``."""
+
+    KINDS = ("arm", "disarm", "offboard", "land", "kill")
+
+    def __init__(self):
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from std_srvs.srv import Trigger
+
+        self.rclpy, self.Trigger = rclpy, Trigger
+        rclpy.init()
+        self.node = rclpy.create_node("operator")
+        self.clients = {k: self.node.create_client(Trigger, f"/morpho/px4/{k}") for k in self.KINDS}
+        self.px4: dict = {}
+        self.px4_text = ""
+        self.node.create_subscription(DiagnosticArray, "/morpho/px4/status", self._status, 10)
+        self.calls: list[tuple[str, bool, str]] = []
+        self.procs: list = []
+
+    def _status(self, msg):
+        for st in msg.status:
+            self.px4 = {kv.key: kv.value for kv in st.values}
+            self.px4_text = st.message
+
+    def wait_for(self, cond, timeout, what):
+        import time
+
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            self.rclpy.spin_once(self.node, timeout_sec=0.05)
+            if cond():
+                return
+            for name, proc in self.procs:
+                if proc.poll() is not None:
+                    raise AssertionError(f"{name} exited ({proc.returncode}) while waiting for {what}")
+        raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what} (px4 status {self.px4})")
+
+    def call(self, kind, timeout=30.0):
+        import time
+
+        client = self.clients[kind]
+        assert client.wait_for_service(timeout_sec=60.0), f"/morpho/px4/{kind} never appeared"
+        fut = client.call_async(self.Trigger.Request())
+        end = time.monotonic() + timeout
+        while not fut.done() and time.monotonic() < end:
+            self.rclpy.spin_once(self.node, timeout_sec=0.05)
+        assert fut.done(), f"{kind}: no answer within {timeout} s"
+        r = fut.result()
+        self.calls.append((kind, r.success, r.message))
+        print(f"operator: {kind} -> {'ok' if r.success else 'FAILED'}: {r.message}", flush=True)
+        return r
+
+    def close(self):
+        self.node.destroy_node()
+        self.rclpy.shutdown()

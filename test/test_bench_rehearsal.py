@@ -12,7 +12,6 @@ The link cut is a UDP relay between bridge and simulator that the operator switc
 and on, so it happens exactly between two calls whatever the machine's speed.
 """
 import os
-import signal
 import socket
 import subprocess
 import sys
@@ -21,7 +20,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import fresh_domain_env
+from conftest import ServiceOperator, fresh_domain_env, stop_runner
 from conftest import node_log as log
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -84,69 +83,25 @@ class Relay:
         self.b.close()
 
 
-class Operator:
-    """An rclpy node calling /morpho/px4/<kind>; each call's answer, as the operator saw it."""
+class Operator(ServiceOperator):
+    """conftest's operator, plus when /morpho/imu was last heard (``imu_rx``)."""
 
     def __init__(self):
-        import rclpy
-        from std_srvs.srv import Trigger
-
-        self.rclpy, self.Trigger = rclpy, Trigger
-        rclpy.init()
-        self.node = rclpy.create_node("operator")
-        self.clients = {k: self.node.create_client(Trigger, f"/morpho/px4/{k}")
-                        for k in ("arm", "disarm", "offboard", "land")}
-        self.px4 = {}
-        from diagnostic_msgs.msg import DiagnosticArray
-
-        self.node.create_subscription(DiagnosticArray, "/morpho/px4/status", self._status, 10)
+        super().__init__()
         from sensor_msgs.msg import Imu
 
         from morpho_msgs_py.qos import qos_for
 
         self.imu_rx = time.monotonic()
         self.node.create_subscription(Imu, "/morpho/imu", self._imu, qos_for("/morpho/imu"))
-        self.calls = []
-        self.procs = []
 
     def _imu(self, msg):
         self.imu_rx = time.monotonic()
-
-    def _status(self, msg):
-        for st in msg.status:
-            self.px4 = {kv.key: kv.value for kv in st.values}
 
     def spin(self, seconds):
         end = time.monotonic() + seconds
         while time.monotonic() < end:
             self.rclpy.spin_once(self.node, timeout_sec=0.05)
-
-    def wait_for(self, cond, timeout, what):
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            self.rclpy.spin_once(self.node, timeout_sec=0.05)
-            if cond():
-                return
-            for name, proc in self.procs:
-                if proc.poll() is not None:
-                    raise AssertionError(f"{name} exited ({proc.returncode}) while waiting for {what}")
-        raise AssertionError(f"timed out waiting for {what} (px4 status {self.px4})")
-
-    def call(self, kind, timeout=30.0):
-        client = self.clients[kind]
-        assert client.wait_for_service(timeout_sec=60.0), f"/morpho/px4/{kind} never appeared"
-        fut = client.call_async(self.Trigger.Request())
-        end = time.monotonic() + timeout
-        while not fut.done() and time.monotonic() < end:
-            self.rclpy.spin_once(self.node, timeout_sec=0.05)
-        assert fut.done(), f"{kind}: no answer within {timeout} s"
-        r = fut.result()
-        self.calls.append((kind, r.success, r.message))
-        return r
-
-    def close(self):
-        self.node.destroy_node()
-        self.rclpy.shutdown()
 
 
 def rehearse(tmp_path, version, mode_args=(), expect_code=0, operator=True):
@@ -183,18 +138,7 @@ def rehearse(tmp_path, version, mode_args=(), expect_code=0, operator=True):
         os.environ["ROS_DOMAIN_ID"] = saved
         if op is not None:
             op.close()
-        if run.poll() is None:
-            # a failed script: Ctrl-C, so that the runner lands and stops its nodes (each in a
-            # session of its own: a SIGKILLed runner leaves them running); kill only after that
-            run.send_signal(signal.SIGINT)
-            try:
-                run.wait(timeout=90)
-            except subprocess.TimeoutExpired:
-                run.terminate()
-                try:
-                    run.wait(timeout=15)
-                except subprocess.TimeoutExpired:
-                    run.kill()
+        stop_runner(run)                          # a failed script: the runner lands and stops its nodes
         sim.terminate()
         try:
             sim.wait(timeout=10)

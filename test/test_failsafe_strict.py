@@ -35,8 +35,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+# --import-mode=importlib (pytest.ini) keeps test/ off sys.path; the lockstep harness is reused
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from test_failsafe_mavlink import LockstepStack  # noqa: E402  (the lockstep harness, reused)
+from test_failsafe_mavlink import LockstepStack  # noqa: E402
 
 from morpho_control.estimator import STATUS_PREDICTING  # noqa: E402
 from morpho_control.loops import PositionTargets  # noqa: E402

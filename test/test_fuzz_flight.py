@@ -25,6 +25,9 @@ from conftest import node_log as log
 
 from morpho_bringup.bags import read_topics
 from morpho_bringup.flight_data import load_flight
+from morpho_mavlink_bridge import core as BC
+from morpho_model.limits import WORLD_COORD_MAX_M
+from morpho_model.vehicle import load_vehicle
 from morpho_msgs_py import convert
 from morpho_sim.absurd import ABSURD_INPUTS, VARIANTS
 from morpho_sim.faults import load_fault_file
@@ -80,19 +83,21 @@ def assert_nothing_absurd_published(out: Path) -> None:
     mine = {t: [r.msg for r in recs if r.msg.header.frame_id != convert.INJECTED_FRAME_ID]
             for t, recs in topics.items()}
     assert mine["/morpho/imu"] and mine["/morpho/wrench/setpoint"] and mine["/morpho/odometry"]
+    lim = BC.SetpointLimits.of(load_vehicle())          # the bridge's own bounds, not copies of them
     for m in mine["/morpho/imu"]:
         w, a = m.angular_velocity, m.linear_acceleration
-        assert max(abs(w.x), abs(w.y), abs(w.z)) <= math.radians(4000.0), m
-        assert max(abs(a.x), abs(a.y), abs(a.z)) <= 32.0 * 9.80665, m
+        assert max(abs(w.x), abs(w.y), abs(w.z)) <= BC.GYRO_MAX_RAD_S, m
+        assert max(abs(a.x), abs(a.y), abs(a.z)) <= BC.ACCEL_MAX_MPS2, m
     for m in mine["/morpho/battery"]:
-        assert 0.0 < m.voltage <= 70.0 and m.percentage <= 1.0, m
+        assert 0.0 < m.voltage <= BC.BATTERY_VOLTAGE_MAX_V and m.percentage <= BC.BATTERY_REMAINING_MAX, m
     for m in mine["/morpho/wrench/setpoint"]:
         f, tq = m.wrench.force, m.wrench.torque
         assert all(math.isfinite(x) for x in (f.x, f.y, f.z, tq.x, tq.y, tq.z)), m
-        assert abs(f.z) <= 80.0 and max(abs(tq.x), abs(tq.y), abs(tq.z)) <= 22.0, m
+        assert abs(f.z) <= BC.SETPOINT_MARGIN * lim.thrust_n, m
+        assert max(abs(tq.x), abs(tq.y), abs(tq.z)) <= BC.SETPOINT_MARGIN * lim.torque_nm, m
     for m in mine["/morpho/odometry"]:
         p = m.pose.pose.position
-        assert max(abs(p.x), abs(p.y), abs(p.z)) <= 1000.0, m
+        assert max(abs(p.x), abs(p.y), abs(p.z)) <= WORLD_COORD_MAX_M, m
 
 
 @pytest.mark.ros

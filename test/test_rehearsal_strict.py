@@ -44,7 +44,8 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import fresh_domain_env
+from conftest import ServiceOperator, fresh_domain_env
+from conftest import stop_runner as stop_morpho_run
 from conftest import node_log as log
 
 from morpho_bringup.runner import EXIT_INTERRUPTED, strict_bench_params
@@ -97,28 +98,18 @@ def _quat_mul(a, b):
             aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz)
 
 
-class Operator:
-    """An rclpy node at the bridge's services, reading its status, the fold state, and (if
-    ``gate_mocap``) forwarding the mocap from /mocap/raw to /mocap/pose while ``mocap_on``,
-    with the rigid body's heading turned by ``yaw_offset_rad`` (about its up axis: ENU/FLU)."""
+class Operator(ServiceOperator):
+    """conftest's operator, plus the fold state and (if ``gate_mocap``) the mocap forwarded from
+    /mocap/raw to /mocap/pose while ``mocap_on``, with the rigid body's heading turned by
+    ``yaw_offset_rad`` (about its up axis: ENU/FLU)."""
 
     def __init__(self, gate_mocap: bool):
-        import rclpy
-        from diagnostic_msgs.msg import DiagnosticArray
+        super().__init__()
         from geometry_msgs.msg import PoseStamped
         from sensor_msgs.msg import JointState
-        from std_srvs.srv import Trigger
 
         from morpho_msgs_py.qos import qos_for
 
-        self.rclpy, self.Trigger = rclpy, Trigger
-        rclpy.init()
-        self.node = rclpy.create_node("operator")
-        self.clients = {k: self.node.create_client(Trigger, f"/morpho/px4/{k}")
-                        for k in ("arm", "disarm", "offboard", "land", "kill")}
-        self.px4: dict = {}
-        self.px4_text = ""
-        self.node.create_subscription(DiagnosticArray, "/morpho/px4/status", self._status, 10)
         self.fold: list[tuple[float, float, str]] = []       # (wall, alpha, source)
         self.node.create_subscription(JointState, "/morpho/fold/state", self._fold, qos_for("/morpho/fold/state"))
         self.mocap_on = False
@@ -127,13 +118,6 @@ class Operator:
         if gate_mocap:
             self.pose_pub = self.node.create_publisher(PoseStamped, "/mocap/pose", qos_for("/mocap/pose"))
             self.node.create_subscription(PoseStamped, "/mocap/raw", self._mocap, qos_for("/mocap/pose"))
-        self.calls: list[tuple[str, bool, str]] = []
-        self.procs: list = []
-
-    def _status(self, msg):
-        for st in msg.status:
-            self.px4 = {kv.key: kv.value for kv in st.values}
-            self.px4_text = st.message
 
     def _fold(self, msg):
         from morpho_msgs_py import convert
@@ -154,36 +138,8 @@ class Operator:
         self.pose_pub.publish(msg)
         self.mocap_forwarded += 1
 
-    def wait_for(self, cond, timeout, what):
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            self.rclpy.spin_once(self.node, timeout_sec=0.05)
-            if cond():
-                return
-            for name, proc in self.procs:
-                if proc.poll() is not None:
-                    raise AssertionError(f"{name} exited ({proc.returncode}) while waiting for {what}")
-        raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what} (px4 status {self.px4})")
-
-    def call(self, kind, timeout=30.0):
-        client = self.clients[kind]
-        assert client.wait_for_service(timeout_sec=60.0), f"/morpho/px4/{kind} never appeared"
-        fut = client.call_async(self.Trigger.Request())
-        end = time.monotonic() + timeout
-        while not fut.done() and time.monotonic() < end:
-            self.rclpy.spin_once(self.node, timeout_sec=0.05)
-        assert fut.done(), f"{kind}: no answer within {timeout} s"
-        r = fut.result()
-        self.calls.append((kind, r.success, r.message))
-        print(f"operator: {kind} -> {'ok' if r.success else 'FAILED'}: {r.message}", flush=True)
-        return r
-
     def prearm(self) -> str:
         return self.px4.get("prearm", "")
-
-    def close(self):
-        self.node.destroy_node()
-        self.rclpy.shutdown()
 
 
 def session(tmp_path, mission_text, px4_params, script, gate_mocap, sim_args=(), stop_runner=False):
@@ -237,18 +193,7 @@ def session(tmp_path, mission_text, px4_params, script, gate_mocap, sim_args=(),
                 os.environ[k] = v
         if op is not None:
             op.close()
-        if run.poll() is None:
-            # a failed script: Ctrl-C, so that the runner lands and stops its nodes (each in a
-            # session of its own: a SIGKILLed runner leaves them running); kill only after that
-            run.send_signal(signal.SIGINT)
-            try:
-                run.wait(timeout=90)
-            except subprocess.TimeoutExpired:
-                run.terminate()
-                try:
-                    run.wait(timeout=15)
-                except subprocess.TimeoutExpired:
-                    run.kill()
+        stop_morpho_run(run)                      # a failed script: the runner lands and stops its nodes
         sim.terminate()
         try:
             sim.wait(timeout=10)

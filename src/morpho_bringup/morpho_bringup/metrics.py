@@ -68,24 +68,23 @@ def fold_events(t: np.ndarray, alpha: np.ndarray, min_rate_rad_s: float = 0.02) 
     return events
 
 
-def tracking_errors(flight: FlightData, t_start: float | None = None, t_end: float | None = None) -> dict:
-    """Odometry vs setpoint over the setpoint span (optionally narrowed to [t_start, t_end])."""
-    o, s = flight.odometry, flight.trajectory
-    if len(o) < 2 or len(s) < 2:
-        return {"samples": 0, "rmse_xy_m": None, "rmse_z_m": None, "max_err_m": None,
-                "frac_within_0_1m": None}
-    lo, hi = s.t[0], s.t[-1]
-    if t_start is not None:
-        lo = max(lo, t_start)
-    if t_end is not None:
-        hi = min(hi, t_end)
-    sel = (o.t >= lo) & (o.t <= hi)
-    t = o.t[sel]
+_NO_TRACKING = {"samples": 0, "rmse_xy_m": None, "rmse_z_m": None, "max_err_m": None, "frac_within_0_1m": None}
+
+
+def _position_errors(t, pos_ned, setpoints, t_start: float | None, t_end: float | None) -> dict:
+    """Positions (``t``, ``pos_ned``) against the trajectory setpoint interpolated at their
+    times, over the setpoint span narrowed to [t_start, t_end]."""
+    s = setpoints
+    if len(t) < 2 or len(s) < 2:
+        return dict(_NO_TRACKING)
+    lo = s.t[0] if t_start is None else max(s.t[0], t_start)
+    hi = s.t[-1] if t_end is None else min(s.t[-1], t_end)
+    sel = (t >= lo) & (t <= hi)
+    t = t[sel]
     if len(t) == 0:
-        return {"samples": 0, "rmse_xy_m": None, "rmse_z_m": None, "max_err_m": None,
-                "frac_within_0_1m": None}
+        return dict(_NO_TRACKING)
     des = np.stack([np.interp(t, s.t, s.values["pos_ned"][:, k]) for k in range(3)], axis=1)
-    err = o.values["pos_ned"][sel] - des
+    err = pos_ned[sel] - des
     exy = np.hypot(err[:, 0], err[:, 1])
     return {"samples": int(len(t)), "rmse_xy_m": float(np.sqrt(np.mean(exy ** 2))),
             "rmse_z_m": float(np.sqrt(np.mean(err[:, 2] ** 2))),
@@ -93,26 +92,18 @@ def tracking_errors(flight: FlightData, t_start: float | None = None, t_end: flo
             "frac_within_0_1m": float(np.mean(exy < 0.1))}
 
 
+def tracking_errors(flight: FlightData, t_start: float | None = None, t_end: float | None = None) -> dict:
+    """Odometry vs setpoint over the setpoint span (optionally narrowed to [t_start, t_end])."""
+    o = flight.odometry
+    return _position_errors(o.t, o.values["pos_ned"], flight.trajectory, t_start, t_end)
+
+
 def truth_tracking(truth_rows, trajectory, t_start: float | None = None, t_end: float | None = None) -> dict:
     """The simulator's true position (rows t, n, e, d at 50 Hz; the fuzz flight's stats) against
-    the trajectory setpoint over the setpoint span, narrowed to [t_start, t_end] as
-    :func:`tracking_errors`: what the vehicle did, whatever the stack was told on its topics."""
+    the trajectory setpoint, as :func:`tracking_errors`: what the vehicle did, whatever the
+    stack was told on its topics."""
     rows = np.asarray(truth_rows, dtype=float).reshape(-1, 4)
-    if len(rows) == 0 or len(trajectory) < 2:
-        return {"samples": 0, "rmse_xy_m": None, "rmse_z_m": None, "max_err_m": None}
-    s = trajectory
-    lo = s.t[0] if t_start is None else max(s.t[0], t_start)
-    hi = s.t[-1] if t_end is None else min(s.t[-1], t_end)
-    sel = (rows[:, 0] >= lo) & (rows[:, 0] <= hi)
-    t, pos = rows[sel, 0], rows[sel, 1:]
-    if len(t) == 0:
-        return {"samples": 0, "rmse_xy_m": None, "rmse_z_m": None, "max_err_m": None}
-    des = np.stack([np.interp(t, s.t, s.values["pos_ned"][:, k]) for k in range(3)], axis=1)
-    err = pos - des
-    exy = np.hypot(err[:, 0], err[:, 1])
-    return {"samples": int(len(t)), "rmse_xy_m": float(np.sqrt(np.mean(exy ** 2))),
-            "rmse_z_m": float(np.sqrt(np.mean(err[:, 2] ** 2))),
-            "max_err_m": float(np.max(np.linalg.norm(err, axis=1)))}
+    return _position_errors(rows[:, 0], rows[:, 1:], trajectory, t_start, t_end)
 
 
 def min_clearance(flight: FlightData, world, vehicle, t_start: float | None = None,

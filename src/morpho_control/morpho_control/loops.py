@@ -129,7 +129,25 @@ def _rotation_bad(field: str, R: np.ndarray):
 _I3 = np.eye(3)
 
 
-class PositionLoop:
+class _RejectingLoop:
+    """What every loop does with an input it refuses: count it in ``rejections`` (on the loop's
+    own time, :meth:`_t_loop`) and log the first of a burst through ``events``."""
+
+    def _t_loop(self) -> float | None:
+        raise NotImplementedError
+
+    def _reject(self, bad) -> None:
+        line = self.rejections.reject(self._t_loop(), *bad)
+        if line is not None:
+            self.events.append(line)
+
+    def on_unusable_message(self, field: str, why: str) -> None:
+        """A message its converter refused (NaN/inf, no rotation, a bad stamp): counted with
+        the loop's other rejections, so the node's status says it is rejecting input."""
+        self._reject((field, "", why))
+
+
+class PositionLoop(_RejectingLoop):
     """Position controller node logic, one step per odometry sample (paper eq. 11-16 inside).
 
     * no odometry newer than ``odometry_timeout_s``: no output (the attitude loop's own
@@ -175,16 +193,6 @@ class PositionLoop:
 
     def _t_loop(self) -> float | None:
         return None if self.odom is None else self.odom[0]
-
-    def _reject(self, bad) -> None:
-        line = self.rejections.reject(self._t_loop(), *bad)
-        if line is not None:
-            self.events.append(line)
-
-    def on_unusable_message(self, field: str, why: str) -> None:
-        """A message its converter refused (NaN/inf, no rotation, a bad stamp): counted with
-        the loop's other rejections, so the node's status says it is rejecting input."""
-        self._reject((field, "", why))
 
     def on_odometry(self, t: float, pos_ned, vel_ned, quat_xyzw) -> AttitudeCommand | None:
         """One odometry sample stamped ``t``: the attitude command for it (see :meth:`tick`);
@@ -346,7 +354,7 @@ class WrenchCommand:
     landed: bool = False
 
 
-class AttitudeLoop:
+class AttitudeLoop(_RejectingLoop):
     """Attitude controller node logic, one step per IMU sample (paper eq. 17-25 inside).
 
     * no IMU newer than ``imu_timeout_s``: no output (only :meth:`tick` at a later time can
@@ -426,16 +434,6 @@ class AttitudeLoop:
 
     def _t_loop(self) -> float | None:
         return None if self.imu is None else self.imu[0]
-
-    def _reject(self, bad) -> None:
-        line = self.rejections.reject(self._t_loop(), *bad)
-        if line is not None:
-            self.events.append(line)
-
-    def on_unusable_message(self, field: str, why: str) -> None:
-        """A message its converter refused (NaN/inf, no rotation, a bad stamp): counted with
-        the loop's other rejections, so the node's status says it is rejecting input."""
-        self._reject((field, "", why))
 
     def on_imu(self, t: float, quat_fc_xyzw, omega_fc_frd, accel_fc_frd=None) -> WrenchCommand | None:
         """One IMU sample stamped ``t``: the wrench for it (see :meth:`tick`); None when it is
@@ -670,7 +668,7 @@ class AttitudeLoop:
         return None, why
 
 
-class EstimatorLoop:
+class EstimatorLoop(_RejectingLoop):
     """The state estimator node's sample rules: what it publishes for each input.
 
     Inputs are already in NED / FRD (the node converts the mocap convention at the edge).
@@ -709,25 +707,16 @@ class EstimatorLoop:
         lo, hi = self.alpha_range_rad
         a = float(alpha_rad)
         if not lo <= a <= hi:      # a wrong alpha/2 would turn every later mocap attitude
-            line = self.rejections.reject(self.est.t, "fold_state", a,
-                                          f"outside the fold range [{lo:.3f}, {hi:.3f}] rad")
-            if line is not None:
-                self.events.append(line)
+            self._reject(("fold_state", a, f"outside the fold range [{lo:.3f}, {hi:.3f}] rad"))
             return
         self.est.set_alpha(a)
 
-    def on_unusable_message(self, field: str, why: str) -> None:
-        """A fold state its converter refused (NaN/inf, a bad stamp): counted with the loop's
-        rejections (the status is not OK while they last), as in the other loops."""
-        line = self.rejections.reject(self.est.t, field, "", why)
-        if line is not None:
-            self.events.append(line)
+    def _t_loop(self) -> float | None:
+        return self.est.t
 
     def on_non_finite(self) -> None:
         self.est.counts["non_finite"] += 1
-        line = self.rejections.reject(self.est.t, "mocap_pose", "", "non-finite or invalid message")
-        if line is not None:
-            self.events.append(line)
+        self._reject(("mocap_pose", "", "non-finite or invalid message"))
 
     def on_pose(self, now: float | None, t: float, pos_ned, quat_ned_frd):
         """(estimate to publish or None, why not: '' when published). ``now`` None: the node
@@ -737,9 +726,7 @@ class EstimatorLoop:
         ok, why = self.est.on_pose(t, pos_ned, quat_ned_frd, now=now)
         if not ok:
             if not why.startswith("frozen"):
-                line = self.rejections.reject(self.est.t, "mocap_pose", pos_ned, f"{why} (stamp {t!r})")
-                if line is not None:
-                    self.events.append(line)
+                self._reject(("mocap_pose", pos_ned, f"{why} (stamp {t!r})"))
             return None, f"mocap pose rejected: {why}"
         line = self.rejections.end_of_burst(self.est.t)
         if line is not None:

@@ -308,6 +308,7 @@ class Px4Sitl:
         self.vehicle = vehicle
         self.faults = faults
         self._absurd = Injector(PX4_INPUTS)      # the fuzz flight's extra MAVLink (absurd_input faults)
+        self._has_absurd = faults is not None and any(f.kind == "absurd_input" for f in faults.schedule)
         if faults is not None and cfg.fault_clock == "sim":
             faults.start(0.0)
         self.plant = plant or Plant(vehicle, rate_hz=cfg.physics_rate_hz, seed=seed, faults=faults)
@@ -1169,7 +1170,7 @@ class Px4Sitl:
             msg = self._telemetry_message(msg_id)
             if msg is not None:
                 self.out.append(msg)
-        if self.faults is not None and self.faults.started:
+        if self._has_absurd and self.faults.started:
             absurd = self.faults.state(self.t).absurd
             if absurd:
                 for name, variant in self._absurd.due(self.t, absurd):
